@@ -1,0 +1,1 @@
+//! Hessian entries of the pair energy (filled in by the linear-response work).

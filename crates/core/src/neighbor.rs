@@ -1,0 +1,273 @@
+//! Verlet neighbour list with a skin, built in O(N) by a cell list in fractional coordinates.
+//!
+//! Each listed [`Pair`] carries the integer image shift n for which the pair vector is
+//! r_ij = h·(s_i − s_j + n). The list stays exact while no unlisted pair can have come within
+//! its contact distance d_ij = R_i + R_j. With d_max the largest contact distance, skin w,
+//! Δ the largest particle displacement since the build (measured in the build box) and σ the
+//! smallest singular value of the box deformation F = h·h_build⁻¹ since the build, any
+//! unlisted pair is at least σ·(d + w − 2Δ) apart, so the list is valid while
+//! 2Δ ≤ w and σ·(d_max + w − 2Δ) ≥ d_max. This covers particle motion and box deformation
+//! (enthalpy minimisation, shear) alike.
+//!
+//! Building: fractional coordinates are wrapped into [0, 1) and binned into nx × ny cells
+//! with Lyy/ny ≥ ℓ and Lxx/nx ≥ ℓ·(1 + |Lyx|/Lyy), ℓ = d_max + w, so that every pair closer
+//! than ℓ sits in adjacent cells at any tilt. Boxes with fewer than three cells along a
+//! direction fall back to the all-pairs loop (the small-N case).
+
+use crate::{Cell, CoreError, Packing, Real};
+
+/// A listed pair i < j with its periodic image shift and contact distance.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pair {
+    /// First particle.
+    pub i: u32,
+    /// Second particle (i < j).
+    pub j: u32,
+    /// Image shift n (whole numbers), r_ij = h·(s_i − s_j + n).
+    pub shift: [Real; 2],
+    /// Contact distance d_ij = R_i + R_j (R_s).
+    pub d: Real,
+}
+
+/// A Verlet list: pairs within d_ij + skin at build time.
+#[derive(Clone, Debug)]
+pub struct NeighborList {
+    skin: Real,
+    pairs: Vec<Pair>,
+    ref_frac: Vec<[Real; 2]>,
+    ref_cell: Option<Cell>,
+    d_max: Real,
+    builds: usize,
+    // scratch for the cell list
+    heads: Vec<u32>,
+    next: Vec<u32>,
+}
+
+const NONE: u32 = u32::MAX;
+
+impl NeighborList {
+    /// An empty list with the given skin (R_s). 0.3·R_s suits the paper's packings: the list
+    /// holds about twice the contacts and rebuilds rarely.
+    pub fn new(skin: Real) -> Self {
+        Self { skin, pairs: Vec::new(), ref_frac: Vec::new(), ref_cell: None, d_max: 0.0, builds: 0, heads: Vec::new(), next: Vec::new() }
+    }
+
+    /// The listed pairs.
+    #[inline]
+    pub fn pairs(&self) -> &[Pair] {
+        &self.pairs
+    }
+
+    /// The skin (R_s).
+    pub fn skin(&self) -> Real {
+        self.skin
+    }
+
+    /// How many times the list was built.
+    pub fn builds(&self) -> usize {
+        self.builds
+    }
+
+    /// Build the list for `p`. Fails if the box is narrower than twice the list range
+    /// (a pair could then interact through two images).
+    pub fn build(&mut self, p: &Packing) -> Result<(), CoreError> {
+        let n = p.n();
+        let c = p.cell;
+        let d_max = 2.0 * p.max_radius();
+        let range = d_max + self.skin;
+        let half = 0.5 * c.lxx.min(c.lyy);
+        if range > half {
+            return Err(CoreError::BoxTooSmall { range, half_width: half });
+        }
+        for s in &p.frac {
+            if !(s[0].is_finite() && s[1].is_finite()) {
+                return Err(CoreError::NonFinite("particle positions"));
+            }
+        }
+        self.pairs.clear();
+        self.d_max = d_max;
+        let ny = (c.lyy / range).floor() as usize;
+        let nx = (c.lxx / (range * (1.0 + (c.lyx / c.lyy).abs()))).floor() as usize;
+        if nx >= 3 && ny >= 3 && n >= 64 {
+            self.build_cells(p, nx, ny, range);
+        } else {
+            self.build_all_pairs(p, range);
+        }
+        self.ref_frac.clear();
+        self.ref_frac.extend_from_slice(&p.frac);
+        self.ref_cell = Some(c);
+        self.builds += 1;
+        Ok(())
+    }
+
+    #[inline]
+    fn try_pair(&mut self, p: &Packing, i: usize, j: usize, range: Real) {
+        let (si, sj) = (p.frac[i], p.frac[j]);
+        let ds = [si[0] - sj[0], si[1] - sj[1]];
+        let n = p.cell.min_image_shift(ds);
+        let r = p.cell.to_cart([ds[0] + n[0], ds[1] + n[1]]);
+        let d = p.radii[i] + p.radii[j];
+        let lim = d + self.skin;
+        debug_assert!(lim <= range + 1e-12);
+        if r[0] * r[0] + r[1] * r[1] < lim * lim {
+            let (a, b, shift) = if i < j { (i, j, n) } else { (j, i, [-n[0], -n[1]]) };
+            self.pairs.push(Pair { i: a as u32, j: b as u32, shift, d });
+        }
+    }
+
+    fn build_all_pairs(&mut self, p: &Packing, range: Real) {
+        let n = p.n();
+        for i in 0..n {
+            for j in (i + 1)..n {
+                self.try_pair(p, i, j, range);
+            }
+        }
+    }
+
+    fn build_cells(&mut self, p: &Packing, nx: usize, ny: usize, range: Real) {
+        let n = p.n();
+        self.heads.clear();
+        self.heads.resize(nx * ny, NONE);
+        self.next.clear();
+        self.next.resize(n, NONE);
+        let cell_of = |s: [Real; 2]| -> (usize, usize) {
+            let u = s[0] - s[0].floor();
+            let v = s[1] - s[1].floor();
+            (((u * nx as Real) as usize).min(nx - 1), ((v * ny as Real) as usize).min(ny - 1))
+        };
+        for i in 0..n {
+            let (cx, cy) = cell_of(p.frac[i]);
+            let c = cy * nx + cx;
+            self.next[i] = self.heads[c];
+            self.heads[c] = i as u32;
+        }
+        for i in 0..n {
+            let (cx, cy) = cell_of(p.frac[i]);
+            for oy in [ny - 1, 0, 1] {
+                let yy = (cy + oy) % ny;
+                for ox in [nx - 1, 0, 1] {
+                    let xx = (cx + ox) % nx;
+                    let mut j = self.heads[yy * nx + xx];
+                    while j != NONE {
+                        let ju = j as usize;
+                        if ju > i {
+                            self.try_pair(p, i, ju, range);
+                        }
+                        j = self.next[ju];
+                    }
+                }
+            }
+        }
+        // Deterministic order independent of binning, and cache-friendly by first index.
+        self.pairs.sort_unstable_by_key(|q| (q.i, q.j));
+    }
+
+    /// Whether the list is still exact for `p` (see the module docs for the criterion).
+    pub fn is_valid(&self, p: &Packing) -> bool {
+        let Some(rc) = self.ref_cell else { return false };
+        if self.ref_frac.len() != p.n() {
+            return false;
+        }
+        let mut dmax2: Real = 0.0;
+        for (s, s0) in p.frac.iter().zip(&self.ref_frac) {
+            let d = rc.to_cart([s[0] - s0[0], s[1] - s0[1]]);
+            dmax2 = dmax2.max(d[0] * d[0] + d[1] * d[1]);
+        }
+        let twice = 2.0 * dmax2.sqrt();
+        if !(twice <= self.skin) {
+            return false;
+        }
+        let sigma = p.cell.min_stretch_from(&rc);
+        sigma >= 1.0 || sigma * (self.d_max + self.skin - twice) >= self.d_max
+    }
+
+    /// Rebuild if the list is no longer exact; returns whether it rebuilt.
+    pub fn update(&mut self, p: &Packing) -> Result<bool, CoreError> {
+        if self.is_valid(p) {
+            Ok(false)
+        } else {
+            self.build(p)?;
+            Ok(true)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_xoshiro::Xoshiro256PlusPlus;
+
+    fn random_packing(n: usize, phi: Real, tilt: Real, seed: u64) -> Packing {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+        let radii = Packing::bidisperse_radii(n);
+        let area: Real = radii.iter().map(|r| std::f64::consts::PI * r * r).sum::<Real>() / phi;
+        let l = area.sqrt();
+        let cell = Cell::new(l * 0.97, tilt * l, l / 0.97).unwrap();
+        let frac = (0..n).map(|_| [rng.random::<Real>() * 3.0 - 1.0, rng.random::<Real>()]).collect();
+        Packing::new(cell, frac, radii, 0.0).unwrap()
+    }
+
+    /// All pairs within d + skin, found by brute force over images.
+    fn brute(p: &Packing, skin: Real) -> Vec<(u32, u32)> {
+        let mut out = Vec::new();
+        for i in 0..p.n() {
+            for j in (i + 1)..p.n() {
+                let ds = [p.frac[i][0] - p.frac[j][0], p.frac[i][1] - p.frac[j][1]];
+                let d = p.radii[i] + p.radii[j] + skin;
+                let mut found = false;
+                for a in -6..=6 {
+                    for b in -3..=3 {
+                        let r = p.cell.to_cart([ds[0] + a as Real, ds[1] + b as Real]);
+                        if r[0] * r[0] + r[1] * r[1] < d * d {
+                            found = true;
+                        }
+                    }
+                }
+                if found {
+                    out.push((i as u32, j as u32));
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn cell_list_matches_brute_force_at_tilts() {
+        for (k, &tilt) in [0.0, 0.31, -0.5, 1.7].iter().enumerate() {
+            let p = random_packing(400, 0.85, tilt, k as u64);
+            let mut nl = NeighborList::new(0.3);
+            nl.build(&p).unwrap();
+            let mut got: Vec<(u32, u32)> = nl.pairs().iter().map(|q| (q.i, q.j)).collect();
+            got.sort();
+            assert_eq!(got, brute(&p, 0.3), "tilt {tilt}");
+        }
+    }
+
+    #[test]
+    fn small_box_all_pairs() {
+        let p = random_packing(16, 0.9, 0.4, 9);
+        let mut nl = NeighborList::new(0.3);
+        nl.build(&p).unwrap();
+        let mut got: Vec<(u32, u32)> = nl.pairs().iter().map(|q| (q.i, q.j)).collect();
+        got.sort();
+        assert_eq!(got, brute(&p, 0.3));
+    }
+
+    #[test]
+    fn validity_tracks_motion_and_deformation() {
+        let mut p = random_packing(100, 0.85, 0.1, 3);
+        let mut nl = NeighborList::new(0.3);
+        nl.build(&p).unwrap();
+        assert!(nl.is_valid(&p));
+        p.frac[5][0] += 0.1 / p.cell.lxx;
+        assert!(nl.is_valid(&p), "a move of 0.1 < skin/2 keeps the list");
+        p.frac[5][0] += 0.1 / p.cell.lxx;
+        assert!(!nl.is_valid(&p), "a move of 0.2 > skin/2 invalidates it");
+        nl.build(&p).unwrap();
+        p.cell = p.cell.sheared(0.01);
+        assert!(nl.is_valid(&p), "1% shear shrinks distances by 0.5%: within the skin");
+        p.cell = p.cell.sheared(0.2);
+        assert!(!nl.is_valid(&p), "21% shear does not");
+    }
+}

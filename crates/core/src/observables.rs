@@ -1,0 +1,240 @@
+//! Energy, forces, stress and the enthalpy gradient with respect to the box.
+//!
+//! With pair vectors r_ij = h·(s_i − s_j + n) and U = Σ_pairs u(r_ij):
+//! * force on i: f_i = −∂U/∂x_i = −Σ_j u'(r) r̂_ij (units k·R_s);
+//! * virial W_ab = Σ_pairs (u'(r)/r) r_a r_b, stress σ = W/A (tension-positive), P = −(σxx+σyy)/2;
+//! * at fixed fractional coordinates, ∂U/∂h = W·h⁻ᵀ, and with the enthalpy H = U + P0·A,
+//!   ∂H/∂h = M·h⁻ᵀ with M = W + P0·A·I. For the box degrees of freedom (Lxx, Lyx, Lyy):
+//!   ∂H/∂Lxx = M_xx/Lxx − M_xy·Lyx/(Lxx·Lyy), ∂H/∂Lyx = M_xy/Lyy, ∂H/∂Lyy = M_yy/Lyy.
+//!   For the strain h → (I+ε)h the conjugate force is simply ∂H/∂ε_ab = M_ab.
+
+use crate::{NeighborList, Packing, PairPotential, Real};
+
+/// Raw sums of one pass over the neighbour list.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Evaluation {
+    /// Elastic energy U (k·R_s²).
+    pub energy: Real,
+    /// Net force on each particle, Cartesian (k·R_s).
+    pub forces: Vec<[Real; 2]>,
+    /// Virial W = [W_xx, W_xy, W_yy] = Σ (u'/r) r_a r_b (k·R_s²); σ = W/A.
+    pub virial: [Real; 3],
+    /// Number of overlapping pairs (all particles, rattlers included).
+    pub contacts: usize,
+    /// Σ over contacts of |u'(r)| (k·R_s); mean contact force = this / contacts.
+    pub force_sum: Real,
+}
+
+/// Evaluate energy, forces and virial into `out` (reusing its buffers).
+/// The list must be valid for `p` (see [`NeighborList::update`]).
+pub fn evaluate_into<P: PairPotential>(p: &Packing, nl: &NeighborList, pot: &P, out: &mut Evaluation) {
+    let n = p.n();
+    out.forces.clear();
+    out.forces.resize(n, [0.0; 2]);
+    let (lxx, lyx, lyy) = (p.cell.lxx, p.cell.lyx, p.cell.lyy);
+    let frac = &p.frac[..];
+    let forces = &mut out.forces[..];
+    let (mut e, mut wxx, mut wxy, mut wyy, mut fsum) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    let mut nc = 0usize;
+    for q in nl.pairs() {
+        let (i, j) = (q.i as usize, q.j as usize);
+        let si = frac[i];
+        let sj = frac[j];
+        let dsx = si[0] - sj[0] + q.shift[0];
+        let dsy = si[1] - sj[1] + q.shift[1];
+        let rx = lxx * dsx + lyx * dsy;
+        let ry = lyy * dsy;
+        let r2 = rx * rx + ry * ry;
+        if r2 >= q.d * q.d {
+            continue;
+        }
+        let r = r2.sqrt();
+        let (u, du, _) = pot.eval(r, q.d);
+        let g = du / r;
+        e += u;
+        wxx += g * rx * rx;
+        wxy += g * rx * ry;
+        wyy += g * ry * ry;
+        fsum -= du;
+        nc += 1;
+        let (fx, fy) = (-g * rx, -g * ry);
+        forces[i][0] += fx;
+        forces[i][1] += fy;
+        forces[j][0] -= fx;
+        forces[j][1] -= fy;
+    }
+    out.energy = e;
+    out.virial = [wxx, wxy, wyy];
+    out.contacts = nc;
+    out.force_sum = fsum;
+}
+
+/// Convenience wrapper of [`evaluate_into`] allocating a fresh result.
+pub fn evaluate<P: PairPotential>(p: &Packing, nl: &NeighborList, pot: &P) -> Evaluation {
+    let mut e = Evaluation::default();
+    evaluate_into(p, nl, pot, &mut e);
+    e
+}
+
+/// Derived mechanical observables of a packing at a given target pressure.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Observables {
+    /// Elastic energy U (k·R_s²).
+    pub energy: Real,
+    /// Enthalpy H = U + P0·A (k·R_s²).
+    pub enthalpy: Real,
+    /// Stress tensor [σxx, σxy, σyy], tension-positive (k).
+    pub stress: [Real; 3],
+    /// Pressure P = −(σxx + σyy)/2 (k).
+    pub pressure: Real,
+    /// Deviatoric stress τ = (σxx − σyy)/2 (k).
+    pub tau: Real,
+    /// Packing fraction φ.
+    pub phi: Real,
+    /// Gradient of H with respect to (Lxx, Lyx, Lyy) at fixed fractional coordinates (k·R_s).
+    pub box_gradient: [Real; 3],
+    /// Largest net force on any particle (k·R_s).
+    pub max_force: Real,
+    /// Mean contact force Σ|u'|/contacts (k·R_s); 0 without contacts.
+    pub mean_contact_force: Real,
+}
+
+impl Observables {
+    /// Derive the observables of `p` from an evaluation, with the packing's P0.
+    pub fn from_evaluation(p: &Packing, e: &Evaluation) -> Self {
+        let a = p.cell.area();
+        let [wxx, wxy, wyy] = e.virial;
+        let stress = [wxx / a, wxy / a, wyy / a];
+        let max_force = e.forces.iter().map(|f| f[0].hypot(f[1])).fold(0.0, Real::max);
+        Self {
+            energy: e.energy,
+            enthalpy: e.energy + p.p0 * a,
+            stress,
+            pressure: -0.5 * (stress[0] + stress[2]),
+            tau: 0.5 * (stress[0] - stress[2]),
+            phi: p.phi(),
+            box_gradient: box_gradient(p, e.virial),
+            max_force,
+            mean_contact_force: if e.contacts > 0 { e.force_sum / e.contacts as Real } else { 0.0 },
+        }
+    }
+}
+
+/// ∂H/∂(Lxx, Lyx, Lyy) at fixed fractional coordinates from the virial (k·R_s).
+pub fn box_gradient(p: &Packing, virial: [Real; 3]) -> [Real; 3] {
+    let c = p.cell;
+    let pa = p.p0 * c.area();
+    let (mxx, mxy, myy) = (virial[0] + pa, virial[1], virial[2] + pa);
+    [mxx / c.lxx - mxy * c.lyx / (c.lxx * c.lyy), mxy / c.lyy, myy / c.lyy]
+}
+
+/// ∂H/∂ε for the strain h → (I+ε)h, ε = [[εxx, εxy], [0, εyy]]: M = W + P0·A·I (k·R_s²).
+pub fn strain_gradient(p: &Packing, virial: [Real; 3]) -> [Real; 3] {
+    let pa = p.p0 * p.cell.area();
+    [virial[0] + pa, virial[1], virial[2] + pa]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Cell, Harmonic, Hertzian};
+    use rand::{RngExt, SeedableRng};
+    use rand_xoshiro::Xoshiro256PlusPlus;
+
+    /// A random overlapping packing in a tilted, non-square box.
+    pub(crate) fn random_overlapping(n: usize, seed: u64) -> Packing {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+        let radii = Packing::bidisperse_radii(n);
+        let area: Real = radii.iter().map(|r| std::f64::consts::PI * r * r).sum::<Real>() / 0.95;
+        let l = area.sqrt();
+        let cell = Cell::new(l * 0.93, 0.27 * l, l / 0.93).unwrap();
+        let frac = (0..n).map(|_| [rng.random::<Real>(), rng.random::<Real>()]).collect();
+        Packing::new(cell, frac, radii, 3e-2).unwrap()
+    }
+
+    fn energy_at<P: PairPotential>(p: &Packing, pot: &P) -> Real {
+        let mut nl = NeighborList::new(0.3);
+        nl.build(p).unwrap();
+        evaluate(p, &nl, pot).energy
+    }
+
+    fn check_fd<P: PairPotential>(pot: &P, n: usize, seed: u64) {
+        let p = random_overlapping(n, seed);
+        let mut nl = NeighborList::new(0.3);
+        nl.build(&p).unwrap();
+        let e = evaluate(&p, &nl, pot);
+        let obs = Observables::from_evaluation(&p, &e);
+        let h = 1e-6;
+        // forces: −∂U/∂x_i, moving particle i in Cartesian space at fixed box
+        for i in [0, 3, n / 2, n - 1] {
+            for a in 0..2 {
+                let mut q = p.clone();
+                let mut x = q.pos(i);
+                x[a] += h;
+                q.frac[i] = q.cell.to_frac(x);
+                let up = energy_at(&q, pot);
+                x[a] -= 2.0 * h;
+                q.frac[i] = q.cell.to_frac(x);
+                let um = energy_at(&q, pot);
+                let fd = -(up - um) / (2.0 * h);
+                assert!((fd - e.forces[i][a]).abs() < 1e-7, "force {i},{a}: {fd} vs {}", e.forces[i][a]);
+            }
+        }
+        // enthalpy gradient w.r.t. each box entry at fixed fractional coordinates
+        let hval = |q: &Packing| energy_at(q, pot) + q.p0 * q.cell.area();
+        for k in 0..3 {
+            let mut up = p.clone();
+            let mut dn = p.clone();
+            let bump = |c: &mut Cell, v: Real| match k {
+                0 => c.lxx += v,
+                1 => c.lyx += v,
+                _ => c.lyy += v,
+            };
+            bump(&mut up.cell, h);
+            bump(&mut dn.cell, -h);
+            let fd = (hval(&up) - hval(&dn)) / (2.0 * h);
+            assert!((fd - obs.box_gradient[k]).abs() < 1e-7 * fd.abs().max(1.0), "box {k}: {fd} vs {}", obs.box_gradient[k]);
+        }
+        // stress: σ_ab = (1/A) ∂U/∂ε_ab for h → (I+ε)h at ε = 0 (symmetric part)
+        let strain_fd = |eps: [Real; 3]| {
+            let mut up = p.clone();
+            let mut dn = p.clone();
+            up.cell = p.cell.deformed(eps);
+            dn.cell = p.cell.deformed([-eps[0], -eps[1], -eps[2]]);
+            (energy_at(&up, pot) - energy_at(&dn, pot)) / (2.0 * h) / p.cell.area()
+        };
+        let a = p.cell.area();
+        let s = obs.stress;
+        assert!((strain_fd([h, 0.0, 0.0]) - s[0]).abs() < 1e-7 / a.sqrt());
+        assert!((strain_fd([0.0, h, 0.0]) - s[1]).abs() < 1e-7 / a.sqrt());
+        assert!((strain_fd([0.0, 0.0, h]) - s[2]).abs() < 1e-7 / a.sqrt());
+        // invariants: forces sum to zero
+        let sum = e.forces.iter().fold([0.0, 0.0], |acc, f| [acc[0] + f[0], acc[1] + f[1]]);
+        assert!(sum[0].abs() < 1e-12 && sum[1].abs() < 1e-12);
+    }
+
+    #[test]
+    fn derivatives_match_finite_differences_harmonic() {
+        for seed in 0..3 {
+            check_fd(&Harmonic::default(), 16, seed);
+            check_fd(&Harmonic::default(), 100, seed + 10);
+        }
+    }
+
+    #[test]
+    fn derivatives_match_finite_differences_hertzian() {
+        check_fd(&Hertzian::default(), 64, 42);
+    }
+
+    #[test]
+    fn energy_invariant_under_translation() {
+        let p = random_overlapping(64, 7);
+        let mut q = p.clone();
+        for s in &mut q.frac {
+            s[0] += 0.123;
+            s[1] -= 0.377;
+        }
+        let (a, b) = (energy_at(&p, &Harmonic::default()), energy_at(&q, &Harmonic::default()));
+        assert!((a - b).abs() < 1e-12 * a);
+    }
+}
