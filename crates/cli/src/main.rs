@@ -1,1 +1,38 @@
-fn main() {}
+//! The `jamkit` command-line tool: create, inspect, shear and analyse jammed packings.
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+mod create;
+mod info;
+
+/// jamkit: a toolkit for jammed soft-disk packings.
+#[derive(Parser)]
+#[command(name = "jamkit", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Create shear-stabilised packings at a target pressure.
+    Create(create::Args),
+    /// Print a packing's properties.
+    Info(info::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Create(a) => create::run(a),
+        Command::Info(a) => info::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}

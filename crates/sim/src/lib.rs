@@ -1,1 +1,8 @@
-//! placeholder
+//! # jamkit-sim
+//!
+//! Algorithms that change a packing's state: energy minimisation (FIRE), the creation of
+//! shear-stabilised packings, quasistatic shear with contact-change search, and linear
+//! response. Observers (energies, stresses, contacts) come from `jamkit-core`.
+
+pub mod create;
+pub mod fire;
