@@ -99,7 +99,10 @@ impl Cell {
 
     /// The box after simple shear by geometric strain γ: Lyx → Lyx + γ·Lyy.
     pub fn sheared(&self, gamma: Real) -> Self {
-        Self { lyx: self.lyx + gamma * self.lyy, ..*self }
+        Self {
+            lyx: self.lyx + gamma * self.lyy,
+            ..*self
+        }
     }
 
     /// The box (I + ε)·h for a small upper-triangular strain ε = [[exx, exy], [0, eyy]],

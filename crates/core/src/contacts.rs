@@ -33,7 +33,13 @@ pub fn contacts(p: &Packing, nl: &NeighborList) -> Vec<Contact> {
         let r = c.to_cart([si[0] - sj[0] + q.shift[0], si[1] - sj[1] + q.shift[1]]);
         let r2 = r[0] * r[0] + r[1] * r[1];
         if r2 < q.d * q.d {
-            out.push(Contact { i: q.i, j: q.j, r, overlap: q.d - r2.sqrt(), shift: q.shift });
+            out.push(Contact {
+                i: q.i,
+                j: q.j,
+                r,
+                overlap: q.d - r2.sqrt(),
+                shift: q.shift,
+            });
         }
     }
     out
@@ -118,7 +124,11 @@ pub fn rattler_analysis(n: usize, contacts: &[Contact]) -> RattlerAnalysis {
         let mut vecs = [[0.0; 2]; 3];
         for &k in &adj[start[i]..start[i + 1]] {
             let c = &contacts[k];
-            let (other, sign) = if c.i as usize == i { (c.j as usize, -1.0) } else { (c.i as usize, 1.0) };
+            let (other, sign) = if c.i as usize == i {
+                (c.j as usize, -1.0)
+            } else {
+                (c.i as usize, 1.0)
+            };
             if rattler[other] {
                 continue;
             }
@@ -132,7 +142,11 @@ pub fn rattler_analysis(n: usize, contacts: &[Contact]) -> RattlerAnalysis {
             rattler[i] = true;
             for &k in &adj[start[i]..start[i + 1]] {
                 let c = &contacts[k];
-                let other = if c.i as usize == i { c.j as usize } else { c.i as usize };
+                let other = if c.i as usize == i {
+                    c.j as usize
+                } else {
+                    c.i as usize
+                };
                 if !rattler[other] && !queued[other] {
                     queued[other] = true;
                     queue.push(other);
@@ -146,7 +160,12 @@ pub fn rattler_analysis(n: usize, contacts: &[Contact]) -> RattlerAnalysis {
         .map(|c| (c.i, c.j))
         .collect();
     network.sort_unstable();
-    RattlerAnalysis { n_rattlers: rattler.iter().filter(|&&r| r).count(), contacts: network.len(), rattler, network }
+    RattlerAnalysis {
+        n_rattlers: rattler.iter().filter(|&&r| r).count(),
+        contacts: network.len(),
+        rattler,
+        network,
+    }
 }
 
 #[cfg(test)]
@@ -154,16 +173,26 @@ mod tests {
     use super::*;
 
     fn c(i: u32, j: u32, r: [Real; 2]) -> Contact {
-        Contact { i, j, r, overlap: 0.01, shift: [0.0; 2] }
+        Contact {
+            i,
+            j,
+            r,
+            overlap: 0.01,
+            shift: [0.0; 2],
+        }
     }
 
     #[test]
     fn three_contacts_inside_and_outside_triangle() {
         // particle 0 at origin, neighbours at angles 90, 210, 330 degrees: inside
-        let dirs = |angles: [f64; 3]| angles.map(|a: f64| [a.to_radians().cos() * 2.0, a.to_radians().sin() * 2.0]);
+        let dirs = |angles: [f64; 3]| {
+            angles.map(|a: f64| [a.to_radians().cos() * 2.0, a.to_radians().sin() * 2.0])
+        };
         let inside = dirs([90.0, 210.0, 330.0]);
         // r_ij = x_0 - x_j = -dir
-        let mut cs: Vec<Contact> = (0..3).map(|k| c(0, k as u32 + 1, [-inside[k][0], -inside[k][1]])).collect();
+        let mut cs: Vec<Contact> = (0..3)
+            .map(|k| c(0, k as u32 + 1, [-inside[k][0], -inside[k][1]]))
+            .collect();
         // particles 1..=6 form a clique (5 contacts each), so they never rattle
         for a in 1..=6u32 {
             for b in (a + 1)..=6 {

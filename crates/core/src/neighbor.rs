@@ -49,7 +49,16 @@ impl NeighborList {
     /// An empty list with the given skin (R_s). 0.3·R_s suits the paper's packings: the list
     /// holds about twice the contacts and rebuilds rarely.
     pub fn new(skin: Real) -> Self {
-        Self { skin, pairs: Vec::new(), ref_frac: Vec::new(), ref_cell: None, d_max: 0.0, builds: 0, heads: Vec::new(), next: Vec::new() }
+        Self {
+            skin,
+            pairs: Vec::new(),
+            ref_frac: Vec::new(),
+            ref_cell: None,
+            d_max: 0.0,
+            builds: 0,
+            heads: Vec::new(),
+            next: Vec::new(),
+        }
     }
 
     /// The listed pairs.
@@ -77,7 +86,10 @@ impl NeighborList {
         let range = d_max + self.skin;
         let half = 0.5 * c.lxx.min(c.lyy);
         if range > half {
-            return Err(CoreError::BoxTooSmall { range, half_width: half });
+            return Err(CoreError::BoxTooSmall {
+                range,
+                half_width: half,
+            });
         }
         for s in &p.frac {
             if !(s[0].is_finite() && s[1].is_finite()) {
@@ -110,8 +122,17 @@ impl NeighborList {
         let lim = d + self.skin;
         debug_assert!(lim <= range + 1e-12);
         if r[0] * r[0] + r[1] * r[1] < lim * lim {
-            let (a, b, shift) = if i < j { (i, j, n) } else { (j, i, [-n[0], -n[1]]) };
-            self.pairs.push(Pair { i: a as u32, j: b as u32, shift, d });
+            let (a, b, shift) = if i < j {
+                (i, j, n)
+            } else {
+                (j, i, [-n[0], -n[1]])
+            };
+            self.pairs.push(Pair {
+                i: a as u32,
+                j: b as u32,
+                shift,
+                d,
+            });
         }
     }
 
@@ -133,7 +154,10 @@ impl NeighborList {
         let cell_of = |s: [Real; 2]| -> (usize, usize) {
             let u = s[0] - s[0].floor();
             let v = s[1] - s[1].floor();
-            (((u * nx as Real) as usize).min(nx - 1), ((v * ny as Real) as usize).min(ny - 1))
+            (
+                ((u * nx as Real) as usize).min(nx - 1),
+                ((v * ny as Real) as usize).min(ny - 1),
+            )
         };
         for i in 0..n {
             let (cx, cy) = cell_of(p.frac[i]);
@@ -164,7 +188,9 @@ impl NeighborList {
 
     /// Whether the list is still exact for `p` (see the module docs for the criterion).
     pub fn is_valid(&self, p: &Packing) -> bool {
-        let Some(rc) = self.ref_cell else { return false };
+        let Some(rc) = self.ref_cell else {
+            return false;
+        };
         if self.ref_frac.len() != p.n() {
             return false;
         }
@@ -201,10 +227,16 @@ mod tests {
     fn random_packing(n: usize, phi: Real, tilt: Real, seed: u64) -> Packing {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
         let radii = Packing::bidisperse_radii(n);
-        let area: Real = radii.iter().map(|r| std::f64::consts::PI * r * r).sum::<Real>() / phi;
+        let area: Real = radii
+            .iter()
+            .map(|r| std::f64::consts::PI * r * r)
+            .sum::<Real>()
+            / phi;
         let l = area.sqrt();
         let cell = Cell::new(l * 0.97, tilt * l, l / 0.97).unwrap();
-        let frac = (0..n).map(|_| [rng.random::<Real>() * 3.0 - 1.0, rng.random::<Real>()]).collect();
+        let frac = (0..n)
+            .map(|_| [rng.random::<Real>() * 3.0 - 1.0, rng.random::<Real>()])
+            .collect();
         Packing::new(cell, frac, radii, 0.0).unwrap()
     }
 
@@ -266,7 +298,10 @@ mod tests {
         assert!(!nl.is_valid(&p), "a move of 0.2 > skin/2 invalidates it");
         nl.build(&p).unwrap();
         p.cell = p.cell.sheared(0.01);
-        assert!(nl.is_valid(&p), "1% shear shrinks distances by 0.5%: within the skin");
+        assert!(
+            nl.is_valid(&p),
+            "1% shear shrinks distances by 0.5%: within the skin"
+        );
         p.cell = p.cell.sheared(0.2);
         assert!(!nl.is_valid(&p), "21% shear does not");
     }

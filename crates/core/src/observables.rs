@@ -27,7 +27,12 @@ pub struct Evaluation {
 
 /// Evaluate energy, forces and virial into `out` (reusing its buffers).
 /// The list must be valid for `p` (see [`NeighborList::update`]).
-pub fn evaluate_into<P: PairPotential>(p: &Packing, nl: &NeighborList, pot: &P, out: &mut Evaluation) {
+pub fn evaluate_into<P: PairPotential>(
+    p: &Packing,
+    nl: &NeighborList,
+    pot: &P,
+    out: &mut Evaluation,
+) {
     let n = p.n();
     out.forces.clear();
     out.forces.resize(n, [0.0; 2]);
@@ -105,7 +110,11 @@ impl Observables {
         let a = p.cell.area();
         let [wxx, wxy, wyy] = e.virial;
         let stress = [wxx / a, wxy / a, wyy / a];
-        let max_force = e.forces.iter().map(|f| f[0].hypot(f[1])).fold(0.0, Real::max);
+        let max_force = e
+            .forces
+            .iter()
+            .map(|f| f[0].hypot(f[1]))
+            .fold(0.0, Real::max);
         Self {
             energy: e.energy,
             enthalpy: e.energy + p.p0 * a,
@@ -115,7 +124,11 @@ impl Observables {
             phi: p.phi(),
             box_gradient: box_gradient(p, e.virial),
             max_force,
-            mean_contact_force: if e.contacts > 0 { e.force_sum / e.contacts as Real } else { 0.0 },
+            mean_contact_force: if e.contacts > 0 {
+                e.force_sum / e.contacts as Real
+            } else {
+                0.0
+            },
         }
     }
 }
@@ -125,7 +138,11 @@ pub fn box_gradient(p: &Packing, virial: [Real; 3]) -> [Real; 3] {
     let c = p.cell;
     let pa = p.p0 * c.area();
     let (mxx, mxy, myy) = (virial[0] + pa, virial[1], virial[2] + pa);
-    [mxx / c.lxx - mxy * c.lyx / (c.lxx * c.lyy), mxy / c.lyy, myy / c.lyy]
+    [
+        mxx / c.lxx - mxy * c.lyx / (c.lxx * c.lyy),
+        mxy / c.lyy,
+        myy / c.lyy,
+    ]
 }
 
 /// ∂H/∂ε for the strain h → (I+ε)h, ε = [[εxx, εxy], [0, εyy]]: M = W + P0·A·I (k·R_s²).
@@ -145,10 +162,16 @@ mod tests {
     pub(crate) fn random_overlapping(n: usize, seed: u64) -> Packing {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
         let radii = Packing::bidisperse_radii(n);
-        let area: Real = radii.iter().map(|r| std::f64::consts::PI * r * r).sum::<Real>() / 0.95;
+        let area: Real = radii
+            .iter()
+            .map(|r| std::f64::consts::PI * r * r)
+            .sum::<Real>()
+            / 0.95;
         let l = area.sqrt();
         let cell = Cell::new(l * 0.93, 0.27 * l, l / 0.93).unwrap();
-        let frac = (0..n).map(|_| [rng.random::<Real>(), rng.random::<Real>()]).collect();
+        let frac = (0..n)
+            .map(|_| [rng.random::<Real>(), rng.random::<Real>()])
+            .collect();
         Packing::new(cell, frac, radii, 3e-2).unwrap()
     }
 
@@ -177,7 +200,11 @@ mod tests {
                 q.frac[i] = q.cell.to_frac(x);
                 let um = energy_at(&q, pot);
                 let fd = -(up - um) / (2.0 * h);
-                assert!((fd - e.forces[i][a]).abs() < 1e-7, "force {i},{a}: {fd} vs {}", e.forces[i][a]);
+                assert!(
+                    (fd - e.forces[i][a]).abs() < 1e-7,
+                    "force {i},{a}: {fd} vs {}",
+                    e.forces[i][a]
+                );
             }
         }
         // enthalpy gradient w.r.t. each box entry at fixed fractional coordinates
@@ -193,7 +220,11 @@ mod tests {
             bump(&mut up.cell, h);
             bump(&mut dn.cell, -h);
             let fd = (hval(&up) - hval(&dn)) / (2.0 * h);
-            assert!((fd - obs.box_gradient[k]).abs() < 1e-7 * fd.abs().max(1.0), "box {k}: {fd} vs {}", obs.box_gradient[k]);
+            assert!(
+                (fd - obs.box_gradient[k]).abs() < 1e-7 * fd.abs().max(1.0),
+                "box {k}: {fd} vs {}",
+                obs.box_gradient[k]
+            );
         }
         // stress: σ_ab = (1/A) ∂U/∂ε_ab for h → (I+ε)h at ε = 0 (symmetric part)
         let strain_fd = |eps: [Real; 3]| {
@@ -209,7 +240,10 @@ mod tests {
         assert!((strain_fd([0.0, h, 0.0]) - s[1]).abs() < 1e-7 / a.sqrt());
         assert!((strain_fd([0.0, 0.0, h]) - s[2]).abs() < 1e-7 / a.sqrt());
         // invariants: forces sum to zero
-        let sum = e.forces.iter().fold([0.0, 0.0], |acc, f| [acc[0] + f[0], acc[1] + f[1]]);
+        let sum = e
+            .forces
+            .iter()
+            .fold([0.0, 0.0], |acc, f| [acc[0] + f[0], acc[1] + f[1]]);
         assert!(sum[0].abs() < 1e-12 && sum[1].abs() < 1e-12);
     }
 
@@ -234,7 +268,10 @@ mod tests {
             s[0] += 0.123;
             s[1] -= 0.377;
         }
-        let (a, b) = (energy_at(&p, &Harmonic::default()), energy_at(&q, &Harmonic::default()));
+        let (a, b) = (
+            energy_at(&p, &Harmonic::default()),
+            energy_at(&q, &Harmonic::default()),
+        );
         assert!((a - b).abs() < 1e-12 * a);
     }
 }

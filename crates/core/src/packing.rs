@@ -21,8 +21,18 @@ pub struct Packing {
 impl Packing {
     /// A checked packing: matching lengths, at least two disks, finite positions, positive
     /// finite radii, finite non-negative P0.
-    pub fn new(cell: Cell, frac: Vec<[Real; 2]>, radii: Vec<Real>, p0: Real) -> Result<Self, CoreError> {
-        let p = Self { cell, frac, radii, p0 };
+    pub fn new(
+        cell: Cell,
+        frac: Vec<[Real; 2]>,
+        radii: Vec<Real>,
+        p0: Real,
+    ) -> Result<Self, CoreError> {
+        let p = Self {
+            cell,
+            frac,
+            radii,
+            p0,
+        };
         p.validate()?;
         Ok(p)
     }
@@ -38,20 +48,30 @@ impl Packing {
             )));
         }
         if self.frac.len() < 2 {
-            return Err(CoreError::InvalidPacking(format!("{} particles; need at least 2", self.frac.len())));
+            return Err(CoreError::InvalidPacking(format!(
+                "{} particles; need at least 2",
+                self.frac.len()
+            )));
         }
         for (i, s) in self.frac.iter().enumerate() {
             if !(s[0].is_finite() && s[1].is_finite()) {
-                return Err(CoreError::InvalidPacking(format!("particle {i}: position not finite")));
+                return Err(CoreError::InvalidPacking(format!(
+                    "particle {i}: position not finite"
+                )));
             }
         }
         for (i, &r) in self.radii.iter().enumerate() {
             if !(r.is_finite() && r > 0.0) {
-                return Err(CoreError::InvalidPacking(format!("particle {i}: radius {r} must be positive and finite")));
+                return Err(CoreError::InvalidPacking(format!(
+                    "particle {i}: radius {r} must be positive and finite"
+                )));
             }
         }
         if !(self.p0.is_finite() && self.p0 >= 0.0) {
-            return Err(CoreError::InvalidPacking(format!("target pressure P0 = {} must be finite and >= 0", self.p0)));
+            return Err(CoreError::InvalidPacking(format!(
+                "target pressure P0 = {} must be finite and >= 0",
+                self.p0
+            )));
         }
         Ok(())
     }
@@ -64,12 +84,17 @@ impl Packing {
 
     /// The paper's bidisperse radii: the first N/2 disks small (R_s = 1), the rest large (1.4).
     pub fn bidisperse_radii(n: usize) -> Vec<Real> {
-        (0..n).map(|i| if i < n / 2 { R_SMALL } else { R_LARGE }).collect()
+        (0..n)
+            .map(|i| if i < n / 2 { R_SMALL } else { R_LARGE })
+            .collect()
     }
 
     /// Total disk area Σ π R_i² (R_s²).
     pub fn disk_area(&self) -> Real {
-        self.radii.iter().map(|r| std::f64::consts::PI * r * r).sum()
+        self.radii
+            .iter()
+            .map(|r| std::f64::consts::PI * r * r)
+            .sum()
     }
 
     /// Packing fraction φ = Σ π R_i² / A.

@@ -52,7 +52,11 @@ impl PairPotential for Hertzian {
     fn eval(&self, r: Real, d: Real) -> (Real, Real, Real) {
         let delta = d - r;
         let sq = delta.sqrt();
-        (0.4 * self.k * delta * delta * sq, -self.k * delta * sq, 1.5 * self.k * sq)
+        (
+            0.4 * self.k * delta * delta * sq,
+            -self.k * delta * sq,
+            1.5 * self.k * sq,
+        )
     }
 }
 
@@ -68,7 +72,10 @@ mod tests {
             let fd1 = (p.eval(r + h, d).0 - p.eval(r - h, d).0) / (2.0 * h);
             let fd2 = (p.eval(r + h, d).1 - p.eval(r - h, d).1) / (2.0 * h);
             assert!((du - fd1).abs() < 1e-8 * du.abs().max(1e-3), "{du} {fd1}");
-            assert!((ddu - fd2).abs() < 1e-6 * ddu.abs().max(1e-3), "{ddu} {fd2}");
+            assert!(
+                (ddu - fd2).abs() < 1e-6 * ddu.abs().max(1e-3),
+                "{ddu} {fd2}"
+            );
         }
     }
 

@@ -1,1 +1,166 @@
-//! placeholder
+//! Creation of shear-stabilised (ε_all^+) packings.
+//!
+//! Protocol (the paper's Appendix A, with FIRE in both stages):
+//! 1. N bidisperse disks (first N/2 small, R = 1; the rest large, R = 1.4) at uniformly random
+//!    positions in a square box at packing fraction φ_init = 0.8;
+//! 2. large overlaps are resolved at fixed box (FIRE until the mean overlap falls below
+//!    `resolve_overlap`, or no overlaps are left);
+//! 3. FIRE on the enthalpy H = U + P0·A with the box free (Lxx, Lyx, Lyy) until forces and
+//!    stresses meet the convergence criteria of [`crate::fire`].
+//!
+//! Every member of an ensemble draws from its own random stream seeded by
+//! [`member_seed`]`(seed, N, P0, index)`, so a packing is reproducible bit for bit whatever the
+//! number of threads or the order in which members run.
+
+use crate::{fire, BoxMode, FireParams, Outcome, SimError};
+use jamkit_core::{Cell, Harmonic, NeighborList, Packing, Real};
+use rand::{RngExt, SeedableRng};
+use rand_xoshiro::Xoshiro256PlusPlus;
+
+/// Parameters of one packing's creation.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CreateParams {
+    /// Number of disks N (even, ≥ 4).
+    pub n: usize,
+    /// Target pressure P0 (units k).
+    pub p0: Real,
+    /// Ensemble master seed.
+    pub seed: u64,
+    /// Member index within the ensemble.
+    pub index: u64,
+    /// Initial packing fraction φ_init (the paper: 0.8, well below φ_J ≈ 0.84).
+    pub phi_init: Real,
+    /// Stage 2 ends when the mean overlap is below this (R_s).
+    pub resolve_overlap: Real,
+    /// Verlet skin (R_s).
+    pub skin: Real,
+    /// FIRE settings of the final, free-box stage.
+    pub fire: FireParams,
+}
+
+impl CreateParams {
+    /// Defaults for (N, P0): φ_init = 0.8, overlaps resolved to a mean of 0.05 R_s, skin 0.3.
+    pub fn new(n: usize, p0: Real, seed: u64, index: u64) -> Self {
+        Self {
+            n,
+            p0,
+            seed,
+            index,
+            phi_init: 0.8,
+            resolve_overlap: 0.05,
+            skin: 0.3,
+            fire: FireParams::default(),
+        }
+    }
+
+    /// Check N, P0 and φ_init.
+    pub fn validate(&self) -> Result<(), SimError> {
+        if self.n < 4 || self.n % 2 != 0 {
+            return Err(SimError::InvalidParameter {
+                name: "N",
+                value: self.n.to_string(),
+                why: "must be even and at least 4 (half small, half large disks)",
+            });
+        }
+        if !(self.p0.is_finite() && self.p0 > 0.0) {
+            return Err(SimError::InvalidParameter {
+                name: "pressure",
+                value: self.p0.to_string(),
+                why: "must be positive and finite",
+            });
+        }
+        if !(self.phi_init > 0.0 && self.phi_init < 1.0) {
+            return Err(SimError::InvalidParameter {
+                name: "phi_init",
+                value: self.phi_init.to_string(),
+                why: "must lie in (0, 1)",
+            });
+        }
+        self.fire.validate()
+    }
+}
+
+/// SplitMix64 finaliser: a bijective 64-bit mixer.
+fn mix64(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The seed of member `index` of ensemble (N, P0) under master seed `seed`.
+pub fn member_seed(seed: u64, n: usize, p0: Real, index: u64) -> u64 {
+    let mut h = mix64(seed);
+    for v in [n as u64, p0.to_bits(), index] {
+        h = mix64(h ^ v);
+    }
+    h
+}
+
+/// N bidisperse disks at uniform random positions in a square box at packing fraction `phi`.
+pub fn random_packing(
+    n: usize,
+    phi: Real,
+    p0: Real,
+    rng: &mut Xoshiro256PlusPlus,
+) -> Result<Packing, SimError> {
+    let radii = Packing::bidisperse_radii(n);
+    let disk_area: Real = radii.iter().map(|r| std::f64::consts::PI * r * r).sum();
+    let cell = Cell::square((disk_area / phi).sqrt())?;
+    let frac = (0..n)
+        .map(|_| [rng.random::<Real>(), rng.random::<Real>()])
+        .collect();
+    Ok(Packing::new(cell, frac, radii, p0)?)
+}
+
+/// A created packing and how it was made.
+#[derive(Clone, Debug)]
+pub struct Created {
+    /// The packing (positions wrapped into the box).
+    pub packing: Packing,
+    /// Outcome of the fixed-box overlap resolution.
+    pub resolve: Outcome,
+    /// Outcome of the free-box enthalpy minimisation.
+    pub relax: Outcome,
+}
+
+impl Created {
+    /// Total FIRE iterations of both stages.
+    pub fn iterations(&self) -> usize {
+        self.resolve.iterations + self.relax.iterations
+    }
+}
+
+/// Create one shear-stabilised packing (see the module docs).
+pub fn create(params: &CreateParams) -> Result<Created, SimError> {
+    params.validate()?;
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(member_seed(
+        params.seed,
+        params.n,
+        params.p0,
+        params.index,
+    ));
+    let mut p = random_packing(params.n, params.phi_init, params.p0, &mut rng)?;
+    let mut nl = NeighborList::new(params.skin);
+    let pot = Harmonic::default();
+    let limit = params.resolve_overlap;
+    let resolve_params = FireParams {
+        max_iter: 100_000,
+        ..params.fire.clone()
+    };
+    let resolve = fire::minimize_until(
+        &mut p,
+        &mut nl,
+        &pot,
+        BoxMode::Fixed,
+        &resolve_params,
+        |_, e| e.contacts == 0 || e.force_sum / (e.contacts as Real) < limit,
+    )?;
+    let relax = fire::minimize(&mut p, &mut nl, &pot, BoxMode::Free, &params.fire)?;
+    p.wrap();
+    Ok(Created {
+        packing: p,
+        resolve,
+        relax,
+    })
+}

@@ -1,1 +1,447 @@
-//! placeholder
+//! FIRE energy minimisation over particle positions and, optionally, the box.
+//!
+//! The Fast Inertial Relaxation Engine (Bitzek, Koskinen, Gähler, Moseler & Gumbsch,
+//! PRL 97, 170201 (2006)) runs damped molecular dynamics with unit masses and mixes the
+//! velocity towards the force direction while the power F·v stays positive; on an uphill
+//! step it halves the time step, steps back half a step and stops. We integrate with
+//! semi-implicit Euler and the half step back, the improvements of FIRE 2.0 (Guénolé et al.,
+//! Comput. Mater. Sci. 175, 109584 (2020)).
+//!
+//! With [`BoxMode::Free`] the enthalpy H = U + P0·A is minimised over positions and the three
+//! box degrees of freedom. The box moves by strains h → (I+ε)h with ε = [[εxx, εxy], [0, εyy]]
+//! and particles follow affinely (fractional coordinates fixed). The generalised coordinates
+//! of the box are ξ = L·ε (L = √A, units of length) with unit mass, and their force is
+//! −∂H/∂ξ = −M/L with M = W + P0·A·I (virial W = A·σ), which vanishes exactly when
+//! σ = −P0·I. With [`BoxMode::Fixed`] only the particles move (energy minimisation).
+//!
+//! **Convergence is decided on forces and stresses** (never on changes of H): the largest net
+//! force on a non-rattler relative to the mean contact force, and for a free box |P−P0|/P0,
+//! |σxy|/P0 and |τ|/P0, must each fall below the tolerance — or below the round-off floor
+//! c·ε·L/δ̄ (ε the machine epsilon, L the box size, δ̄ the mean overlap: positions carry an
+//! absolute error ε·L, overlaps inherit it) when that is larger. The floor used is reported.
+
+use crate::SimError;
+use jamkit_core::{
+    contacts, evaluate_into, observables::strain_gradient, rattler_analysis, Evaluation,
+    NeighborList, Packing, PairPotential, Real,
+};
+
+/// Whether the box relaxes with the particles.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BoxMode {
+    /// Fixed box: minimise U over positions.
+    Fixed,
+    /// Free box: minimise H = U + P0·A over positions and (Lxx, Lyx, Lyy).
+    Free,
+}
+
+/// FIRE parameters. Defaults follow Bitzek et al. (2006): N_min = 5, f_inc = 1.1,
+/// f_dec = 0.5, α_start = 0.1, f_α = 0.99, Δt_max = 10·Δt_start; time in units of
+/// √(m/k) with m = 1, k = 1, where the stiffest pair mode has ω ≈ 2√k (Δt_max = 0.5 keeps
+/// the integrator stable at Z ≈ 6).
+#[derive(Clone, Debug, PartialEq)]
+pub struct FireParams {
+    /// Initial time step Δt (√(m/k)).
+    pub dt_start: Real,
+    /// Largest time step.
+    pub dt_max: Real,
+    /// Smallest time step after repeated uphill steps.
+    pub dt_min: Real,
+    /// Steps with positive power before Δt grows (N_min, the "delay").
+    pub n_delay: usize,
+    /// Δt growth factor.
+    pub f_inc: Real,
+    /// Δt shrink factor on an uphill step.
+    pub f_dec: Real,
+    /// Initial mixing α.
+    pub alpha_start: Real,
+    /// α decay factor.
+    pub f_alpha: Real,
+    /// Iteration budget.
+    pub max_iter: usize,
+    /// Target of the largest non-rattler net force relative to the mean contact force.
+    pub force_tol: Real,
+    /// Target of |P−P0|, |σxy|, |τ| relative to P0 (free box only).
+    pub stress_tol: Real,
+    /// c in the round-off floor c·ε·L/δ̄.
+    pub floor_factor: Real,
+}
+
+impl Default for FireParams {
+    fn default() -> Self {
+        Self {
+            dt_start: 0.05,
+            dt_max: 0.5,
+            dt_min: 1e-4,
+            n_delay: 5,
+            f_inc: 1.1,
+            f_dec: 0.5,
+            alpha_start: 0.1,
+            f_alpha: 0.99,
+            max_iter: 5_000_000,
+            force_tol: 1e-12,
+            stress_tol: 1e-12,
+            floor_factor: 4.0,
+        }
+    }
+}
+
+impl FireParams {
+    /// Check the parameters once.
+    pub fn validate(&self) -> Result<(), SimError> {
+        let pos = |name: &'static str, v: Real| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(SimError::InvalidParameter {
+                    name,
+                    value: v.to_string(),
+                    why: "must be positive and finite",
+                })
+            }
+        };
+        pos("dt_start", self.dt_start)?;
+        pos("dt_max", self.dt_max)?;
+        pos("dt_min", self.dt_min)?;
+        pos("force_tol", self.force_tol)?;
+        pos("stress_tol", self.stress_tol)?;
+        if !(self.f_inc > 1.0
+            && self.f_dec > 0.0
+            && self.f_dec < 1.0
+            && self.f_alpha > 0.0
+            && self.f_alpha <= 1.0)
+        {
+            return Err(SimError::InvalidParameter {
+                name: "f_inc/f_dec/f_alpha",
+                value: format!("{}/{}/{}", self.f_inc, self.f_dec, self.f_alpha),
+                why: "need f_inc > 1, 0 < f_dec < 1, 0 < f_alpha <= 1",
+            });
+        }
+        if !(self.alpha_start > 0.0 && self.alpha_start < 1.0) {
+            return Err(SimError::InvalidParameter {
+                name: "alpha_start",
+                value: self.alpha_start.to_string(),
+                why: "must lie in (0, 1)",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Why a minimisation stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Termination {
+    /// Force (and stress) criteria met.
+    Converged,
+    /// Iteration budget used up before convergence.
+    MaxIterations,
+    /// No overlapping pairs at fixed box: the packing is unjammed (U = 0 is an exact, trivial
+    /// minimum). A free box never stops for this: P0 > 0 compresses it.
+    NoContacts,
+    /// A non-finite number appeared in positions, forces or the box.
+    NonFinite,
+    /// The caller's stop condition returned true.
+    Stopped,
+}
+
+impl Termination {
+    /// Short lower-case name for tables.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Termination::Converged => "converged",
+            Termination::MaxIterations => "max_iterations",
+            Termination::NoContacts => "no_contacts",
+            Termination::NonFinite => "non_finite",
+            Termination::Stopped => "stopped",
+        }
+    }
+}
+
+/// Residuals of a state, each relative as defined in the module docs.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Residuals {
+    /// Largest net force on a non-rattler / mean contact force.
+    pub force: Real,
+    /// |P − P0| / P0 (0 for a fixed box).
+    pub pressure: Real,
+    /// |σxy| / P0 (0 for a fixed box).
+    pub shear_stress: Real,
+    /// |τ| / P0 (0 for a fixed box).
+    pub tau: Real,
+}
+
+impl Residuals {
+    /// The largest of the four.
+    pub fn max(&self) -> Real {
+        self.force
+            .max(self.pressure)
+            .max(self.shear_stress)
+            .max(self.tau)
+    }
+}
+
+/// What a minimisation did: convergence as data.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Outcome {
+    /// Why it stopped.
+    pub reason: Termination,
+    /// FIRE iterations.
+    pub iterations: usize,
+    /// Energy/force evaluations.
+    pub evaluations: usize,
+    /// Neighbour-list rebuilds.
+    pub neighbor_builds: usize,
+    /// Final residuals.
+    pub residuals: Residuals,
+    /// The tolerance actually applied: max(requested, round-off floor).
+    pub tolerance: Real,
+    /// The round-off floor c·ε·L/δ̄ at the end.
+    pub floor: Real,
+}
+
+impl Outcome {
+    /// Whether the criteria were met.
+    pub fn converged(&self) -> bool {
+        self.reason == Termination::Converged
+    }
+}
+
+/// Reusable work buffers of the minimiser.
+#[derive(Default)]
+struct Buffers {
+    eval: Evaluation,
+    vel: Vec<[Real; 2]>,
+}
+
+/// Compute residuals of the current evaluation; `exact` restricts the force maximum to
+/// non-rattlers (costs a contact analysis), otherwise it is over all particles.
+fn residuals(
+    p: &Packing,
+    nl: &NeighborList,
+    e: &Evaluation,
+    mode: BoxMode,
+    exact: bool,
+) -> (Residuals, Real) {
+    let fmean = if e.contacts > 0 {
+        e.force_sum / e.contacts as Real
+    } else {
+        0.0
+    };
+    let max_f2 = if exact {
+        let ra = rattler_analysis(p.n(), &contacts(p, nl));
+        e.forces
+            .iter()
+            .zip(&ra.rattler)
+            .filter(|(_, &r)| !r)
+            .map(|(f, _)| f[0] * f[0] + f[1] * f[1])
+            .fold(0.0, Real::max)
+    } else {
+        e.forces
+            .iter()
+            .map(|f| f[0] * f[0] + f[1] * f[1])
+            .fold(0.0, Real::max)
+    };
+    let force = if fmean > 0.0 {
+        max_f2.sqrt() / fmean
+    } else {
+        Real::INFINITY
+    };
+    let mut r = Residuals {
+        force,
+        ..Default::default()
+    };
+    if mode == BoxMode::Free && p.p0 > 0.0 {
+        let a = p.cell.area();
+        let [wxx, wxy, wyy] = e.virial;
+        let pressure = -0.5 * (wxx + wyy) / a;
+        r.pressure = (pressure - p.p0).abs() / p.p0;
+        r.shear_stress = (wxy / a).abs() / p.p0;
+        r.tau = (0.5 * (wxx - wyy) / a).abs() / p.p0;
+    }
+    // round-off floor: positions carry an absolute error ε·L; relative to the mean overlap
+    // δ̄ ≈ f̄/k_eff. We use the mean contact force with unit stiffness (harmonic k = 1).
+    let floor = if fmean > 0.0 {
+        Real::EPSILON * p.cell.lxx.max(p.cell.lyy) / fmean
+    } else {
+        Real::INFINITY
+    };
+    (r, floor)
+}
+
+/// Minimise `p` in place with FIRE. `nl` is rebuilt whenever needed. Returns the outcome;
+/// errors only for invalid parameters or state (see [`SimError`]).
+pub fn minimize<P: PairPotential>(
+    p: &mut Packing,
+    nl: &mut NeighborList,
+    pot: &P,
+    mode: BoxMode,
+    params: &FireParams,
+) -> Result<Outcome, SimError> {
+    minimize_until(p, nl, pot, mode, params, |_, _| false)
+}
+
+/// [`minimize`] with an extra stop condition, called every iteration with the current state
+/// and evaluation (used to end early, e.g. once large overlaps are resolved).
+pub fn minimize_until<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>(
+    p: &mut Packing,
+    nl: &mut NeighborList,
+    pot: &P,
+    mode: BoxMode,
+    params: &FireParams,
+    mut stop: S,
+) -> Result<Outcome, SimError> {
+    params.validate()?;
+    p.validate()?;
+    let n = p.n();
+    let free = mode == BoxMode::Free;
+    let mut b = Buffers {
+        vel: vec![[0.0; 2]; n],
+        ..Default::default()
+    };
+    let builds0 = nl.builds();
+    nl.update(p)?;
+    let mut dt = params.dt_start;
+    let mut alpha = params.alpha_start;
+    let mut n_pos = 0usize;
+    let mut wbox = [0.0 as Real; 3];
+    let mut evaluations = 0usize;
+    let mut iter = 0usize;
+    let finish =
+        |p: &Packing, nl: &NeighborList, e: &Evaluation, reason, iterations, evaluations| {
+            let (res, floor) = residuals(p, nl, e, mode, true);
+            Outcome {
+                reason,
+                iterations,
+                evaluations,
+                neighbor_builds: nl.builds() - builds0,
+                residuals: res,
+                tolerance: params.force_tol.max(params.floor_factor * floor),
+                floor: params.floor_factor * floor,
+            }
+        };
+    loop {
+        evaluate_into(p, nl, pot, &mut b.eval);
+        evaluations += 1;
+        let e = &b.eval;
+        if !e.energy.is_finite() {
+            return Ok(finish(p, nl, e, Termination::NonFinite, iter, evaluations));
+        }
+        // At fixed box an overlap-free state is an exact minimum; with a free box P0 keeps
+        // compressing it, so the run goes on.
+        if e.contacts == 0 && !free {
+            return Ok(finish(p, nl, e, Termination::NoContacts, iter, evaluations));
+        }
+        // convergence test (cheap form every iteration, exact form when it passes)
+        let (res, floor) = residuals(p, nl, e, mode, false);
+        let ftol = params.force_tol.max(params.floor_factor * floor);
+        let stol = params.stress_tol.max(params.floor_factor * floor);
+        let stress_ok = res.pressure < stol && res.shear_stress < stol && res.tau < stol;
+        if stress_ok
+            && (res.force < ftol
+                || (iter % 64 == 0 && residuals(p, nl, e, mode, true).0.force < ftol))
+        {
+            return Ok(finish(p, nl, e, Termination::Converged, iter, evaluations));
+        }
+        if iter >= params.max_iter {
+            return Ok(finish(
+                p,
+                nl,
+                e,
+                Termination::MaxIterations,
+                iter,
+                evaluations,
+            ));
+        }
+        if stop(p, e) {
+            return Ok(finish(p, nl, e, Termination::Stopped, iter, evaluations));
+        }
+        iter += 1;
+        // box generalised force −∂H/∂ξ = −M/L
+        let l = p.cell.area().sqrt();
+        let fbox = if free {
+            let m = strain_gradient(p, e.virial);
+            [-m[0] / l, -m[1] / l, -m[2] / l]
+        } else {
+            [0.0; 3]
+        };
+        // power
+        let mut power = 0.0;
+        for (v, f) in b.vel.iter().zip(&e.forces) {
+            power += v[0] * f[0] + v[1] * f[1];
+        }
+        for k in 0..3 {
+            power += wbox[k] * fbox[k];
+        }
+        if power > 0.0 {
+            n_pos += 1;
+            if n_pos > params.n_delay {
+                dt = (dt * params.f_inc).min(params.dt_max);
+                alpha *= params.f_alpha;
+            }
+        } else {
+            n_pos = 0;
+            dt = (dt * params.f_dec).max(params.dt_min);
+            alpha = params.alpha_start;
+            // half step back along the old velocity, then stop
+            step_positions(p, &b.vel, wbox, -0.5 * dt, l);
+            b.vel.iter_mut().for_each(|v| *v = [0.0; 2]);
+            wbox = [0.0; 3];
+        }
+        // semi-implicit Euler: v += dt F, then mix, then x += dt v
+        let (mut v2, mut f2) = (0.0, 0.0);
+        for (v, f) in b.vel.iter_mut().zip(&e.forces) {
+            v[0] += dt * f[0];
+            v[1] += dt * f[1];
+            v2 += v[0] * v[0] + v[1] * v[1];
+            f2 += f[0] * f[0] + f[1] * f[1];
+        }
+        for k in 0..3 {
+            wbox[k] += dt * fbox[k];
+            v2 += wbox[k] * wbox[k];
+            f2 += fbox[k] * fbox[k];
+        }
+        if power > 0.0 && f2 > 0.0 {
+            let scale = alpha * (v2 / f2).sqrt();
+            for (v, f) in b.vel.iter_mut().zip(&e.forces) {
+                v[0] = (1.0 - alpha) * v[0] + scale * f[0];
+                v[1] = (1.0 - alpha) * v[1] + scale * f[1];
+            }
+            for k in 0..3 {
+                wbox[k] = (1.0 - alpha) * wbox[k] + scale * fbox[k];
+            }
+        }
+        step_positions(p, &b.vel, wbox, dt, l);
+        if !(p.cell.lxx.is_finite()
+            && p.cell.lyy.is_finite()
+            && p.cell.lyx.is_finite()
+            && p.cell.lxx > 0.0
+            && p.cell.lyy > 0.0)
+        {
+            return Ok(finish(
+                p,
+                nl,
+                &b.eval,
+                Termination::NonFinite,
+                iter,
+                evaluations,
+            ));
+        }
+        nl.update(p)?;
+    }
+}
+
+/// x_i += τ·v_i (at the current box), then the box strains by ε = τ·w/L with affine motion.
+#[inline]
+fn step_positions(p: &mut Packing, vel: &[[Real; 2]], wbox: [Real; 3], tau: Real, l: Real) {
+    let c = p.cell;
+    let (ixx, iyy) = (1.0 / c.lxx, 1.0 / c.lyy);
+    let ixy = -c.lyx * ixx * iyy;
+    for (s, v) in p.frac.iter_mut().zip(vel) {
+        // h⁻¹ = [[1/Lxx, −Lyx/(Lxx·Lyy)], [0, 1/Lyy]]
+        s[0] += tau * (ixx * v[0] + ixy * v[1]);
+        s[1] += tau * iyy * v[1];
+    }
+    if wbox != [0.0; 3] {
+        p.cell = c.deformed([tau * wbox[0] / l, tau * wbox[1] / l, tau * wbox[2] / l]);
+    }
+}

@@ -5,4 +5,8 @@
 //! response. Observers (energies, stresses, contacts) come from `jamkit-core`.
 
 pub mod create;
+pub mod error;
 pub mod fire;
+
+pub use error::SimError;
+pub use fire::{minimize, minimize_until, BoxMode, FireParams, Outcome, Residuals, Termination};
