@@ -186,25 +186,46 @@ impl NeighborList {
         self.pairs.sort_unstable_by_key(|q| (q.i, q.j));
     }
 
-    /// Whether the list is still exact for `p` (see the module docs for the criterion).
-    pub fn is_valid(&self, p: &Packing) -> bool {
+    /// Largest particle displacement since the build, measured in the build box (R_s);
+    /// infinite before the first build.
+    pub fn max_displacement(&self, p: &Packing) -> Real {
         let Some(rc) = self.ref_cell else {
-            return false;
+            return Real::INFINITY;
         };
         if self.ref_frac.len() != p.n() {
-            return false;
+            return Real::INFINITY;
         }
         let mut dmax2: Real = 0.0;
         for (s, s0) in p.frac.iter().zip(&self.ref_frac) {
             let d = rc.to_cart([s[0] - s0[0], s[1] - s0[1]]);
             dmax2 = dmax2.max(d[0] * d[0] + d[1] * d[1]);
         }
-        let twice = 2.0 * dmax2.sqrt();
-        if !(twice <= self.skin) {
+        dmax2.sqrt()
+    }
+
+    /// Whether the list is exact for `p` given an upper bound `dmax` on the particle
+    /// displacements since the build (measured in the build box). O(1): callers that track a
+    /// bound avoid the O(N) pass of [`NeighborList::is_valid`].
+    pub fn is_valid_with(&self, p: &Packing, dmax: Real) -> bool {
+        let Some(rc) = self.ref_cell else {
+            return false;
+        };
+        let twice = 2.0 * dmax;
+        if !(twice <= self.skin) || self.ref_frac.len() != p.n() {
             return false;
         }
         let sigma = p.cell.min_stretch_from(&rc);
         sigma >= 1.0 || sigma * (self.d_max + self.skin - twice) >= self.d_max
+    }
+
+    /// Smallest singular value of the box deformation since the build (1 before any build).
+    pub fn min_stretch(&self, p: &Packing) -> Real {
+        self.ref_cell.map_or(1.0, |rc| p.cell.min_stretch_from(&rc))
+    }
+
+    /// Whether the list is still exact for `p` (see the module docs for the criterion).
+    pub fn is_valid(&self, p: &Packing) -> bool {
+        self.is_valid_with(p, self.max_displacement(p))
     }
 
     /// Rebuild if the list is no longer exact; returns whether it rebuilt.

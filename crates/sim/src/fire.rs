@@ -206,15 +206,8 @@ impl Outcome {
     }
 }
 
-/// Reusable work buffers of the minimiser.
-#[derive(Default)]
-struct Buffers {
-    eval: Evaluation,
-    vel: Vec<[Real; 2]>,
-}
-
-/// Compute residuals of the current evaluation; `exact` restricts the force maximum to
-/// non-rattlers (costs a contact analysis), otherwise it is over all particles.
+/// Residuals of the current evaluation; `exact` restricts the force maximum to non-rattlers
+/// (costs a contact analysis), otherwise it is over all particles. Also returns the floor.
 fn residuals(
     p: &Packing,
     nl: &NeighborList,
@@ -222,11 +215,6 @@ fn residuals(
     mode: BoxMode,
     exact: bool,
 ) -> (Residuals, Real) {
-    let fmean = if e.contacts > 0 {
-        e.force_sum / e.contacts as Real
-    } else {
-        0.0
-    };
     let max_f2 = if exact {
         let ra = rattler_analysis(p.n(), &contacts(p, nl));
         e.forces
@@ -241,31 +229,7 @@ fn residuals(
             .map(|f| f[0] * f[0] + f[1] * f[1])
             .fold(0.0, Real::max)
     };
-    let force = if fmean > 0.0 {
-        max_f2.sqrt() / fmean
-    } else {
-        Real::INFINITY
-    };
-    let mut r = Residuals {
-        force,
-        ..Default::default()
-    };
-    if mode == BoxMode::Free && p.p0 > 0.0 {
-        let a = p.cell.area();
-        let [wxx, wxy, wyy] = e.virial;
-        let pressure = -0.5 * (wxx + wyy) / a;
-        r.pressure = (pressure - p.p0).abs() / p.p0;
-        r.shear_stress = (wxy / a).abs() / p.p0;
-        r.tau = (0.5 * (wxx - wyy) / a).abs() / p.p0;
-    }
-    // round-off floor: positions carry an absolute error ε·L; relative to the mean overlap
-    // δ̄ ≈ f̄/k_eff. We use the mean contact force with unit stiffness (harmonic k = 1).
-    let floor = if fmean > 0.0 {
-        Real::EPSILON * p.cell.lxx.max(p.cell.lyy) / fmean
-    } else {
-        Real::INFINITY
-    };
-    (r, floor)
+    cheap_residuals(p, e, mode, max_f2)
 }
 
 /// Minimise `p` in place with FIRE. `nl` is rebuilt whenever needed. Returns the outcome;
@@ -294,12 +258,12 @@ pub fn minimize_until<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>
     p.validate()?;
     let n = p.n();
     let free = mode == BoxMode::Free;
-    let mut b = Buffers {
-        vel: vec![[0.0; 2]; n],
-        ..Default::default()
-    };
+    let mut eval = Evaluation::default();
+    let mut vel = vec![[0.0 as Real; 2]; n];
     let builds0 = nl.builds();
     nl.update(p)?;
+    // upper bound on the displacement since the last list build (build-box frame)
+    let mut disp = nl.max_displacement(p);
     let mut dt = params.dt_start;
     let mut alpha = params.alpha_start;
     let mut n_pos = 0usize;
@@ -320,9 +284,9 @@ pub fn minimize_until<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>
             }
         };
     loop {
-        evaluate_into(p, nl, pot, &mut b.eval);
+        evaluate_into(p, nl, pot, &mut eval);
         evaluations += 1;
-        let e = &b.eval;
+        let e = &eval;
         if !e.energy.is_finite() {
             return Ok(finish(p, nl, e, Termination::NonFinite, iter, evaluations));
         }
@@ -331,11 +295,33 @@ pub fn minimize_until<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>
         if e.contacts == 0 && !free {
             return Ok(finish(p, nl, e, Termination::NoContacts, iter, evaluations));
         }
-        // convergence test (cheap form every iteration, exact form when it passes)
-        let (res, floor) = residuals(p, nl, e, mode, false);
+        // one pass for the power and norms (and the cheap convergence test)
+        let l = p.cell.area().sqrt();
+        let fbox = if free {
+            let m = strain_gradient(p, e.virial);
+            [-m[0] / l, -m[1] / l, -m[2] / l]
+        } else {
+            [0.0; 3]
+        };
+        let (mut power, mut f2, mut v2, mut fmax2) = (0.0, 0.0, 0.0, 0.0 as Real);
+        for (v, f) in vel.iter().zip(&e.forces) {
+            power += v[0] * f[0] + v[1] * f[1];
+            let ff = f[0] * f[0] + f[1] * f[1];
+            f2 += ff;
+            fmax2 = fmax2.max(ff);
+            v2 += v[0] * v[0] + v[1] * v[1];
+        }
+        for k in 0..3 {
+            power += wbox[k] * fbox[k];
+            f2 += fbox[k] * fbox[k];
+            v2 += wbox[k] * wbox[k];
+        }
+        let (res, floor) = cheap_residuals(p, e, mode, fmax2);
         let ftol = params.force_tol.max(params.floor_factor * floor);
         let stol = params.stress_tol.max(params.floor_factor * floor);
         let stress_ok = res.pressure < stol && res.shear_stress < stol && res.tau < stol;
+        // the all-particle force maximum bounds the non-rattler one; the exact test (with a
+        // rattler analysis) runs now and then, for states held up by a rattler's force
         if stress_ok
             && (res.force < ftol
                 || (iter % 64 == 0 && residuals(p, nl, e, mode, true).0.force < ftol))
@@ -356,22 +342,7 @@ pub fn minimize_until<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>
             return Ok(finish(p, nl, e, Termination::Stopped, iter, evaluations));
         }
         iter += 1;
-        // box generalised force −∂H/∂ξ = −M/L
-        let l = p.cell.area().sqrt();
-        let fbox = if free {
-            let m = strain_gradient(p, e.virial);
-            [-m[0] / l, -m[1] / l, -m[2] / l]
-        } else {
-            [0.0; 3]
-        };
-        // power
-        let mut power = 0.0;
-        for (v, f) in b.vel.iter().zip(&e.forces) {
-            power += v[0] * f[0] + v[1] * f[1];
-        }
-        for k in 0..3 {
-            power += wbox[k] * fbox[k];
-        }
+        let mut vf = power;
         if power > 0.0 {
             n_pos += 1;
             if n_pos > params.n_delay {
@@ -382,66 +353,136 @@ pub fn minimize_until<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>
             n_pos = 0;
             dt = (dt * params.f_dec).max(params.dt_min);
             alpha = params.alpha_start;
-            // half step back along the old velocity, then stop
-            step_positions(p, &b.vel, wbox, -0.5 * dt, l);
-            b.vel.iter_mut().for_each(|v| *v = [0.0; 2]);
+            // half a step back along the old velocity, then stop
+            let vmax = step_positions(p, &vel, wbox, -0.5 * dt, l);
+            disp += 0.5 * dt * vmax / nl.min_stretch(p).min(1.0);
+            vel.iter_mut().for_each(|v| *v = [0.0; 2]);
             wbox = [0.0; 3];
+            v2 = 0.0;
+            vf = 0.0;
         }
-        // semi-implicit Euler: v += dt F, then mix, then x += dt v
-        let (mut v2, mut f2) = (0.0, 0.0);
-        for (v, f) in b.vel.iter_mut().zip(&e.forces) {
-            v[0] += dt * f[0];
-            v[1] += dt * f[1];
-            v2 += v[0] * v[0] + v[1] * v[1];
-            f2 += f[0] * f[0] + f[1] * f[1];
+        // semi-implicit Euler v' = v + dt·F, mixed towards F: v'' = (1−α)v' + α|v'|F̂, then
+        // x += dt·v''. |v'|² = v² + 2dt v·F + dt² F² needs no extra pass.
+        let vnew2 = (v2 + 2.0 * dt * vf + dt * dt * f2).max(0.0);
+        let scale = if f2 > 0.0 {
+            alpha * (vnew2 / f2).sqrt()
+        } else {
+            0.0
+        };
+        let keep = 1.0 - alpha;
+        let c = p.cell;
+        let (ixx, iyy) = (1.0 / c.lxx, 1.0 / c.lyy);
+        let ixy = -c.lyx * ixx * iyy;
+        let mut vmax2: Real = 0.0;
+        for ((v, f), s) in vel.iter_mut().zip(&e.forces).zip(p.frac.iter_mut()) {
+            let vx = keep * (v[0] + dt * f[0]) + scale * f[0];
+            let vy = keep * (v[1] + dt * f[1]) + scale * f[1];
+            *v = [vx, vy];
+            vmax2 = vmax2.max(vx * vx + vy * vy);
+            // s += dt·h⁻¹v, h⁻¹ = [[1/Lxx, −Lyx/(Lxx·Lyy)], [0, 1/Lyy]]
+            s[0] += dt * (ixx * vx + ixy * vy);
+            s[1] += dt * iyy * vy;
         }
-        for k in 0..3 {
-            wbox[k] += dt * fbox[k];
-            v2 += wbox[k] * wbox[k];
-            f2 += fbox[k] * fbox[k];
-        }
-        if power > 0.0 && f2 > 0.0 {
-            let scale = alpha * (v2 / f2).sqrt();
-            for (v, f) in b.vel.iter_mut().zip(&e.forces) {
-                v[0] = (1.0 - alpha) * v[0] + scale * f[0];
-                v[1] = (1.0 - alpha) * v[1] + scale * f[1];
-            }
+        if free {
             for k in 0..3 {
-                wbox[k] = (1.0 - alpha) * wbox[k] + scale * fbox[k];
+                wbox[k] = keep * (wbox[k] + dt * fbox[k]) + scale * fbox[k];
+            }
+            p.cell = c.deformed([dt * wbox[0] / l, dt * wbox[1] / l, dt * wbox[2] / l]);
+            if !(p.cell.lxx.is_finite()
+                && p.cell.lyy.is_finite()
+                && p.cell.lyx.is_finite()
+                && p.cell.lxx > 0.0
+                && p.cell.lyy > 0.0)
+            {
+                return Ok(finish(
+                    p,
+                    nl,
+                    &eval,
+                    Termination::NonFinite,
+                    iter,
+                    evaluations,
+                ));
             }
         }
-        step_positions(p, &b.vel, wbox, dt, l);
-        if !(p.cell.lxx.is_finite()
-            && p.cell.lyy.is_finite()
-            && p.cell.lyx.is_finite()
-            && p.cell.lxx > 0.0
-            && p.cell.lyy > 0.0)
-        {
+        // a Cartesian step dt·v moves a particle by at most dt·|v|/σ in the build box
+        let sigma = nl.min_stretch(p).min(1.0);
+        disp += dt * vmax2.sqrt() / sigma;
+        if !disp.is_finite() {
             return Ok(finish(
                 p,
                 nl,
-                &b.eval,
+                &eval,
                 Termination::NonFinite,
                 iter,
                 evaluations,
             ));
         }
-        nl.update(p)?;
+        if !nl.is_valid_with(p, disp) {
+            disp = nl.max_displacement(p);
+            if !nl.is_valid_with(p, disp) {
+                nl.build(p)?;
+                disp = 0.0;
+            }
+        }
+    }
+}
+
+/// Residuals from the all-particle force maximum (an upper bound of the non-rattler one).
+fn cheap_residuals(p: &Packing, e: &Evaluation, mode: BoxMode, fmax2: Real) -> (Residuals, Real) {
+    let fmean = if e.contacts > 0 {
+        e.force_sum / e.contacts as Real
+    } else {
+        0.0
+    };
+    let force = if fmean > 0.0 {
+        fmax2.sqrt() / fmean
+    } else {
+        Real::INFINITY
+    };
+    let mut r = Residuals {
+        force,
+        ..Default::default()
+    };
+    stress_residuals(p, e, mode, &mut r);
+    (r, round_off_floor(p, fmean))
+}
+
+/// Fill the stress residuals of a free box.
+fn stress_residuals(p: &Packing, e: &Evaluation, mode: BoxMode, r: &mut Residuals) {
+    if mode == BoxMode::Free && p.p0 > 0.0 {
+        let a = p.cell.area();
+        let [wxx, wxy, wyy] = e.virial;
+        let pressure = -0.5 * (wxx + wyy) / a;
+        r.pressure = (pressure - p.p0).abs() / p.p0;
+        r.shear_stress = (wxy / a).abs() / p.p0;
+        r.tau = (0.5 * (wxx - wyy) / a).abs() / p.p0;
+    }
+}
+
+/// The relative round-off floor ε·L/δ̄ (before the factor c): positions carry an absolute
+/// error ε·L, and overlaps δ̄ = f̄/k with the mean contact force f̄ and unit stiffness.
+fn round_off_floor(p: &Packing, fmean: Real) -> Real {
+    if fmean > 0.0 {
+        Real::EPSILON * p.cell.lxx.max(p.cell.lyy) / fmean
+    } else {
+        Real::INFINITY
     }
 }
 
 /// x_i += τ·v_i (at the current box), then the box strains by ε = τ·w/L with affine motion.
-#[inline]
-fn step_positions(p: &mut Packing, vel: &[[Real; 2]], wbox: [Real; 3], tau: Real, l: Real) {
+/// Returns the largest |v_i|.
+fn step_positions(p: &mut Packing, vel: &[[Real; 2]], wbox: [Real; 3], tau: Real, l: Real) -> Real {
     let c = p.cell;
     let (ixx, iyy) = (1.0 / c.lxx, 1.0 / c.lyy);
     let ixy = -c.lyx * ixx * iyy;
+    let mut vmax2: Real = 0.0;
     for (s, v) in p.frac.iter_mut().zip(vel) {
-        // h⁻¹ = [[1/Lxx, −Lyx/(Lxx·Lyy)], [0, 1/Lyy]]
         s[0] += tau * (ixx * v[0] + ixy * v[1]);
         s[1] += tau * iyy * v[1];
+        vmax2 = vmax2.max(v[0] * v[0] + v[1] * v[1]);
     }
     if wbox != [0.0; 3] {
         p.cell = c.deformed([tau * wbox[0] / l, tau * wbox[1] / l, tau * wbox[2] / l]);
     }
+    vmax2.sqrt()
 }

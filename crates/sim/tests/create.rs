@@ -1,0 +1,107 @@
+//! Created packings meet the design guide's criteria over a grid of (N, P0).
+
+use jamkit_core::{contacts, evaluate, rattler_analysis, Harmonic, NeighborList, Observables};
+use jamkit_sim::create::{create, CreateParams};
+
+#[test]
+fn created_packings_meet_criteria_on_grid() {
+    for &n in &[16usize, 64, 256] {
+        for &p0 in &[1e-2, 1e-4, 1e-6] {
+            let c = create(&CreateParams::new(n, p0, 7, 0)).unwrap();
+            assert!(c.relax.converged(), "N={n} P={p0}: {:?}", c.relax);
+            let p = &c.packing;
+            let mut nl = NeighborList::new(0.3);
+            nl.build(p).unwrap();
+            let e = evaluate(p, &nl, &Harmonic::default());
+            let obs = Observables::from_evaluation(p, &e);
+            let ra = rattler_analysis(n, &contacts(p, &nl));
+            let tol = c.relax.tolerance;
+            // re-evaluated from scratch (fresh list, wrapped positions), not the minimiser's numbers
+            let fmean = e.force_sum / e.contacts as f64;
+            let fmax = e
+                .forces
+                .iter()
+                .zip(&ra.rattler)
+                .filter(|(_, &r)| !r)
+                .map(|(f, _)| f[0].hypot(f[1]))
+                .fold(0.0, f64::max);
+            assert!(
+                fmax / fmean < tol * 1.01,
+                "N={n} P={p0}: force {} tol {tol}",
+                fmax / fmean
+            );
+            assert!(
+                (obs.pressure - p0).abs() / p0 < tol * 1.01,
+                "N={n} P={p0}: P = {}",
+                obs.pressure
+            );
+            assert!(
+                obs.stress[1].abs() / p0 < tol * 1.01,
+                "N={n} P={p0}: σxy = {}",
+                obs.stress[1]
+            );
+            assert!(
+                obs.tau.abs() / p0 < tol * 1.01,
+                "N={n} P={p0}: τ = {}",
+                obs.tau
+            );
+            assert!(
+                ra.excess_contacts() >= 0,
+                "N={n} P={p0}: N_c = {} < 2N'+1 with N' = {}",
+                ra.contacts,
+                ra.n_nonrattlers()
+            );
+            assert!(
+                obs.phi > 0.80 && obs.phi < 0.90,
+                "N={n} P={p0}: φ = {}",
+                obs.phi
+            );
+        }
+    }
+}
+
+#[test]
+fn creation_is_reproducible_and_members_differ() {
+    let a = create(&CreateParams::new(32, 1e-3, 11, 4)).unwrap();
+    let b = create(&CreateParams::new(32, 1e-3, 11, 4)).unwrap();
+    assert_eq!(
+        a.packing, b.packing,
+        "same (N, P, seed, index) must give the same bits"
+    );
+    let c = create(&CreateParams::new(32, 1e-3, 11, 5)).unwrap();
+    assert_ne!(a.packing.frac, c.packing.frac);
+}
+
+#[test]
+fn creation_is_independent_of_thread_count() {
+    use rayon::prelude::*;
+    let one: Vec<_> = (0..4)
+        .map(|k| create(&CreateParams::new(16, 1e-2, 3, k)).unwrap().packing)
+        .collect();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    let two: Vec<_> = pool.install(|| {
+        (0..4u64)
+            .into_par_iter()
+            .map(|k| create(&CreateParams::new(16, 1e-2, 3, k)).unwrap().packing)
+            .collect()
+    });
+    assert_eq!(one, two);
+}
+
+#[test]
+fn bad_parameters_are_errors() {
+    for (n, p) in [
+        (15usize, 1e-3),
+        (2, 1e-3),
+        (16, 0.0),
+        (16, -1.0),
+        (16, f64::NAN),
+        (16, f64::INFINITY),
+    ] {
+        let e = create(&CreateParams::new(n, p, 0, 0)).unwrap_err();
+        assert!(e.to_string().contains("invalid parameter"), "{e}");
+    }
+}
