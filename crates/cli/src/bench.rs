@@ -1,0 +1,130 @@
+//! `jamkit bench`: timings of the engines on fixed cases, for comparison with the reference
+//! code and LAMMPS (see the issue notes). Prints one line per case: wall time, iterations and
+//! the per-particle cost of a FIRE iteration.
+
+use anyhow::Result;
+use jamkit_core::{Harmonic, NeighborList, Real};
+use jamkit_sim::create::{create, CreateParams};
+use jamkit_sim::{minimize, BoxMode, FireParams};
+use std::time::Instant;
+
+/// Arguments of `jamkit bench`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Which group of cases: create, fire, or all.
+    #[arg(long, default_value = "all")]
+    only: String,
+    /// Packings per creation case (the figure printed is the mean).
+    #[arg(long, default_value_t = 3)]
+    repeat: u64,
+    /// Also run the slow cases (N = 1024 at P = 1e-5, N = 256 at P = 1e-7).
+    #[arg(long)]
+    full: bool,
+}
+
+/// Run the benchmarks.
+pub fn run(args: Args) -> Result<()> {
+    let all = args.only == "all";
+    if !all && !["create", "fire"].contains(&args.only.as_str()) {
+        anyhow::bail!(
+            "--only must be one of all, create, fire (got {:?})",
+            args.only
+        );
+    }
+    if args.repeat == 0 {
+        anyhow::bail!("--repeat must be at least 1");
+    }
+    println!("jamkit bench (release build, single thread per case)");
+    if all || args.only == "create" {
+        bench_create(&args)?;
+    }
+    if all || args.only == "fire" {
+        bench_fire()?;
+    }
+    Ok(())
+}
+
+fn bench_create(args: &Args) -> Result<()> {
+    let mut cases: Vec<(usize, Real)> = vec![(64, 1e-3), (256, 1e-3), (256, 1e-5), (1024, 1e-3)];
+    if args.full {
+        cases.extend([(1024, 1e-5), (256, 1e-7)]);
+    }
+    println!(
+        "{:<8} {:>6} {:>8} {:>10} {:>12} {:>12} {:>10}",
+        "case", "N", "P0", "seconds", "iterations", "ns/(N·it)", "converged"
+    );
+    for (n, p0) in cases {
+        let (mut secs, mut iters, mut ok) = (0.0, 0usize, 0u64);
+        for k in 0..args.repeat {
+            let t = Instant::now();
+            let c = create(&CreateParams::new(n, p0, 1, k))?;
+            secs += t.elapsed().as_secs_f64();
+            iters += c.iterations();
+            ok += c.relax.converged() as u64;
+        }
+        let r = args.repeat as f64;
+        println!(
+            "{:<8} {:>6} {:>8.0e} {:>10.4} {:>12.0} {:>12.1} {:>7}/{}",
+            "create",
+            n,
+            p0,
+            secs / r,
+            iters as f64 / r,
+            secs * 1e9 / (iters as f64 * n as f64),
+            ok,
+            args.repeat
+        );
+    }
+    Ok(())
+}
+
+/// Cost of one fixed-box FIRE iteration per particle: a created packing, perturbed, relaxed
+/// for a fixed number of iterations with an unreachable tolerance.
+fn bench_fire() -> Result<()> {
+    println!(
+        "{:<8} {:>6} {:>10} {:>12} {:>12}",
+        "case", "N", "seconds", "iterations", "ns/(N·it)"
+    );
+    for n in [256usize, 1024, 4096] {
+        let mut p = create(&CreateParams::new(n, 1e-2, 2, 0))?.packing;
+        for (k, s) in p.frac.iter_mut().enumerate() {
+            // deterministic perturbation of about 0.01 R_s
+            let a = (k as Real * 0.618_034).fract() - 0.5;
+            let b = (k as Real * 0.414_214).fract() - 0.5;
+            s[0] += 0.02 * a / p.cell.lxx;
+            s[1] += 0.02 * b / p.cell.lyy;
+        }
+        let iterations = 20_000_000 / n;
+        let params = FireParams {
+            max_iter: iterations,
+            force_tol: 1e-300,
+            stress_tol: 1e-300,
+            floor_factor: 0.0,
+            ..FireParams::default()
+        };
+        let mut nl = NeighborList::new(0.3);
+        let t = Instant::now();
+        let out = minimize(
+            &mut p,
+            &mut nl,
+            &Harmonic::default(),
+            BoxMode::Fixed,
+            &params,
+        )?;
+        let secs = t.elapsed().as_secs_f64();
+        anyhow::ensure!(
+            out.iterations > 0,
+            "FIRE benchmark stopped at once: {:?}",
+            out.reason
+        );
+        println!(
+            "{:<8} {:>6} {:>10.4} {:>12} {:>12.1}",
+            "fire",
+            n,
+            secs,
+            out.iterations,
+            secs * 1e9 / (out.iterations as f64 * n as f64)
+        );
+    }
+    Ok(())
+}
