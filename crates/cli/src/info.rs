@@ -1,10 +1,205 @@
-//! `jamkit info`.
+//! `jamkit info FILE [--json] [--block K]`: read a packing (jamkit or reference format,
+//! detected from the content) and print its properties.
+//!
+//! Everything is recomputed from positions, radii and box with the harmonic potential
+//! (k = 1): energy U and enthalpy H = U + P0·A (k·R_s²), stress σ (tension-positive, k),
+//! pressure P = −(σxx+σyy)/2 and τ = (σxx−σyy)/2 (k), box (R_s) and the reference code's
+//! L, α, δ, contacts and rattlers (Z and contacts count non-rattlers only), and the largest
+//! net force on a non-rattler (k·R_s). `--json` prints exactly one JSON object.
+
+use anyhow::{bail, Context};
+use jamkit_core::{contacts, evaluate, rattler_analysis, Harmonic, NeighborList, Observables, Packing};
+use jamkit_io::{read_packing_file, Format, Metadata, PackingFile};
+use serde::Serialize;
+use std::io::Write;
+use std::path::{Path, PathBuf};
 
 /// Arguments of `jamkit info`.
 #[derive(clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Packing file, in the jamkit format or the reference code's format.
+    pub file: PathBuf,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// Block to show of a reference file holding several (0-based; shear runs store one per
+    /// strain step). Required for such files.
+    #[arg(long)]
+    pub block: Option<usize>,
+}
+
+/// One packing taken from a file, with what the file says about it.
+pub(crate) struct Loaded {
+    pub packing: Packing,
+    pub format: Format,
+    /// The block index for reference files.
+    pub block: Option<usize>,
+    /// The reference header's measured pressure `P` (k).
+    pub header_pressure: Option<f64>,
+    /// Provenance of a jamkit file.
+    pub meta: Option<Metadata>,
+}
+
+/// Read `path` and select one packing (`block` for multi-block reference files).
+pub(crate) fn load(path: &Path, block: Option<usize>) -> anyhow::Result<Loaded> {
+    match read_packing_file(path)? {
+        PackingFile::Jamkit(j) => {
+            if block.is_some_and(|b| b > 0) {
+                bail!("{}: a jamkit file holds a single packing (block 0)", path.display());
+            }
+            Ok(Loaded { packing: j.packing, format: Format::Jamkit, block: None, header_pressure: None, meta: Some(j.meta) })
+        }
+        PackingFile::Reference(mut blocks) => {
+            let count = blocks.len();
+            let k = match block {
+                Some(k) if k < count => k,
+                Some(k) => bail!("{}: block {k} requested but the file holds {count} (0-based)", path.display()),
+                None if count == 1 => 0,
+                None => bail!("{}: the file holds {count} packings; choose one with --block 0..{}", path.display(), count - 1),
+            };
+            let b = blocks.swap_remove(k);
+            Ok(Loaded { packing: b.packing, format: Format::Reference, block: Some(k), header_pressure: Some(b.pressure), meta: None })
+        }
+    }
+}
+
+/// The properties printed by `jamkit info` (units in the module docs).
+#[derive(Serialize)]
+pub(crate) struct Summary {
+    pub file: String,
+    pub format: &'static str,
+    pub block: Option<usize>,
+    pub n: usize,
+    pub p0: f64,
+    pub pressure: f64,
+    pub header_pressure: Option<f64>,
+    pub phi: f64,
+    pub z: f64,
+    pub contacts: usize,
+    pub contacts_all: usize,
+    pub rattlers: usize,
+    pub excess_contacts: i64,
+    pub sigma_xx: f64,
+    pub sigma_yy: f64,
+    pub sigma_xy: f64,
+    pub tau: f64,
+    pub energy: f64,
+    pub enthalpy: f64,
+    pub lxx: f64,
+    pub lyx: f64,
+    pub lyy: f64,
+    pub l: f64,
+    pub alpha: f64,
+    pub delta: f64,
+    pub max_force_nonrattler: f64,
+    pub mean_contact_force: f64,
+    pub seed: Option<u64>,
+    pub index: Option<u64>,
+    pub created_by: Option<String>,
+}
+
+/// Recompute the properties of a loaded packing.
+pub(crate) fn summarise(file: &Path, l: &Loaded) -> anyhow::Result<Summary> {
+    let p = &l.packing;
+    let mut nl = NeighborList::new(0.3);
+    nl.build(p).with_context(|| format!("{}: cannot evaluate the packing", file.display()))?;
+    let e = evaluate(p, &nl, &Harmonic::default());
+    let obs = Observables::from_evaluation(p, &e);
+    let ra = rattler_analysis(p.n(), &contacts(p, &nl));
+    let max_force_nonrattler =
+        e.forces.iter().zip(&ra.rattler).filter(|(_, &r)| !r).map(|(f, _)| f[0].hypot(f[1])).fold(0.0, f64::max);
+    let c = p.cell;
+    Ok(Summary {
+        file: file.display().to_string(),
+        format: match l.format {
+            Format::Jamkit => "jamkit",
+            Format::Reference => "reference",
+        },
+        block: l.block,
+        n: p.n(),
+        p0: p.p0,
+        pressure: obs.pressure,
+        header_pressure: l.header_pressure,
+        phi: obs.phi,
+        z: ra.z(),
+        contacts: ra.contacts,
+        contacts_all: e.contacts,
+        rattlers: ra.n_rattlers,
+        excess_contacts: ra.excess_contacts(),
+        sigma_xx: obs.stress[0],
+        sigma_yy: obs.stress[2],
+        sigma_xy: obs.stress[1],
+        tau: obs.tau,
+        energy: obs.energy,
+        enthalpy: obs.enthalpy,
+        lxx: c.lxx,
+        lyx: c.lyx,
+        lyy: c.lyy,
+        l: c.l(),
+        alpha: c.alpha(),
+        delta: c.delta(),
+        max_force_nonrattler,
+        mean_contact_force: obs.mean_contact_force,
+        seed: l.meta.as_ref().and_then(|m| m.seed),
+        index: l.meta.as_ref().and_then(|m| m.index),
+        created_by: l.meta.as_ref().and_then(|m| m.created_by.clone()),
+    })
+}
+
+/// A float for people: plain below 1e6 and above 1e-3, scientific otherwise; shortest
+/// round-trip digits either way.
+fn g(x: f64) -> String {
+    if x == 0.0 || (1e-3..1e6).contains(&x.abs()) {
+        format!("{x}")
+    } else {
+        format!("{x:e}")
+    }
+}
+
+/// The human-readable table of `jamkit info`.
+fn table(s: &Summary) -> String {
+    let block = s.block.map(|b| format!(", block {b}")).unwrap_or_default();
+    let mut out = format!("{} ({} format{block})\n", s.file, s.format);
+    let opt = |v: Option<String>| v.unwrap_or_else(|| "-".into());
+    let rows: Vec<(&str, String)> = vec![
+        ("N", s.n.to_string()),
+        ("P (measured) [k]", g(s.pressure)),
+        ("P0 (target) [k]", g(s.p0)),
+        ("P (file header) [k]", opt(s.header_pressure.map(g))),
+        ("phi", g(s.phi)),
+        ("Z (non-rattlers)", g(s.z)),
+        ("contacts N_c (non-rattlers)", s.contacts.to_string()),
+        ("contacts (all)", s.contacts_all.to_string()),
+        ("rattlers", s.rattlers.to_string()),
+        ("excess contacts N_c-(2N'+1)", s.excess_contacts.to_string()),
+        ("sigma_xx [k]", g(s.sigma_xx)),
+        ("sigma_yy [k]", g(s.sigma_yy)),
+        ("sigma_xy [k]", g(s.sigma_xy)),
+        ("tau [k]", g(s.tau)),
+        ("energy U [k R^2]", g(s.energy)),
+        ("enthalpy H = U+P0 A [k R^2]", g(s.enthalpy)),
+        ("Lxx, Lyx, Lyy [R]", format!("{}, {}, {}", g(s.lxx), g(s.lyx), g(s.lyy))),
+        ("L, alpha, delta (reference)", format!("{}, {}, {}", g(s.l), g(s.alpha), g(s.delta))),
+        ("max net force, non-rattler [k R]", g(s.max_force_nonrattler)),
+        ("mean contact force [k R]", g(s.mean_contact_force)),
+        ("seed", opt(s.seed.map(|v| v.to_string()))),
+        ("index", opt(s.index.map(|v| v.to_string()))),
+        ("created by", opt(s.created_by.clone())),
+    ];
+    for (k, v) in rows {
+        out.push_str(&format!("  {k:<34} {v}\n"));
+    }
+    out
+}
 
 /// Run `jamkit info`.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("jamkit info is not built yet")
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let loaded = load(&args.file, args.block)?;
+    let s = summarise(&args.file, &loaded)?;
+    let text = if args.json { format!("{}\n", serde_json::to_string(&s)?) } else { table(&s) };
+    // a closed pipe (`jamkit info f | head`) is not an error
+    match std::io::stdout().lock().write_all(text.as_bytes()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
+        _ => Ok(()),
+    }
 }

@@ -3,6 +3,7 @@
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
+mod convert;
 mod create;
 mod info;
 
@@ -20,6 +21,8 @@ enum Command {
     Create(create::Args),
     /// Print a packing's properties.
     Info(info::Args),
+    /// Convert a packing between the jamkit and the reference format.
+    Convert(convert::Args),
 }
 
 fn main() -> ExitCode {
@@ -27,6 +30,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Create(a) => create::run(a),
         Command::Info(a) => info::run(a),
+        Command::Convert(a) => convert::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

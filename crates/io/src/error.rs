@@ -2,7 +2,9 @@
 //!
 //! Parse errors carry the file name (or `<string>` for in-memory text), the 1-based line
 //! number and a sentence saying what is wrong, and display as `file:line: message`, the form
-//! compilers use, so editors and terminals can jump to the spot.
+//! compilers use, so editors and terminals can jump to the spot. Underlying causes (the
+//! operating system's or the csv crate's error) are part of the message, not a separate
+//! `source()`, so that an error chain printer shows each reason once.
 
 use std::path::PathBuf;
 use thiserror::Error;
@@ -11,20 +13,20 @@ use thiserror::Error;
 #[derive(Debug, Error)]
 pub enum IoError {
     /// The file could not be opened or read.
-    #[error("cannot read {}: {source}", path.display())]
+    #[error("cannot read {}: {cause}", path.display())]
     Read {
         /// The file.
         path: PathBuf,
         /// The operating system's reason.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// The file could not be created, written or renamed into place.
-    #[error("cannot write {}: {source}", path.display())]
+    #[error("cannot write {}: {cause}", path.display())]
     Write {
         /// The file.
         path: PathBuf,
         /// The operating system's reason.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// The text is not valid in its format.
     #[error("{file}:{line}: {message}")]
@@ -37,12 +39,12 @@ pub enum IoError {
         message: String,
     },
     /// The data parsed but do not form a valid packing (for example a non-positive box edge).
-    #[error("{file}: {source}")]
+    #[error("{file}: {cause}")]
     Invalid {
         /// File name as given by the caller.
         file: String,
         /// The core crate's reason.
-        source: jamkit_core::CoreError,
+        cause: jamkit_core::CoreError,
     },
     /// A value cannot be written in the requested format (for example a metadata value
     /// containing a line break, or a box with Lxy ≠ 0).
@@ -54,12 +56,12 @@ pub enum IoError {
         message: String,
     },
     /// Writing or reading a CSV table failed.
-    #[error("table {}: {source}", path.display())]
+    #[error("table {}: {cause}", path.display())]
     Csv {
         /// The table file.
         path: PathBuf,
         /// The csv crate's reason.
-        source: csv::Error,
+        cause: csv::Error,
     },
     /// Appending to an existing table whose header differs from the rows being written.
     #[error("table {}: existing header `{found}` differs from the rows' header `{expected}`", path.display())]

@@ -155,7 +155,7 @@ pub fn parse_jamkit(text: &str, file: &str) -> Result<JamkitPacking, IoError> {
     if frac.len() != n {
         return Err(bad(text.lines().count() + 1, format!("file ends after {} of n = {n} particle lines", frac.len())));
     }
-    let packing = Packing::new(cell, frac, radii, p0).map_err(|source| IoError::Invalid { file: file.to_owned(), source })?;
+    let packing = Packing::new(cell, frac, radii, p0).map_err(|cause| IoError::Invalid { file: file.to_owned(), cause })?;
     Ok(JamkitPacking { packing, meta })
 }
 

@@ -115,7 +115,7 @@ impl<'a> ReferenceBlocks<'a> {
             frac.push(h.cell.to_frac([x, y]));
             radii.push(r);
         }
-        let packing = Packing::new(h.cell, frac, radii, h.p0).map_err(|source| IoError::Invalid { file: file.clone(), source })?;
+        let packing = Packing::new(h.cell, frac, radii, h.p0).map_err(|cause| IoError::Invalid { file: file.clone(), cause })?;
         Ok(ReferencePacking { packing, pressure: h.pressure, line })
     }
 }

@@ -39,12 +39,12 @@ impl CsvAppender {
             .create(true)
             .append(true)
             .open(&path)
-            .map_err(|source| IoError::Write { path: path.clone(), source })?;
-        let len = file.metadata().map_err(|source| IoError::Read { path: path.clone(), source })?.len();
+            .map_err(|cause| IoError::Write { path: path.clone(), cause })?;
+        let len = file.metadata().map_err(|cause| IoError::Read { path: path.clone(), cause })?.len();
         let existing_header = if len > 0 {
             let mut first = String::new();
-            let reader = File::open(&path).map_err(|source| IoError::Read { path: path.clone(), source })?;
-            BufReader::new(reader).read_line(&mut first).map_err(|source| IoError::Read { path: path.clone(), source })?;
+            let reader = File::open(&path).map_err(|cause| IoError::Read { path: path.clone(), cause })?;
+            BufReader::new(reader).read_line(&mut first).map_err(|cause| IoError::Read { path: path.clone(), cause })?;
             Some(first.trim_end_matches(['\r', '\n']).to_owned())
         } else {
             None
@@ -55,7 +55,7 @@ impl CsvAppender {
 
     /// Append one row and flush it.
     pub fn write<T: Serialize>(&mut self, row: &T) -> Result<(), IoError> {
-        let csv_err = |source| IoError::Csv { path: self.path.clone(), source };
+        let csv_err = |cause| IoError::Csv { path: self.path.clone(), cause };
         if let Some(found) = self.existing_header.take() {
             let expected = header_of(row).map_err(csv_err)?;
             if expected != found {
@@ -63,7 +63,7 @@ impl CsvAppender {
             }
         }
         self.writer.serialize(row).map_err(csv_err)?;
-        self.writer.flush().map_err(|source| IoError::Write { path: self.path.clone(), source })?;
+        self.writer.flush().map_err(|cause| IoError::Write { path: self.path.clone(), cause })?;
         self.rows += 1;
         Ok(())
     }

@@ -34,7 +34,7 @@ pub(crate) fn count(token: &str, file: &str, line: usize) -> Result<usize, IoErr
 
 /// Read a whole text file, mapping failures to [`IoError::Read`].
 pub(crate) fn read_text(path: &Path) -> Result<String, IoError> {
-    std::fs::read_to_string(path).map_err(|source| IoError::Read { path: path.to_owned(), source })
+    std::fs::read_to_string(path).map_err(|cause| IoError::Read { path: path.to_owned(), cause })
 }
 
 /// The display name of a path used in parse errors.
@@ -47,7 +47,7 @@ pub(crate) fn display_name(path: &Path) -> String {
 /// the old file or the new one, never a truncated file (rename is atomic on POSIX file
 /// systems within one directory).
 pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), IoError> {
-    let err = |source| IoError::Write { path: path.to_owned(), source };
+    let err = |cause| IoError::Write { path: path.to_owned(), cause };
     let file_name = path
         .file_name()
         .ok_or_else(|| err(std::io::Error::new(std::io::ErrorKind::InvalidInput, "path has no file name")))?;
