@@ -133,8 +133,9 @@ pub fn parse_jamkit(text: &str, file: &str) -> Result<JamkitPacking, IoError> {
     }
     let cell = Cell::new(lxx, lyx, lyy).map_err(|e| bad(kc, e.to_string()))?;
     // particles
-    let mut frac = Vec::with_capacity(n);
-    let mut radii = Vec::with_capacity(n);
+    // n comes from the file: bound the allocation by the number of lines
+    let mut frac = Vec::with_capacity(n.min(text.len() / 6));
+    let mut radii = Vec::with_capacity(n.min(text.len() / 6));
     for (k, line) in lines {
         if frac.len() == n {
             return Err(bad(k, format!("more than n = {n} particle lines")));

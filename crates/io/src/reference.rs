@@ -6,8 +6,8 @@
 //! ```text
 //! N = 16 ,L = 9.55… ,L1= { 9.53… , 0.000… }  ,L2= { 0.063… , 9.56… }  ,P = 0.001… ,P0= 0.001… ,
 //! {
-//! 8.8767069662298361795 ,	7.2547583839685033783 ,	1.0000000000000000000 ,
-//! …                                   (N lines: x , y , r ,  — tab after each comma)
+//! 8.8767069662298361795 , 7.2547583839685033783 , 1.0000000000000000000 ,
+//! …                        (N lines `x ,<TAB>y ,<TAB>r ,<TAB>`)
 //! }
 //! ```
 //!
@@ -83,8 +83,9 @@ impl<'a> ReferenceBlocks<'a> {
             Some((k, t)) => return Err(IoError::parse(&file, k, format!("expected `{{` after the header, found `{}`", clip(t)))),
             None => return Err(IoError::parse(&file, self.last_line + 1, "file ends after the header; expected `{`")),
         }
-        let mut frac = Vec::with_capacity(h.n);
-        let mut radii = Vec::with_capacity(h.n);
+        // N comes from the file: do not trust it for an allocation
+        let mut frac = Vec::new();
+        let mut radii = Vec::new();
         loop {
             let Some((k, t)) = self.next_content() else {
                 return Err(IoError::parse(
@@ -357,7 +358,8 @@ mod tests {
 
     #[test]
     fn fixed_notation_round_trips() {
-        for &x in &[0.0, 1.4, -0.7476761144250630790, 26.68033779655090335, 1e-7, 1.0000000000000000479e-4, 3.3e-300, 1e300, f64::MIN_POSITIVE] {
+        let long = ["-0.7476761144250630790", "26.68033779655090335", "1.0000000000000000479e-4"].map(|t| t.parse::<f64>().unwrap());
+        for &x in long.iter().chain(&[0.0, 1.4, 1e-7, 3.3e-300, 1e300, f64::MIN_POSITIVE]) {
             let s = fixed(x);
             assert!(!s.contains('e'), "{s}");
             assert_eq!(s.parse::<f64>().unwrap().to_bits(), x.to_bits(), "{x} -> {s}");
