@@ -1,1 +1,488 @@
-//! placeholder
+//! FIRE energy minimisation over particle positions and, optionally, the box.
+//!
+//! The Fast Inertial Relaxation Engine (Bitzek, Koskinen, Gähler, Moseler & Gumbsch,
+//! PRL 97, 170201 (2006)) runs damped molecular dynamics with unit masses and mixes the
+//! velocity towards the force direction while the power F·v stays positive; on an uphill
+//! step it halves the time step, steps back half a step and stops. We integrate with
+//! semi-implicit Euler and the half step back, the improvements of FIRE 2.0 (Guénolé et al.,
+//! Comput. Mater. Sci. 175, 109584 (2020)).
+//!
+//! With [`BoxMode::Free`] the enthalpy H = U + P0·A is minimised over positions and the three
+//! box degrees of freedom. The box moves by strains h → (I+ε)h with ε = [[εxx, εxy], [0, εyy]]
+//! and particles follow affinely (fractional coordinates fixed). The generalised coordinates
+//! of the box are ξ = L·ε (L = √A, units of length) with unit mass, and their force is
+//! −∂H/∂ξ = −M/L with M = W + P0·A·I (virial W = A·σ), which vanishes exactly when
+//! σ = −P0·I. With [`BoxMode::Fixed`] only the particles move (energy minimisation).
+//!
+//! **Convergence is decided on forces and stresses** (never on changes of H): the largest net
+//! force on a non-rattler relative to the mean contact force, and for a free box |P−P0|/P0,
+//! |σxy|/P0 and |τ|/P0, must each fall below the tolerance — or below the round-off floor
+//! c·ε·L/δ̄ (ε the machine epsilon, L the box size, δ̄ the mean overlap: positions carry an
+//! absolute error ε·L, overlaps inherit it) when that is larger. The floor used is reported.
+
+use crate::SimError;
+use jamkit_core::{
+    contacts, evaluate_into, observables::strain_gradient, rattler_analysis, Evaluation,
+    NeighborList, Packing, PairPotential, Real,
+};
+
+/// Whether the box relaxes with the particles.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BoxMode {
+    /// Fixed box: minimise U over positions.
+    Fixed,
+    /// Free box: minimise H = U + P0·A over positions and (Lxx, Lyx, Lyy).
+    Free,
+}
+
+/// FIRE parameters. Defaults follow Bitzek et al. (2006): N_min = 5, f_inc = 1.1,
+/// f_dec = 0.5, α_start = 0.1, f_α = 0.99, Δt_max = 10·Δt_start; time in units of
+/// √(m/k) with m = 1, k = 1, where the stiffest pair mode has ω ≈ 2√k (Δt_max = 0.5 keeps
+/// the integrator stable at Z ≈ 6).
+#[derive(Clone, Debug, PartialEq)]
+pub struct FireParams {
+    /// Initial time step Δt (√(m/k)).
+    pub dt_start: Real,
+    /// Largest time step.
+    pub dt_max: Real,
+    /// Smallest time step after repeated uphill steps.
+    pub dt_min: Real,
+    /// Steps with positive power before Δt grows (N_min, the "delay").
+    pub n_delay: usize,
+    /// Δt growth factor.
+    pub f_inc: Real,
+    /// Δt shrink factor on an uphill step.
+    pub f_dec: Real,
+    /// Initial mixing α.
+    pub alpha_start: Real,
+    /// α decay factor.
+    pub f_alpha: Real,
+    /// Iteration budget.
+    pub max_iter: usize,
+    /// Target of the largest non-rattler net force relative to the mean contact force.
+    pub force_tol: Real,
+    /// Target of |P−P0|, |σxy|, |τ| relative to P0 (free box only).
+    pub stress_tol: Real,
+    /// c in the round-off floor c·ε·L/δ̄.
+    pub floor_factor: Real,
+}
+
+impl Default for FireParams {
+    fn default() -> Self {
+        Self {
+            dt_start: 0.05,
+            dt_max: 0.5,
+            dt_min: 1e-4,
+            n_delay: 5,
+            f_inc: 1.1,
+            f_dec: 0.5,
+            alpha_start: 0.1,
+            f_alpha: 0.99,
+            max_iter: 5_000_000,
+            force_tol: 1e-12,
+            stress_tol: 1e-12,
+            floor_factor: 4.0,
+        }
+    }
+}
+
+impl FireParams {
+    /// Check the parameters once.
+    pub fn validate(&self) -> Result<(), SimError> {
+        let pos = |name: &'static str, v: Real| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(SimError::InvalidParameter {
+                    name,
+                    value: v.to_string(),
+                    why: "must be positive and finite",
+                })
+            }
+        };
+        pos("dt_start", self.dt_start)?;
+        pos("dt_max", self.dt_max)?;
+        pos("dt_min", self.dt_min)?;
+        pos("force_tol", self.force_tol)?;
+        pos("stress_tol", self.stress_tol)?;
+        if !(self.f_inc > 1.0
+            && self.f_dec > 0.0
+            && self.f_dec < 1.0
+            && self.f_alpha > 0.0
+            && self.f_alpha <= 1.0)
+        {
+            return Err(SimError::InvalidParameter {
+                name: "f_inc/f_dec/f_alpha",
+                value: format!("{}/{}/{}", self.f_inc, self.f_dec, self.f_alpha),
+                why: "need f_inc > 1, 0 < f_dec < 1, 0 < f_alpha <= 1",
+            });
+        }
+        if !(self.alpha_start > 0.0 && self.alpha_start < 1.0) {
+            return Err(SimError::InvalidParameter {
+                name: "alpha_start",
+                value: self.alpha_start.to_string(),
+                why: "must lie in (0, 1)",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Why a minimisation stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Termination {
+    /// Force (and stress) criteria met.
+    Converged,
+    /// Iteration budget used up before convergence.
+    MaxIterations,
+    /// No overlapping pairs at fixed box: the packing is unjammed (U = 0 is an exact, trivial
+    /// minimum). A free box never stops for this: P0 > 0 compresses it.
+    NoContacts,
+    /// A non-finite number appeared in positions, forces or the box.
+    NonFinite,
+    /// The caller's stop condition returned true.
+    Stopped,
+}
+
+impl Termination {
+    /// Short lower-case name for tables.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Termination::Converged => "converged",
+            Termination::MaxIterations => "max_iterations",
+            Termination::NoContacts => "no_contacts",
+            Termination::NonFinite => "non_finite",
+            Termination::Stopped => "stopped",
+        }
+    }
+}
+
+/// Residuals of a state, each relative as defined in the module docs.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Residuals {
+    /// Largest net force on a non-rattler / mean contact force.
+    pub force: Real,
+    /// |P − P0| / P0 (0 for a fixed box).
+    pub pressure: Real,
+    /// |σxy| / P0 (0 for a fixed box).
+    pub shear_stress: Real,
+    /// |τ| / P0 (0 for a fixed box).
+    pub tau: Real,
+}
+
+impl Residuals {
+    /// The largest of the four.
+    pub fn max(&self) -> Real {
+        self.force
+            .max(self.pressure)
+            .max(self.shear_stress)
+            .max(self.tau)
+    }
+}
+
+/// What a minimisation did: convergence as data.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Outcome {
+    /// Why it stopped.
+    pub reason: Termination,
+    /// FIRE iterations.
+    pub iterations: usize,
+    /// Energy/force evaluations.
+    pub evaluations: usize,
+    /// Neighbour-list rebuilds.
+    pub neighbor_builds: usize,
+    /// Final residuals.
+    pub residuals: Residuals,
+    /// The tolerance actually applied: max(requested, round-off floor).
+    pub tolerance: Real,
+    /// The round-off floor c·ε·L/δ̄ at the end.
+    pub floor: Real,
+}
+
+impl Outcome {
+    /// Whether the criteria were met.
+    pub fn converged(&self) -> bool {
+        self.reason == Termination::Converged
+    }
+}
+
+/// Residuals of the current evaluation; `exact` restricts the force maximum to non-rattlers
+/// (costs a contact analysis), otherwise it is over all particles. Also returns the floor.
+fn residuals(
+    p: &Packing,
+    nl: &NeighborList,
+    e: &Evaluation,
+    mode: BoxMode,
+    exact: bool,
+) -> (Residuals, Real) {
+    let max_f2 = if exact {
+        let ra = rattler_analysis(p.n(), &contacts(p, nl));
+        e.forces
+            .iter()
+            .zip(&ra.rattler)
+            .filter(|(_, &r)| !r)
+            .map(|(f, _)| f[0] * f[0] + f[1] * f[1])
+            .fold(0.0, Real::max)
+    } else {
+        e.forces
+            .iter()
+            .map(|f| f[0] * f[0] + f[1] * f[1])
+            .fold(0.0, Real::max)
+    };
+    cheap_residuals(p, e, mode, max_f2)
+}
+
+/// Minimise `p` in place with FIRE. `nl` is rebuilt whenever needed. Returns the outcome;
+/// errors only for invalid parameters or state (see [`SimError`]).
+pub fn minimize<P: PairPotential>(
+    p: &mut Packing,
+    nl: &mut NeighborList,
+    pot: &P,
+    mode: BoxMode,
+    params: &FireParams,
+) -> Result<Outcome, SimError> {
+    minimize_until(p, nl, pot, mode, params, |_, _| false)
+}
+
+/// [`minimize`] with an extra stop condition, called every iteration with the current state
+/// and evaluation (used to end early, e.g. once large overlaps are resolved).
+pub fn minimize_until<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>(
+    p: &mut Packing,
+    nl: &mut NeighborList,
+    pot: &P,
+    mode: BoxMode,
+    params: &FireParams,
+    mut stop: S,
+) -> Result<Outcome, SimError> {
+    params.validate()?;
+    p.validate()?;
+    let n = p.n();
+    let free = mode == BoxMode::Free;
+    let mut eval = Evaluation::default();
+    let mut vel = vec![[0.0 as Real; 2]; n];
+    let builds0 = nl.builds();
+    nl.update(p)?;
+    // upper bound on the displacement since the last list build (build-box frame)
+    let mut disp = nl.max_displacement(p);
+    let mut dt = params.dt_start;
+    let mut alpha = params.alpha_start;
+    let mut n_pos = 0usize;
+    let mut wbox = [0.0 as Real; 3];
+    let mut evaluations = 0usize;
+    let mut iter = 0usize;
+    let finish =
+        |p: &Packing, nl: &NeighborList, e: &Evaluation, reason, iterations, evaluations| {
+            let (res, floor) = residuals(p, nl, e, mode, true);
+            Outcome {
+                reason,
+                iterations,
+                evaluations,
+                neighbor_builds: nl.builds() - builds0,
+                residuals: res,
+                tolerance: params.force_tol.max(params.floor_factor * floor),
+                floor: params.floor_factor * floor,
+            }
+        };
+    loop {
+        evaluate_into(p, nl, pot, &mut eval);
+        evaluations += 1;
+        let e = &eval;
+        if !e.energy.is_finite() {
+            return Ok(finish(p, nl, e, Termination::NonFinite, iter, evaluations));
+        }
+        // At fixed box an overlap-free state is an exact minimum; with a free box P0 keeps
+        // compressing it, so the run goes on.
+        if e.contacts == 0 && !free {
+            return Ok(finish(p, nl, e, Termination::NoContacts, iter, evaluations));
+        }
+        // one pass for the power and norms (and the cheap convergence test)
+        let l = p.cell.area().sqrt();
+        let fbox = if free {
+            let m = strain_gradient(p, e.virial);
+            [-m[0] / l, -m[1] / l, -m[2] / l]
+        } else {
+            [0.0; 3]
+        };
+        let (mut power, mut f2, mut v2, mut fmax2) = (0.0, 0.0, 0.0, 0.0 as Real);
+        for (v, f) in vel.iter().zip(&e.forces) {
+            power += v[0] * f[0] + v[1] * f[1];
+            let ff = f[0] * f[0] + f[1] * f[1];
+            f2 += ff;
+            fmax2 = fmax2.max(ff);
+            v2 += v[0] * v[0] + v[1] * v[1];
+        }
+        for k in 0..3 {
+            power += wbox[k] * fbox[k];
+            f2 += fbox[k] * fbox[k];
+            v2 += wbox[k] * wbox[k];
+        }
+        let (res, floor) = cheap_residuals(p, e, mode, fmax2);
+        let ftol = params.force_tol.max(params.floor_factor * floor);
+        let stol = params.stress_tol.max(params.floor_factor * floor);
+        let stress_ok = res.pressure < stol && res.shear_stress < stol && res.tau < stol;
+        // the all-particle force maximum bounds the non-rattler one; the exact test (with a
+        // rattler analysis) runs now and then, for states held up by a rattler's force
+        if stress_ok
+            && (res.force < ftol
+                || (iter % 64 == 0 && residuals(p, nl, e, mode, true).0.force < ftol))
+        {
+            return Ok(finish(p, nl, e, Termination::Converged, iter, evaluations));
+        }
+        if iter >= params.max_iter {
+            return Ok(finish(
+                p,
+                nl,
+                e,
+                Termination::MaxIterations,
+                iter,
+                evaluations,
+            ));
+        }
+        if stop(p, e) {
+            return Ok(finish(p, nl, e, Termination::Stopped, iter, evaluations));
+        }
+        iter += 1;
+        let mut vf = power;
+        if power > 0.0 {
+            n_pos += 1;
+            if n_pos > params.n_delay {
+                dt = (dt * params.f_inc).min(params.dt_max);
+                alpha *= params.f_alpha;
+            }
+        } else {
+            n_pos = 0;
+            dt = (dt * params.f_dec).max(params.dt_min);
+            alpha = params.alpha_start;
+            // half a step back along the old velocity, then stop
+            let vmax = step_positions(p, &vel, wbox, -0.5 * dt, l);
+            disp += 0.5 * dt * vmax / nl.min_stretch(p).min(1.0);
+            vel.iter_mut().for_each(|v| *v = [0.0; 2]);
+            wbox = [0.0; 3];
+            v2 = 0.0;
+            vf = 0.0;
+        }
+        // semi-implicit Euler v' = v + dt·F, mixed towards F: v'' = (1−α)v' + α|v'|F̂, then
+        // x += dt·v''. |v'|² = v² + 2dt v·F + dt² F² needs no extra pass.
+        let vnew2 = (v2 + 2.0 * dt * vf + dt * dt * f2).max(0.0);
+        let scale = if f2 > 0.0 {
+            alpha * (vnew2 / f2).sqrt()
+        } else {
+            0.0
+        };
+        let keep = 1.0 - alpha;
+        let c = p.cell;
+        let (ixx, iyy) = (1.0 / c.lxx, 1.0 / c.lyy);
+        let ixy = -c.lyx * ixx * iyy;
+        let mut vmax2: Real = 0.0;
+        for ((v, f), s) in vel.iter_mut().zip(&e.forces).zip(p.frac.iter_mut()) {
+            let vx = keep * (v[0] + dt * f[0]) + scale * f[0];
+            let vy = keep * (v[1] + dt * f[1]) + scale * f[1];
+            *v = [vx, vy];
+            vmax2 = vmax2.max(vx * vx + vy * vy);
+            // s += dt·h⁻¹v, h⁻¹ = [[1/Lxx, −Lyx/(Lxx·Lyy)], [0, 1/Lyy]]
+            s[0] += dt * (ixx * vx + ixy * vy);
+            s[1] += dt * iyy * vy;
+        }
+        if free {
+            for k in 0..3 {
+                wbox[k] = keep * (wbox[k] + dt * fbox[k]) + scale * fbox[k];
+            }
+            p.cell = c.deformed([dt * wbox[0] / l, dt * wbox[1] / l, dt * wbox[2] / l]);
+            if !(p.cell.lxx.is_finite()
+                && p.cell.lyy.is_finite()
+                && p.cell.lyx.is_finite()
+                && p.cell.lxx > 0.0
+                && p.cell.lyy > 0.0)
+            {
+                return Ok(finish(
+                    p,
+                    nl,
+                    &eval,
+                    Termination::NonFinite,
+                    iter,
+                    evaluations,
+                ));
+            }
+        }
+        // a Cartesian step dt·v moves a particle by at most dt·|v|/σ in the build box
+        let sigma = nl.min_stretch(p).min(1.0);
+        disp += dt * vmax2.sqrt() / sigma;
+        if !disp.is_finite() {
+            return Ok(finish(
+                p,
+                nl,
+                &eval,
+                Termination::NonFinite,
+                iter,
+                evaluations,
+            ));
+        }
+        if !nl.is_valid_with(p, disp) {
+            disp = nl.max_displacement(p);
+            if !nl.is_valid_with(p, disp) {
+                nl.build(p)?;
+                disp = 0.0;
+            }
+        }
+    }
+}
+
+/// Residuals from the all-particle force maximum (an upper bound of the non-rattler one).
+fn cheap_residuals(p: &Packing, e: &Evaluation, mode: BoxMode, fmax2: Real) -> (Residuals, Real) {
+    let fmean = if e.contacts > 0 {
+        e.force_sum / e.contacts as Real
+    } else {
+        0.0
+    };
+    let force = if fmean > 0.0 {
+        fmax2.sqrt() / fmean
+    } else {
+        Real::INFINITY
+    };
+    let mut r = Residuals {
+        force,
+        ..Default::default()
+    };
+    stress_residuals(p, e, mode, &mut r);
+    (r, round_off_floor(p, fmean))
+}
+
+/// Fill the stress residuals of a free box.
+fn stress_residuals(p: &Packing, e: &Evaluation, mode: BoxMode, r: &mut Residuals) {
+    if mode == BoxMode::Free && p.p0 > 0.0 {
+        let a = p.cell.area();
+        let [wxx, wxy, wyy] = e.virial;
+        let pressure = -0.5 * (wxx + wyy) / a;
+        r.pressure = (pressure - p.p0).abs() / p.p0;
+        r.shear_stress = (wxy / a).abs() / p.p0;
+        r.tau = (0.5 * (wxx - wyy) / a).abs() / p.p0;
+    }
+}
+
+/// The relative round-off floor ε·L/δ̄ (before the factor c): positions carry an absolute
+/// error ε·L, and overlaps δ̄ = f̄/k with the mean contact force f̄ and unit stiffness.
+fn round_off_floor(p: &Packing, fmean: Real) -> Real {
+    if fmean > 0.0 {
+        Real::EPSILON * p.cell.lxx.max(p.cell.lyy) / fmean
+    } else {
+        Real::INFINITY
+    }
+}
+
+/// x_i += τ·v_i (at the current box), then the box strains by ε = τ·w/L with affine motion.
+/// Returns the largest |v_i|.
+fn step_positions(p: &mut Packing, vel: &[[Real; 2]], wbox: [Real; 3], tau: Real, l: Real) -> Real {
+    let c = p.cell;
+    let (ixx, iyy) = (1.0 / c.lxx, 1.0 / c.lyy);
+    let ixy = -c.lyx * ixx * iyy;
+    let mut vmax2: Real = 0.0;
+    for (s, v) in p.frac.iter_mut().zip(vel) {
+        s[0] += tau * (ixx * v[0] + ixy * v[1]);
+        s[1] += tau * iyy * v[1];
+        vmax2 = vmax2.max(v[0] * v[0] + v[1] * v[1]);
+    }
+    if wbox != [0.0; 3] {
+        p.cell = c.deformed([tau * wbox[0] / l, tau * wbox[1] / l, tau * wbox[2] / l]);
+    }
+    vmax2.sqrt()
+}
