@@ -41,9 +41,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Target::Reference => {
             let p = &loaded.packing;
             let mut nl = NeighborList::new(0.3);
-            nl.build(p).with_context(|| format!("{}: cannot evaluate the packing", args.input.display()))?;
-            let pressure = Observables::from_evaluation(p, &evaluate(p, &nl, &Harmonic::default())).pressure;
-            write_reference(&args.output, &ReferencePacking::new(loaded.packing, pressure))?;
+            nl.build(p).with_context(|| {
+                format!("{}: cannot evaluate the packing", args.input.display())
+            })?;
+            let pressure =
+                Observables::from_evaluation(p, &evaluate(p, &nl, &Harmonic::default())).pressure;
+            write_reference(
+                &args.output,
+                &ReferencePacking::new(loaded.packing, pressure),
+            )?;
         }
         Target::Jamkit => {
             let mut meta = loaded.meta.unwrap_or_else(|| Metadata {
@@ -51,12 +57,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 ..Default::default()
             });
             // a file converted twice records only its latest source
-            meta.extra.retain(|(k, _)| k != "converted_from" && k != "converted_block");
-            meta.extra.push(("converted_from".into(), args.input.display().to_string()));
+            meta.extra
+                .retain(|(k, _)| k != "converted_from" && k != "converted_block");
+            meta.extra
+                .push(("converted_from".into(), args.input.display().to_string()));
             if let Some(b) = loaded.block {
                 meta.extra.push(("converted_block".into(), b.to_string()));
             }
-            write_jamkit(&args.output, &JamkitPacking { packing: loaded.packing, meta })?;
+            write_jamkit(
+                &args.output,
+                &JamkitPacking {
+                    packing: loaded.packing,
+                    meta,
+                },
+            )?;
         }
     }
     Ok(())

@@ -8,7 +8,9 @@
 //! net force on a non-rattler (k·R_s). `--json` prints exactly one JSON object.
 
 use anyhow::{bail, Context};
-use jamkit_core::{contacts, evaluate, rattler_analysis, Harmonic, NeighborList, Observables, Packing};
+use jamkit_core::{
+    contacts, evaluate, rattler_analysis, Harmonic, NeighborList, Observables, Packing,
+};
 use jamkit_io::{read_packing_file, Format, Metadata, PackingFile};
 use serde::Serialize;
 use std::io::Write;
@@ -45,20 +47,42 @@ pub(crate) fn load(path: &Path, block: Option<usize>) -> anyhow::Result<Loaded> 
     match read_packing_file(path)? {
         PackingFile::Jamkit(j) => {
             if block.is_some_and(|b| b > 0) {
-                bail!("{}: a jamkit file holds a single packing (block 0)", path.display());
+                bail!(
+                    "{}: a jamkit file holds a single packing (block 0)",
+                    path.display()
+                );
             }
-            Ok(Loaded { packing: j.packing, format: Format::Jamkit, block: None, header_pressure: None, meta: Some(j.meta) })
+            Ok(Loaded {
+                packing: j.packing,
+                format: Format::Jamkit,
+                block: None,
+                header_pressure: None,
+                meta: Some(j.meta),
+            })
         }
         PackingFile::Reference(mut blocks) => {
             let count = blocks.len();
             let k = match block {
                 Some(k) if k < count => k,
-                Some(k) => bail!("{}: block {k} requested but the file holds {count} (0-based)", path.display()),
+                Some(k) => bail!(
+                    "{}: block {k} requested but the file holds {count} (0-based)",
+                    path.display()
+                ),
                 None if count == 1 => 0,
-                None => bail!("{}: the file holds {count} packings; choose one with --block 0..{}", path.display(), count - 1),
+                None => bail!(
+                    "{}: the file holds {count} packings; choose one with --block 0..{}",
+                    path.display(),
+                    count - 1
+                ),
             };
             let b = blocks.swap_remove(k);
-            Ok(Loaded { packing: b.packing, format: Format::Reference, block: Some(k), header_pressure: Some(b.pressure), meta: None })
+            Ok(Loaded {
+                packing: b.packing,
+                format: Format::Reference,
+                block: Some(k),
+                header_pressure: Some(b.pressure),
+                meta: None,
+            })
         }
     }
 }
@@ -102,12 +126,18 @@ pub(crate) struct Summary {
 pub(crate) fn summarise(file: &Path, l: &Loaded) -> anyhow::Result<Summary> {
     let p = &l.packing;
     let mut nl = NeighborList::new(0.3);
-    nl.build(p).with_context(|| format!("{}: cannot evaluate the packing", file.display()))?;
+    nl.build(p)
+        .with_context(|| format!("{}: cannot evaluate the packing", file.display()))?;
     let e = evaluate(p, &nl, &Harmonic::default());
     let obs = Observables::from_evaluation(p, &e);
     let ra = rattler_analysis(p.n(), &contacts(p, &nl));
-    let max_force_nonrattler =
-        e.forces.iter().zip(&ra.rattler).filter(|(_, &r)| !r).map(|(f, _)| f[0].hypot(f[1])).fold(0.0, f64::max);
+    let max_force_nonrattler = e
+        .forces
+        .iter()
+        .zip(&ra.rattler)
+        .filter(|(_, &r)| !r)
+        .map(|(f, _)| f[0].hypot(f[1]))
+        .fold(0.0, f64::max);
     let c = p.cell;
     Ok(Summary {
         file: file.display().to_string(),
@@ -178,9 +208,18 @@ fn table(s: &Summary) -> String {
         ("tau [k]", g(s.tau)),
         ("energy U [k R^2]", g(s.energy)),
         ("enthalpy H = U+P0 A [k R^2]", g(s.enthalpy)),
-        ("Lxx, Lyx, Lyy [R]", format!("{}, {}, {}", g(s.lxx), g(s.lyx), g(s.lyy))),
-        ("L, alpha, delta (reference)", format!("{}, {}, {}", g(s.l), g(s.alpha), g(s.delta))),
-        ("max net force, non-rattler [k R]", g(s.max_force_nonrattler)),
+        (
+            "Lxx, Lyx, Lyy [R]",
+            format!("{}, {}, {}", g(s.lxx), g(s.lyx), g(s.lyy)),
+        ),
+        (
+            "L, alpha, delta (reference)",
+            format!("{}, {}, {}", g(s.l), g(s.alpha), g(s.delta)),
+        ),
+        (
+            "max net force, non-rattler [k R]",
+            g(s.max_force_nonrattler),
+        ),
         ("mean contact force [k R]", g(s.mean_contact_force)),
         ("seed", opt(s.seed.map(|v| v.to_string()))),
         ("index", opt(s.index.map(|v| v.to_string()))),
@@ -196,7 +235,11 @@ fn table(s: &Summary) -> String {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let loaded = load(&args.file, args.block)?;
     let s = summarise(&args.file, &loaded)?;
-    let text = if args.json { format!("{}\n", serde_json::to_string(&s)?) } else { table(&s) };
+    let text = if args.json {
+        format!("{}\n", serde_json::to_string(&s)?)
+    } else {
+        table(&s)
+    };
     // a closed pipe (`jamkit info f | head`) is not an error
     match std::io::stdout().lock().write_all(text.as_bytes()) {
         Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),

@@ -10,14 +10,25 @@ fn data_dir() -> PathBuf {
 }
 
 fn jamkit(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_jamkit")).args(args).output().expect("run jamkit")
+    Command::new(env!("CARGO_BIN_EXE_jamkit"))
+        .args(args)
+        .output()
+        .expect("run jamkit")
 }
 
 fn info_json(path: &Path) -> serde_json::Value {
     let out = jamkit(&["info", "--json", path.to_str().unwrap()]);
-    assert!(out.status.success(), "info failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "info failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = String::from_utf8(out.stdout).unwrap();
-    assert_eq!(text.trim().lines().count(), 1, "exactly one JSON object on one line");
+    assert_eq!(
+        text.trim().lines().count(),
+        1,
+        "exactly one JSON object on one line"
+    );
     serde_json::from_str(&text).expect("valid JSON")
 }
 
@@ -26,7 +37,15 @@ fn reference_rows() -> Vec<HashMap<String, String>> {
     let text = std::fs::read_to_string(data_dir().join("reference.csv")).unwrap();
     let mut lines = text.lines();
     let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
-    lines.map(|l| header.iter().cloned().zip(l.split(',').map(String::from)).collect()).collect()
+    lines
+        .map(|l| {
+            header
+                .iter()
+                .cloned()
+                .zip(l.split(',').map(String::from))
+                .collect()
+        })
+        .collect()
 }
 
 fn rel(a: f64, b: f64) -> f64 {
@@ -36,8 +55,8 @@ fn rel(a: f64, b: f64) -> f64 {
 #[test]
 fn info_json_matches_the_reference_table() {
     let keys = [
-        "n", "pressure", "phi", "z", "contacts", "rattlers", "sigma_xx", "sigma_yy", "sigma_xy", "energy", "enthalpy", "lxx", "lyx", "lyy",
-        "alpha", "delta",
+        "n", "pressure", "phi", "z", "contacts", "rattlers", "sigma_xx", "sigma_yy", "sigma_xy",
+        "energy", "enthalpy", "lxx", "lyx", "lyy", "alpha", "delta",
     ];
     let rows = reference_rows();
     assert_eq!(rows.len(), 21);
@@ -45,19 +64,53 @@ fn info_json_matches_the_reference_table() {
         let file = &row["file"];
         let v = info_json(&data_dir().join("packings").join(file));
         for k in keys {
-            assert!(v.get(k).is_some_and(|x| x.is_number()), "{file}: key {k} missing or not a number");
+            assert!(
+                v.get(k).is_some_and(|x| x.is_number()),
+                "{file}: key {k} missing or not a number"
+            );
         }
         let f = |k: &str| v[k].as_f64().unwrap();
         let r = |k: &str| row[k].parse::<f64>().unwrap();
         assert_eq!(v["n"].as_u64().unwrap(), r("N") as u64);
-        for (ours, theirs) in [("energy", "U"), ("enthalpy", "H"), ("pressure", "P"), ("phi", "phi"), ("z", "Z"), ("l", "L")] {
-            assert!(rel(f(ours), r(theirs)) < 1e-9, "{file}: {ours} {} vs {}", f(ours), row[theirs]);
+        for (ours, theirs) in [
+            ("energy", "U"),
+            ("enthalpy", "H"),
+            ("pressure", "P"),
+            ("phi", "phi"),
+            ("z", "Z"),
+            ("l", "L"),
+        ] {
+            assert!(
+                rel(f(ours), r(theirs)) < 1e-9,
+                "{file}: {ours} {} vs {}",
+                f(ours),
+                row[theirs]
+            );
         }
-        for (ours, theirs) in [("sigma_xx", "s_xx"), ("sigma_yy", "s_yy"), ("sigma_xy", "s_xy"), ("alpha", "alpha"), ("delta", "delta")] {
-            assert!((f(ours) - r(theirs)).abs() < 1e-9 * r("P0"), "{file}: {ours} {} vs {}", f(ours), row[theirs]);
+        for (ours, theirs) in [
+            ("sigma_xx", "s_xx"),
+            ("sigma_yy", "s_yy"),
+            ("sigma_xy", "s_xy"),
+            ("alpha", "alpha"),
+            ("delta", "delta"),
+        ] {
+            assert!(
+                (f(ours) - r(theirs)).abs() < 1e-9 * r("P0"),
+                "{file}: {ours} {} vs {}",
+                f(ours),
+                row[theirs]
+            );
         }
-        assert_eq!(v["contacts"].as_u64().unwrap(), r("contacts") as u64, "{file}: contacts");
-        assert_eq!(v["rattlers"].as_u64().unwrap(), r("rattlers") as u64, "{file}: rattlers");
+        assert_eq!(
+            v["contacts"].as_u64().unwrap(),
+            r("contacts") as u64,
+            "{file}: contacts"
+        );
+        assert_eq!(
+            v["rattlers"].as_u64().unwrap(),
+            r("rattlers") as u64,
+            "{file}: rattlers"
+        );
         assert_eq!(v["format"], "reference");
     }
 }
@@ -70,16 +123,43 @@ fn scratch(name: &str) -> PathBuf {
 fn convert_round_trip_keeps_the_physics() {
     let src = data_dir().join("packings/N64~P1e-3~0002.txt");
     let (jk, rf) = (scratch("a.jamkit"), scratch("a.ref.txt"));
-    let out = jamkit(&["convert", src.to_str().unwrap(), jk.to_str().unwrap(), "--to", "jamkit"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let out = jamkit(&["convert", jk.to_str().unwrap(), rf.to_str().unwrap(), "--to", "reference"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = jamkit(&[
+        "convert",
+        src.to_str().unwrap(),
+        jk.to_str().unwrap(),
+        "--to",
+        "jamkit",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = jamkit(&[
+        "convert",
+        jk.to_str().unwrap(),
+        rf.to_str().unwrap(),
+        "--to",
+        "reference",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let (a, b, c) = (info_json(&src), info_json(&jk), info_json(&rf));
     assert_eq!(b["format"], "jamkit");
     for k in ["energy", "enthalpy", "pressure", "phi"] {
         let x = a[k].as_f64().unwrap();
-        assert_eq!(x, b[k].as_f64().unwrap(), "{k}: the jamkit copy is bit-exact");
-        assert!(rel(c[k].as_f64().unwrap(), x) < 1e-12, "{k} after the reference round trip");
+        assert_eq!(
+            x,
+            b[k].as_f64().unwrap(),
+            "{k}: the jamkit copy is bit-exact"
+        );
+        assert!(
+            rel(c[k].as_f64().unwrap(), x) < 1e-12,
+            "{k} after the reference round trip"
+        );
     }
     assert_eq!(a["contacts"], c["contacts"]);
     // the reference header carries the pressure measured before writing
@@ -103,11 +183,18 @@ fn multi_block_files_need_a_block() {
 #[test]
 fn bad_input_fails_with_a_located_message() {
     let f = scratch("bad.txt");
-    std::fs::write(&f, "jamkit-packing 1\nn = 2\np0 = 0.001\nlxx = 10\nlyx = 0\nlyy = 10\n0.1 0.1 1.0\n0.5 0.5\n").unwrap();
+    std::fs::write(
+        &f,
+        "jamkit-packing 1\nn = 2\np0 = 0.001\nlxx = 10\nlyx = 0\nlyy = 10\n0.1 0.1 1.0\n0.5 0.5\n",
+    )
+    .unwrap();
     let out = jamkit(&["info", f.to_str().unwrap()]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("bad.txt:8: expected 3 numbers `sx sy radius`, found 2"), "{err}");
+    assert!(
+        err.contains("bad.txt:8: expected 3 numbers `sx sy radius`, found 2"),
+        "{err}"
+    );
     assert!(out.stdout.is_empty());
     std::fs::remove_file(f).unwrap();
     let out = jamkit(&["info", "/nonexistent/packing.txt"]);

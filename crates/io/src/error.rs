@@ -78,6 +78,10 @@ pub enum IoError {
 impl IoError {
     /// A parse error at `line` of `file`.
     pub(crate) fn parse(file: &str, line: usize, message: impl Into<String>) -> Self {
-        Self::Parse { file: file.to_owned(), line, message: message.into() }
+        Self::Parse {
+            file: file.to_owned(),
+            line,
+            message: message.into(),
+        }
     }
 }

@@ -30,8 +30,8 @@ mod text;
 pub use error::IoError;
 pub use native::{format_jamkit, parse_jamkit, read_jamkit, write_jamkit, JamkitPacking, Metadata};
 pub use reference::{
-    format_reference_block, parse_reference, parse_reference_all, read_reference, read_reference_all, write_reference,
-    write_reference_all, ReferenceBlocks, ReferencePacking,
+    format_reference_block, parse_reference, parse_reference_all, read_reference,
+    read_reference_all, write_reference, write_reference_all, ReferenceBlocks, ReferencePacking,
 };
 pub use table::CsvAppender;
 pub use text::write_atomic;
@@ -52,7 +52,10 @@ impl Format {
     /// comment starts with the magic word `jamkit-packing`, the reference format otherwise
     /// (its parser then reports what is wrong).
     pub fn detect(text: &str) -> Self {
-        let first = text.lines().map(str::trim).find(|l| !l.is_empty() && !l.starts_with('#'));
+        let first = text
+            .lines()
+            .map(str::trim)
+            .find(|l| !l.is_empty() && !l.starts_with('#'));
         match first {
             Some(l) if l.starts_with(native::MAGIC) => Self::Jamkit,
             _ => Self::Reference,
@@ -102,7 +105,11 @@ pub fn read_packing_file(path: impl AsRef<Path>) -> Result<PackingFile, IoError>
         Format::Reference => {
             let blocks = parse_reference_all(&text, &name)?;
             if blocks.is_empty() {
-                return Err(IoError::Parse { file: name, line: 1, message: "no packing found (neither format)".into() });
+                return Err(IoError::Parse {
+                    file: name,
+                    line: 1,
+                    message: "no packing found (neither format)".into(),
+                });
             }
             Ok(PackingFile::Reference(blocks))
         }

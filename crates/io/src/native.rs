@@ -67,7 +67,9 @@ pub struct JamkitPacking {
 const REQUIRED: [&str; 5] = ["n", "p0", "lxx", "lyx", "lyy"];
 
 fn valid_key(k: &str) -> bool {
-    !k.is_empty() && k.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.'))
+    !k.is_empty()
+        && k.chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.'))
 }
 
 /// Parse the jamkit format; `file` names the source in error messages.
@@ -79,20 +81,32 @@ pub fn parse_jamkit(text: &str, file: &str) -> Result<JamkitPacking, IoError> {
         .map(|(k, l)| (k + 1, l.trim()))
         .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'))
         .peekable();
-    let (k, first) = lines.next().ok_or_else(|| bad(1, format!("empty file; expected `{MAGIC} {VERSION}`")))?;
-    let version = first
-        .strip_prefix(MAGIC)
-        .map(str::trim)
-        .ok_or_else(|| bad(k, format!("expected `{MAGIC} {VERSION}`, found `{}`", first.chars().take(60).collect::<String>())))?;
+    let (k, first) = lines
+        .next()
+        .ok_or_else(|| bad(1, format!("empty file; expected `{MAGIC} {VERSION}`")))?;
+    let version = first.strip_prefix(MAGIC).map(str::trim).ok_or_else(|| {
+        bad(
+            k,
+            format!(
+                "expected `{MAGIC} {VERSION}`, found `{}`",
+                first.chars().take(60).collect::<String>()
+            ),
+        )
+    })?;
     if version != VERSION.to_string() {
-        return Err(bad(k, format!("unsupported format version `{version}`; this build reads version {VERSION}")));
+        return Err(bad(
+            k,
+            format!("unsupported format version `{version}`; this build reads version {VERSION}"),
+        ));
     }
     // header
     let mut required: [Option<(usize, &str)>; 5] = [None; 5];
     let mut meta = Metadata::default();
     let mut seen: Vec<String> = Vec::new();
     while let Some(&(k, line)) = lines.peek() {
-        let Some((key, value)) = line.split_once('=') else { break };
+        let Some((key, value)) = line.split_once('=') else {
+            break;
+        };
         lines.next();
         let (key, value) = (key.trim(), value.trim());
         if !valid_key(key) {
@@ -103,7 +117,9 @@ pub fn parse_jamkit(text: &str, file: &str) -> Result<JamkitPacking, IoError> {
         }
         seen.push(key.to_owned());
         let integer = |what: &str| -> Result<u64, IoError> {
-            value.parse().map_err(|_| bad(k, format!("{what} `{value}` is not a non-negative integer")))
+            value
+                .parse()
+                .map_err(|_| bad(k, format!("{what} `{value}` is not a non-negative integer")))
         };
         if let Some(slot) = REQUIRED.iter().position(|&r| r == key) {
             required[slot] = Some((k, value));
@@ -116,8 +132,15 @@ pub fn parse_jamkit(text: &str, file: &str) -> Result<JamkitPacking, IoError> {
             }
         }
     }
-    let header_end = lines.peek().map(|&(k, _)| k).unwrap_or(text.lines().count() + 1);
-    let mut get = |slot: usize| required[slot].take().ok_or_else(|| bad(header_end, format!("header lacks key `{}`", REQUIRED[slot])));
+    let header_end = lines
+        .peek()
+        .map(|&(k, _)| k)
+        .unwrap_or(text.lines().count() + 1);
+    let mut get = |slot: usize| {
+        required[slot]
+            .take()
+            .ok_or_else(|| bad(header_end, format!("header lacks key `{}`", REQUIRED[slot])))
+    };
     let (kn, vn) = get(0)?;
     let n = count(vn, file, kn)?;
     let mut real = |slot: usize| -> Result<(usize, f64), IoError> {
@@ -142,7 +165,10 @@ pub fn parse_jamkit(text: &str, file: &str) -> Result<JamkitPacking, IoError> {
         }
         let fields: Vec<&str> = line.split_whitespace().collect();
         if fields.len() != 3 {
-            return Err(bad(k, format!("expected 3 numbers `sx sy radius`, found {}", fields.len())));
+            return Err(bad(
+                k,
+                format!("expected 3 numbers `sx sy radius`, found {}", fields.len()),
+            ));
         }
         let sx = number(fields[0], file, k, "sx")?;
         let sy = number(fields[1], file, k, "sy")?;
@@ -154,9 +180,15 @@ pub fn parse_jamkit(text: &str, file: &str) -> Result<JamkitPacking, IoError> {
         radii.push(r);
     }
     if frac.len() != n {
-        return Err(bad(text.lines().count() + 1, format!("file ends after {} of n = {n} particle lines", frac.len())));
+        return Err(bad(
+            text.lines().count() + 1,
+            format!("file ends after {} of n = {n} particle lines", frac.len()),
+        ));
     }
-    let packing = Packing::new(cell, frac, radii, p0).map_err(|cause| IoError::Invalid { file: file.to_owned(), cause })?;
+    let packing = Packing::new(cell, frac, radii, p0).map_err(|cause| IoError::Invalid {
+        file: file.to_owned(),
+        cause,
+    })?;
     Ok(JamkitPacking { packing, meta })
 }
 
@@ -168,13 +200,24 @@ pub fn read_jamkit(path: impl AsRef<Path>) -> Result<JamkitPacking, IoError> {
 
 /// The text of a packing in the jamkit format (see the module docs).
 pub fn format_jamkit(p: &JamkitPacking) -> Result<String, IoError> {
-    let unwritable = |m: String| IoError::Unwritable { what: "jamkit packing".into(), message: m };
+    let unwritable = |m: String| IoError::Unwritable {
+        what: "jamkit packing".into(),
+        message: m,
+    };
     let q = &p.packing;
     q.validate().map_err(|e| unwritable(e.to_string()))?;
     let mut out = String::with_capacity(64 * (q.n() + 8));
     // `write!` into a String cannot fail
     let _ = writeln!(out, "{MAGIC} {VERSION}");
-    let _ = writeln!(out, "n = {}\np0 = {:?}\nlxx = {:?}\nlyx = {:?}\nlyy = {:?}", q.n(), q.p0, q.cell.lxx, q.cell.lyx, q.cell.lyy);
+    let _ = writeln!(
+        out,
+        "n = {}\np0 = {:?}\nlxx = {:?}\nlyx = {:?}\nlyy = {:?}",
+        q.n(),
+        q.p0,
+        q.cell.lxx,
+        q.cell.lyx,
+        q.cell.lyy
+    );
     let m = &p.meta;
     if let Some(s) = m.seed {
         let _ = writeln!(out, "seed = {s}");
@@ -182,16 +225,24 @@ pub fn format_jamkit(p: &JamkitPacking) -> Result<String, IoError> {
     if let Some(i) = m.index {
         let _ = writeln!(out, "index = {i}");
     }
-    let text_fields = m.created_by.iter().map(|v| ("created_by", v.as_str())).chain(m.extra.iter().map(|(k, v)| (k.as_str(), v.as_str())));
+    let text_fields = m
+        .created_by
+        .iter()
+        .map(|v| ("created_by", v.as_str()))
+        .chain(m.extra.iter().map(|(k, v)| (k.as_str(), v.as_str())));
     for (k, (key, value)) in text_fields.enumerate() {
         let is_extra = k > 0 || m.created_by.is_none();
         let reserved = REQUIRED.contains(&key) || ["seed", "index", "created_by"].contains(&key);
         let repeated = m.extra.iter().filter(|(other, _)| other == key).count() > 1;
         if is_extra && (!valid_key(key) || reserved || repeated) {
-            return Err(unwritable(format!("metadata key `{key}` is malformed, reserved or repeated")));
+            return Err(unwritable(format!(
+                "metadata key `{key}` is malformed, reserved or repeated"
+            )));
         }
         if value.contains(['\n', '\r']) || value.trim() != value {
-            return Err(unwritable(format!("metadata value of `{key}` contains a line break or surrounding blanks")));
+            return Err(unwritable(format!(
+                "metadata value of `{key}` contains a line break or surrounding blanks"
+            )));
         }
         let _ = writeln!(out, "{key} = {value}");
     }
@@ -215,13 +266,19 @@ mod tests {
 
     #[test]
     fn parses_and_keeps_metadata() {
-        let text = GOOD.replace("seed = 5", "seed = 5\nindex = 2\ncreated_by = jamkit test\nprotocol = fire");
+        let text = GOOD.replace(
+            "seed = 5",
+            "seed = 5\nindex = 2\ncreated_by = jamkit test\nprotocol = fire",
+        );
         let p = parse_jamkit(&text, "f").unwrap();
         assert_eq!(p.packing.n(), 2);
         assert_eq!(p.meta.seed, Some(5));
         assert_eq!(p.meta.index, Some(2));
         assert_eq!(p.meta.created_by.as_deref(), Some("jamkit test"));
-        assert_eq!(p.meta.extra, vec![("protocol".to_string(), "fire".to_string())]);
+        assert_eq!(
+            p.meta.extra,
+            vec![("protocol".to_string(), "fire".to_string())]
+        );
         let again = parse_jamkit(&format_jamkit(&p).unwrap(), "g").unwrap();
         assert_eq!(again, p);
     }
@@ -230,21 +287,60 @@ mod tests {
     fn malformed_inputs_give_located_errors() {
         let cases: Vec<(String, &str)> = vec![
             (String::new(), "f:1: empty file"),
-            ("jamkit-packing 2\n".into(), "f:1: unsupported format version `2`"),
+            (
+                "jamkit-packing 2\n".into(),
+                "f:1: unsupported format version `2`",
+            ),
             ("N = 16 ,L = 1\n".into(), "f:1: expected `jamkit-packing 1`"),
-            (GOOD.replace("n = 2", "n = 1"), "f:2: particle count 1; need at least 2"),
-            (GOOD.replace("n = 2", "n = 3"), "f:10: file ends after 2 of n = 3 particle lines"),
+            (
+                GOOD.replace("n = 2", "n = 1"),
+                "f:2: particle count 1; need at least 2",
+            ),
+            (
+                GOOD.replace("n = 2", "n = 3"),
+                "f:10: file ends after 2 of n = 3 particle lines",
+            ),
             (GOOD.replace("n = 2\n", ""), "f:7: header lacks key `n`"),
-            (GOOD.replace("0.3 0.2 1.4", "0.3 0.2"), "f:9: expected 3 numbers `sx sy radius`, found 2"),
-            (GOOD.replace("0.3 0.2 1.4", "0.3 inf 1.4"), "f:9: sy: `inf` is not finite"),
-            (GOOD.replace("0.3 0.2 1.4", "0.3 0.2 0"), "f:9: radius 0 must be positive"),
-            (GOOD.replace("lyy = 10.0", "lyy = -10.0"), "f:4: invalid box"),
-            (GOOD.replace("p0 = 0.001", "p0 = -1"), "f:3: p0 = -1 must be non-negative"),
-            (GOOD.replace("p0 = 0.001", "p0 = 1e999"), "f:3: p0: `1e999` is not finite"),
-            (GOOD.replace("seed = 5", "seed = -5"), "f:7: seed `-5` is not a non-negative integer"),
-            (GOOD.replace("seed = 5", "lxx = 3"), "f:7: header key `lxx` given twice"),
-            (GOOD.replace("seed = 5", "bad key = 3"), "f:7: malformed header key `bad key`"),
-            (format!("{GOOD}0.5 0.5 1.0\n"), "f:10: more than n = 2 particle lines"),
+            (
+                GOOD.replace("0.3 0.2 1.4", "0.3 0.2"),
+                "f:9: expected 3 numbers `sx sy radius`, found 2",
+            ),
+            (
+                GOOD.replace("0.3 0.2 1.4", "0.3 inf 1.4"),
+                "f:9: sy: `inf` is not finite",
+            ),
+            (
+                GOOD.replace("0.3 0.2 1.4", "0.3 0.2 0"),
+                "f:9: radius 0 must be positive",
+            ),
+            (
+                GOOD.replace("lyy = 10.0", "lyy = -10.0"),
+                "f:4: invalid box",
+            ),
+            (
+                GOOD.replace("p0 = 0.001", "p0 = -1"),
+                "f:3: p0 = -1 must be non-negative",
+            ),
+            (
+                GOOD.replace("p0 = 0.001", "p0 = 1e999"),
+                "f:3: p0: `1e999` is not finite",
+            ),
+            (
+                GOOD.replace("seed = 5", "seed = -5"),
+                "f:7: seed `-5` is not a non-negative integer",
+            ),
+            (
+                GOOD.replace("seed = 5", "lxx = 3"),
+                "f:7: header key `lxx` given twice",
+            ),
+            (
+                GOOD.replace("seed = 5", "bad key = 3"),
+                "f:7: malformed header key `bad key`",
+            ),
+            (
+                format!("{GOOD}0.5 0.5 1.0\n"),
+                "f:10: more than n = 2 particle lines",
+            ),
         ];
         for (text, expect) in cases {
             let e = parse_jamkit(&text, "f").expect_err(&text).to_string();

@@ -44,7 +44,11 @@ pub struct ReferencePacking {
 impl ReferencePacking {
     /// A block for writing: `pressure` goes to the header's `P`, `packing.p0` to `P0`.
     pub fn new(packing: Packing, pressure: f64) -> Self {
-        Self { packing, pressure, line: 0 }
+        Self {
+            packing,
+            pressure,
+            line: 0,
+        }
     }
 }
 
@@ -60,7 +64,12 @@ pub struct ReferenceBlocks<'a> {
 impl<'a> ReferenceBlocks<'a> {
     /// Blocks of `text`; `file` names the source in error messages.
     pub fn new(text: &'a str, file: &str) -> Self {
-        Self { lines: text.lines().enumerate(), file: file.to_owned(), last_line: 0, failed: false }
+        Self {
+            lines: text.lines().enumerate(),
+            file: file.to_owned(),
+            last_line: 0,
+            failed: false,
+        }
     }
 
     /// The next line that is neither blank nor a comment, with its 1-based number.
@@ -80,8 +89,20 @@ impl<'a> ReferenceBlocks<'a> {
         let h = parse_header(header, &file, line)?;
         match self.next_content() {
             Some((_, "{")) => {}
-            Some((k, t)) => return Err(IoError::parse(&file, k, format!("expected `{{` after the header, found `{}`", clip(t)))),
-            None => return Err(IoError::parse(&file, self.last_line + 1, "file ends after the header; expected `{`")),
+            Some((k, t)) => {
+                return Err(IoError::parse(
+                    &file,
+                    k,
+                    format!("expected `{{` after the header, found `{}`", clip(t)),
+                ))
+            }
+            None => {
+                return Err(IoError::parse(
+                    &file,
+                    self.last_line + 1,
+                    "file ends after the header; expected `{`",
+                ))
+            }
         }
         // N comes from the file: do not trust it for an allocation
         let mut frac = Vec::new();
@@ -91,33 +112,71 @@ impl<'a> ReferenceBlocks<'a> {
                 return Err(IoError::parse(
                     &file,
                     self.last_line + 1,
-                    format!("file ends inside a block after {} of {} particles; expected `}}`", frac.len(), h.n),
+                    format!(
+                        "file ends inside a block after {} of {} particles; expected `}}`",
+                        frac.len(),
+                        h.n
+                    ),
                 ));
             };
             if t == "}" {
                 if frac.len() != h.n {
-                    return Err(IoError::parse(&file, k, format!("block has {} particles but the header says N = {}", frac.len(), h.n)));
+                    return Err(IoError::parse(
+                        &file,
+                        k,
+                        format!(
+                            "block has {} particles but the header says N = {}",
+                            frac.len(),
+                            h.n
+                        ),
+                    ));
                 }
                 break;
             }
             if frac.len() == h.n {
-                return Err(IoError::parse(&file, k, format!("more than N = {} particle lines; expected `}}`", h.n)));
+                return Err(IoError::parse(
+                    &file,
+                    k,
+                    format!("more than N = {} particle lines; expected `}}`", h.n),
+                ));
             }
-            let fields: Vec<&str> = t.trim_end_matches(|c: char| c == ',' || c.is_whitespace()).split(',').collect();
+            let fields: Vec<&str> = t
+                .trim_end_matches(|c: char| c == ',' || c.is_whitespace())
+                .split(',')
+                .collect();
             if fields.len() != 3 {
-                return Err(IoError::parse(&file, k, format!("expected 3 numbers `x , y , r`, found {} fields", fields.len())));
+                return Err(IoError::parse(
+                    &file,
+                    k,
+                    format!(
+                        "expected 3 numbers `x , y , r`, found {} fields",
+                        fields.len()
+                    ),
+                ));
             }
             let x = number(fields[0], &file, k, "x")?;
             let y = number(fields[1], &file, k, "y")?;
             let r = number(fields[2], &file, k, "radius")?;
             if r <= 0.0 {
-                return Err(IoError::parse(&file, k, format!("radius {r} must be positive")));
+                return Err(IoError::parse(
+                    &file,
+                    k,
+                    format!("radius {r} must be positive"),
+                ));
             }
             frac.push(h.cell.to_frac([x, y]));
             radii.push(r);
         }
-        let packing = Packing::new(h.cell, frac, radii, h.p0).map_err(|cause| IoError::Invalid { file: file.clone(), cause })?;
-        Ok(ReferencePacking { packing, pressure: h.pressure, line })
+        let packing =
+            Packing::new(h.cell, frac, radii, h.p0).map_err(|cause| IoError::Invalid {
+                file: file.clone(),
+                cause,
+            })?;
+        Ok(ReferencePacking {
+            packing,
+            pressure: h.pressure,
+            line,
+        })
     }
 }
 
@@ -176,29 +235,52 @@ fn split_top_level(s: &str) -> Result<Vec<&str>, &'static str> {
         return Err("unbalanced `{`");
     }
     out.push(&s[start..]);
-    Ok(out.into_iter().map(str::trim).filter(|f| !f.is_empty()).collect())
+    Ok(out
+        .into_iter()
+        .map(str::trim)
+        .filter(|f| !f.is_empty())
+        .collect())
 }
 
 fn parse_header(line_text: &str, file: &str, line: usize) -> Result<Header, IoError> {
     let bad = |m: String| IoError::parse(file, line, m);
     if !line_text.starts_with('N') {
-        return Err(bad(format!("expected a header line `N = … ,L = … ,L1= {{ … }}`, found `{}`", clip(line_text))));
+        return Err(bad(format!(
+            "expected a header line `N = … ,L = … ,L1= {{ … }}`, found `{}`",
+            clip(line_text)
+        )));
     }
     let fields = split_top_level(line_text).map_err(|m| bad(format!("malformed header: {m}")))?;
     let (mut n, mut l, mut l1, mut l2, mut p, mut p0) = (None, None, None, None, None, None);
     for f in fields {
-        let (key, value) = f.split_once('=').ok_or_else(|| bad(format!("malformed header field `{}`: expected `key = value`", clip(f))))?;
+        let (key, value) = f.split_once('=').ok_or_else(|| {
+            bad(format!(
+                "malformed header field `{}`: expected `key = value`",
+                clip(f)
+            ))
+        })?;
         let (key, value) = (key.trim(), value.trim());
         let pair = |name: &str| -> Result<[f64; 2], IoError> {
             let inner = value
                 .strip_prefix('{')
                 .and_then(|v| v.strip_suffix('}'))
-                .ok_or_else(|| bad(format!("header field {name}: expected `{{ a , b }}`, found `{}`", clip(value))))?;
+                .ok_or_else(|| {
+                    bad(format!(
+                        "header field {name}: expected `{{ a , b }}`, found `{}`",
+                        clip(value)
+                    ))
+                })?;
             let parts: Vec<&str> = inner.split(',').collect();
             if parts.len() != 2 {
-                return Err(bad(format!("header field {name}: expected 2 numbers, found {}", parts.len())));
+                return Err(bad(format!(
+                    "header field {name}: expected 2 numbers, found {}",
+                    parts.len()
+                )));
             }
-            Ok([number(parts[0], file, line, name)?, number(parts[1], file, line, name)?])
+            Ok([
+                number(parts[0], file, line, name)?,
+                number(parts[1], file, line, name)?,
+            ])
         };
         let slot_taken = match key {
             "N" => n.replace(count(value, file, line)?).is_some(),
@@ -221,16 +303,27 @@ fn parse_header(line_text: &str, file: &str, line: usize) -> Result<Header, IoEr
     let pressure = p.ok_or_else(|| missing("P"))?;
     let p0 = p0.ok_or_else(|| missing("P0"))?;
     if l1[1] != 0.0 {
-        return Err(bad(format!("L1 = {{ {} , {} }} has Lxy ≠ 0; only lower-triangular boxes are supported", l1[0], l1[1])));
+        return Err(bad(format!(
+            "L1 = {{ {} , {} }} has Lxy ≠ 0; only lower-triangular boxes are supported",
+            l1[0], l1[1]
+        )));
     }
     let cell = Cell::new(l1[0], l2[0], l2[1]).map_err(|e| bad(e.to_string()))?;
     if (l - cell.l()).abs() > 1e-12 * l.abs() {
-        return Err(bad(format!("L = {l} disagrees with √(Lxx·Lyy) = {}", cell.l())));
+        return Err(bad(format!(
+            "L = {l} disagrees with √(Lxx·Lyy) = {}",
+            cell.l()
+        )));
     }
     if p0 < 0.0 {
         return Err(bad(format!("P0 = {p0} must be non-negative")));
     }
-    Ok(Header { n, cell, pressure, p0 })
+    Ok(Header {
+        n,
+        cell,
+        pressure,
+        p0,
+    })
 }
 
 /// Parse text holding exactly one block (`<string>` names it in errors).
@@ -245,7 +338,9 @@ pub fn parse_reference_all(text: &str, file: &str) -> Result<Vec<ReferencePackin
 
 fn parse_single(text: &str, file: &str) -> Result<ReferencePacking, IoError> {
     let mut blocks = ReferenceBlocks::new(text, file);
-    let first = blocks.next().ok_or_else(|| IoError::parse(file, 1, "no packing found (expected a header line `N = …`)"))??;
+    let first = blocks.next().ok_or_else(|| {
+        IoError::parse(file, 1, "no packing found (expected a header line `N = …`)")
+    })??;
     match blocks.next() {
         None => Ok(first),
         Some(Err(e)) => Err(e),
@@ -277,7 +372,11 @@ fn fixed(x: f64) -> String {
     } else {
         // decimal exponent from Rust's exact scientific formatting, avoiding log10 rounding
         let sci = format!("{:e}", x.abs());
-        let exp: i32 = sci.rsplit('e').next().and_then(|e| e.parse().ok()).unwrap_or(0);
+        let exp: i32 = sci
+            .rsplit('e')
+            .next()
+            .and_then(|e| e.parse().ok())
+            .unwrap_or(0);
         (19 - exp).max(19) as usize
     };
     format!("{x:.decimals$}")
@@ -288,9 +387,15 @@ fn fixed(x: f64) -> String {
 pub fn format_reference_block(block: &ReferencePacking, out: &mut String) -> Result<(), IoError> {
     let p = &block.packing;
     if !block.pressure.is_finite() {
-        return Err(IoError::Unwritable { what: "reference packing".into(), message: format!("pressure P = {} is not finite", block.pressure) });
+        return Err(IoError::Unwritable {
+            what: "reference packing".into(),
+            message: format!("pressure P = {} is not finite", block.pressure),
+        });
     }
-    p.validate().map_err(|e| IoError::Unwritable { what: "reference packing".into(), message: e.to_string() })?;
+    p.validate().map_err(|e| IoError::Unwritable {
+        what: "reference packing".into(),
+        message: e.to_string(),
+    })?;
     let c = p.cell;
     let mut wrapped = p.clone();
     wrapped.wrap();
@@ -310,7 +415,13 @@ pub fn format_reference_block(block: &ReferencePacking, out: &mut String) -> Res
     out.push_str("{\n");
     for i in 0..p.n() {
         let x = wrapped.pos(i);
-        let _ = writeln!(out, "{} ,\t{} ,\t{} ,\t", fixed(x[0]), fixed(x[1]), fixed(p.radii[i]));
+        let _ = writeln!(
+            out,
+            "{} ,\t{} ,\t{} ,\t",
+            fixed(x[0]),
+            fixed(x[1]),
+            fixed(p.radii[i])
+        );
     }
     out.push_str("}\n\n\n");
     Ok(())
@@ -318,7 +429,10 @@ pub fn format_reference_block(block: &ReferencePacking, out: &mut String) -> Res
 
 /// Write blocks to `path` atomically in the reference layout, after a `#` comment line
 /// naming the writer.
-pub fn write_reference_all(path: impl AsRef<Path>, blocks: &[ReferencePacking]) -> Result<(), IoError> {
+pub fn write_reference_all(
+    path: impl AsRef<Path>,
+    blocks: &[ReferencePacking],
+) -> Result<(), IoError> {
     let mut out = format!("# written by jamkit-io {}\n", env!("CARGO_PKG_VERSION"));
     for b in blocks {
         format_reference_block(b, &mut out)?;
@@ -358,11 +472,23 @@ mod tests {
 
     #[test]
     fn fixed_notation_round_trips() {
-        let long = ["-0.7476761144250630790", "26.68033779655090335", "1.0000000000000000479e-4"].map(|t| t.parse::<f64>().unwrap());
-        for &x in long.iter().chain(&[0.0, 1.4, 1e-7, 3.3e-300, 1e300, f64::MIN_POSITIVE]) {
+        let long = [
+            "-0.7476761144250630790",
+            "26.68033779655090335",
+            "1.0000000000000000479e-4",
+        ]
+        .map(|t| t.parse::<f64>().unwrap());
+        for &x in long
+            .iter()
+            .chain(&[0.0, 1.4, 1e-7, 3.3e-300, 1e300, f64::MIN_POSITIVE])
+        {
             let s = fixed(x);
             assert!(!s.contains('e'), "{s}");
-            assert_eq!(s.parse::<f64>().unwrap().to_bits(), x.to_bits(), "{x} -> {s}");
+            assert_eq!(
+                s.parse::<f64>().unwrap().to_bits(),
+                x.to_bits(),
+                "{x} -> {s}"
+            );
         }
         assert_eq!(fixed(1.4), "1.3999999999999999112");
     }
@@ -371,26 +497,86 @@ mod tests {
     fn malformed_inputs_give_located_errors() {
         let cases: Vec<(String, &str)> = vec![
             (String::new(), "<string>:1: no packing found"),
-            (GOOD.replace("N = 2", "N = 1"), "<string>:2: particle count 1; need at least 2"),
-            (GOOD.replace("N = 2", "N = two"), "<string>:2: particle count `two`"),
-            (GOOD.replace("N = 2", "N = 3"), "<string>:6: block has 2 particles but the header says N = 3"),
-            (GOOD.replace("3.0 ,\t2.0 ,\t1.4", "3.0 ,\t2.0"), "<string>:5: expected 3 numbers `x , y , r`, found 2 fields"),
-            (GOOD.replace("3.0 ,\t2.0 ,\t1.4", "3.0 ,\tnan ,\t1.4"), "<string>:5: y: `nan` is not finite"),
-            (GOOD.replace("3.0 ,\t2.0 ,\t1.4", "3.0 ,\t2.x ,\t1.4"), "<string>:5: y: `2.x` is not a number"),
-            (GOOD.replace("3.0 ,\t2.0 ,\t1.4", "3.0 ,\t2.0 ,\t-1.4"), "<string>:5: radius -1.4 must be positive"),
-            (GOOD.replace("0.0000000000000000000 }", "0.5 }"), "<string>:2: L1 = { 10 , 0.5 } has Lxy ≠ 0"),
-            (GOOD.replace("L = 10.0", "L = 11.0"), "<string>:2: L = 11 disagrees"),
-            (GOOD.replace(",P0= 0.0010000000000000000 ,", ""), "<string>:2: header lacks field P0"),
-            (GOOD.replace(",P0=", ",P=" ), "<string>:2: header field P given twice"),
-            (GOOD.replace(",P0=", ",Q="), "<string>:2: unknown header field `Q`"),
-            (GOOD.replace("L2= {", "L2= "), "<string>:2: malformed header: unbalanced `}`"),
-            (GOOD.replace("L2= { 1.0000000000000000000 ,", "L2= {"), "<string>:2: header field L2: expected 2 numbers, found 1"),
-            (GOOD.replace("}\n", ""), "<string>:6: file ends inside a block after 2 of 2 particles"),
-            (GOOD.replace("{\n", ""), "<string>:3: expected `{` after the header"),
-            (GOOD.replace("}\n", "5.0 ,\t5.0 ,\t1.0\n}\n"), "<string>:6: more than N = 2 particle lines"),
-            (format!("{GOOD}{GOOD}"), "<string>:8: a second packing block"),
+            (
+                GOOD.replace("N = 2", "N = 1"),
+                "<string>:2: particle count 1; need at least 2",
+            ),
+            (
+                GOOD.replace("N = 2", "N = two"),
+                "<string>:2: particle count `two`",
+            ),
+            (
+                GOOD.replace("N = 2", "N = 3"),
+                "<string>:6: block has 2 particles but the header says N = 3",
+            ),
+            (
+                GOOD.replace("3.0 ,\t2.0 ,\t1.4", "3.0 ,\t2.0"),
+                "<string>:5: expected 3 numbers `x , y , r`, found 2 fields",
+            ),
+            (
+                GOOD.replace("3.0 ,\t2.0 ,\t1.4", "3.0 ,\tnan ,\t1.4"),
+                "<string>:5: y: `nan` is not finite",
+            ),
+            (
+                GOOD.replace("3.0 ,\t2.0 ,\t1.4", "3.0 ,\t2.x ,\t1.4"),
+                "<string>:5: y: `2.x` is not a number",
+            ),
+            (
+                GOOD.replace("3.0 ,\t2.0 ,\t1.4", "3.0 ,\t2.0 ,\t-1.4"),
+                "<string>:5: radius -1.4 must be positive",
+            ),
+            (
+                GOOD.replace("0.0000000000000000000 }", "0.5 }"),
+                "<string>:2: L1 = { 10 , 0.5 } has Lxy ≠ 0",
+            ),
+            (
+                GOOD.replace("L = 10.0", "L = 11.0"),
+                "<string>:2: L = 11 disagrees",
+            ),
+            (
+                GOOD.replace(",P0= 0.0010000000000000000 ,", ""),
+                "<string>:2: header lacks field P0",
+            ),
+            (
+                GOOD.replace(",P0=", ",P="),
+                "<string>:2: header field P given twice",
+            ),
+            (
+                GOOD.replace(",P0=", ",Q="),
+                "<string>:2: unknown header field `Q`",
+            ),
+            (
+                GOOD.replace("L2= {", "L2= "),
+                "<string>:2: malformed header: unbalanced `}`",
+            ),
+            (
+                GOOD.replace("L2= { 1.0000000000000000000 ,", "L2= {"),
+                "<string>:2: header field L2: expected 2 numbers, found 1",
+            ),
+            (
+                GOOD.replace("}\n", ""),
+                "<string>:6: file ends inside a block after 2 of 2 particles",
+            ),
+            (
+                GOOD.replace("{\n", ""),
+                "<string>:3: expected `{` after the header",
+            ),
+            (
+                GOOD.replace("}\n", "5.0 ,\t5.0 ,\t1.0\n}\n"),
+                "<string>:6: more than N = 2 particle lines",
+            ),
+            (
+                format!("{GOOD}{GOOD}"),
+                "<string>:8: a second packing block",
+            ),
             ("hello\n".to_string(), "<string>:1: expected a header line"),
-            (GOOD.replace("L1= { 10.0000000000000000000", "L1= { -10.0000000000000000000"), "<string>:2: invalid box"),
+            (
+                GOOD.replace(
+                    "L1= { 10.0000000000000000000",
+                    "L1= { -10.0000000000000000000",
+                ),
+                "<string>:2: invalid box",
+            ),
         ];
         for (text, expect) in cases {
             let e = err_of(&text);
@@ -400,7 +586,9 @@ mod tests {
 
     #[test]
     fn odd_n_is_accepted() {
-        let text = GOOD.replace("N = 2", "N = 3").replace("}\n", "5.0 ,\t5.0 ,\t1.0 ,\t\n}\n");
+        let text = GOOD
+            .replace("N = 2", "N = 3")
+            .replace("}\n", "5.0 ,\t5.0 ,\t1.0 ,\t\n}\n");
         assert_eq!(parse_reference(&text).unwrap().packing.n(), 3);
     }
 

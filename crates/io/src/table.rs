@@ -39,31 +39,65 @@ impl CsvAppender {
             .create(true)
             .append(true)
             .open(&path)
-            .map_err(|cause| IoError::Write { path: path.clone(), cause })?;
-        let len = file.metadata().map_err(|cause| IoError::Read { path: path.clone(), cause })?.len();
+            .map_err(|cause| IoError::Write {
+                path: path.clone(),
+                cause,
+            })?;
+        let len = file
+            .metadata()
+            .map_err(|cause| IoError::Read {
+                path: path.clone(),
+                cause,
+            })?
+            .len();
         let existing_header = if len > 0 {
             let mut first = String::new();
-            let reader = File::open(&path).map_err(|cause| IoError::Read { path: path.clone(), cause })?;
-            BufReader::new(reader).read_line(&mut first).map_err(|cause| IoError::Read { path: path.clone(), cause })?;
+            let reader = File::open(&path).map_err(|cause| IoError::Read {
+                path: path.clone(),
+                cause,
+            })?;
+            BufReader::new(reader)
+                .read_line(&mut first)
+                .map_err(|cause| IoError::Read {
+                    path: path.clone(),
+                    cause,
+                })?;
             Some(first.trim_end_matches(['\r', '\n']).to_owned())
         } else {
             None
         };
-        let writer = csv::WriterBuilder::new().has_headers(existing_header.is_none()).from_writer(file);
-        Ok(Self { path, writer, existing_header, rows: 0 })
+        let writer = csv::WriterBuilder::new()
+            .has_headers(existing_header.is_none())
+            .from_writer(file);
+        Ok(Self {
+            path,
+            writer,
+            existing_header,
+            rows: 0,
+        })
     }
 
     /// Append one row and flush it.
     pub fn write<T: Serialize>(&mut self, row: &T) -> Result<(), IoError> {
-        let csv_err = |cause| IoError::Csv { path: self.path.clone(), cause };
+        let csv_err = |cause| IoError::Csv {
+            path: self.path.clone(),
+            cause,
+        };
         if let Some(found) = self.existing_header.take() {
             let expected = header_of(row).map_err(csv_err)?;
             if expected != found {
-                return Err(IoError::HeaderMismatch { path: self.path.clone(), expected, found });
+                return Err(IoError::HeaderMismatch {
+                    path: self.path.clone(),
+                    expected,
+                    found,
+                });
             }
         }
         self.writer.serialize(row).map_err(csv_err)?;
-        self.writer.flush().map_err(|cause| IoError::Write { path: self.path.clone(), cause })?;
+        self.writer.flush().map_err(|cause| IoError::Write {
+            path: self.path.clone(),
+            cause,
+        })?;
         self.rows += 1;
         Ok(())
     }
@@ -83,7 +117,9 @@ impl CsvAppender {
 fn header_of<T: Serialize>(row: &T) -> Result<String, csv::Error> {
     let mut w = csv::Writer::from_writer(Vec::new());
     w.serialize(row)?;
-    let bytes = w.into_inner().map_err(|e| csv::Error::from(e.into_error()))?;
+    let bytes = w
+        .into_inner()
+        .map_err(|e| csv::Error::from(e.into_error()))?;
     let text = String::from_utf8_lossy(&bytes);
     Ok(text.lines().next().unwrap_or_default().to_owned())
 }

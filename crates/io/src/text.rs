@@ -13,9 +13,15 @@ static TMP_COUNTER: AtomicU64 = AtomicU64::new(0);
 /// code's 20-digit long-double output lands on the nearest f64.
 pub(crate) fn number(token: &str, file: &str, line: usize, what: &str) -> Result<f64, IoError> {
     let t = token.trim();
-    let v: f64 = t.parse().map_err(|_| IoError::parse(file, line, format!("{what}: `{t}` is not a number")))?;
+    let v: f64 = t
+        .parse()
+        .map_err(|_| IoError::parse(file, line, format!("{what}: `{t}` is not a number")))?;
     if !v.is_finite() {
-        return Err(IoError::parse(file, line, format!("{what}: `{t}` is not finite")));
+        return Err(IoError::parse(
+            file,
+            line,
+            format!("{what}: `{t}` is not finite"),
+        ));
     }
     Ok(v)
 }
@@ -23,18 +29,29 @@ pub(crate) fn number(token: &str, file: &str, line: usize, what: &str) -> Result
 /// Parse a particle count N ≥ 2.
 pub(crate) fn count(token: &str, file: &str, line: usize) -> Result<usize, IoError> {
     let t = token.trim();
-    let n: usize = t
-        .parse()
-        .map_err(|_| IoError::parse(file, line, format!("particle count `{t}` is not a non-negative integer")))?;
+    let n: usize = t.parse().map_err(|_| {
+        IoError::parse(
+            file,
+            line,
+            format!("particle count `{t}` is not a non-negative integer"),
+        )
+    })?;
     if n < 2 {
-        return Err(IoError::parse(file, line, format!("particle count {n}; need at least 2")));
+        return Err(IoError::parse(
+            file,
+            line,
+            format!("particle count {n}; need at least 2"),
+        ));
     }
     Ok(n)
 }
 
 /// Read a whole text file, mapping failures to [`IoError::Read`].
 pub(crate) fn read_text(path: &Path) -> Result<String, IoError> {
-    std::fs::read_to_string(path).map_err(|cause| IoError::Read { path: path.to_owned(), cause })
+    std::fs::read_to_string(path).map_err(|cause| IoError::Read {
+        path: path.to_owned(),
+        cause,
+    })
 }
 
 /// The display name of a path used in parse errors.
@@ -47,10 +64,16 @@ pub(crate) fn display_name(path: &Path) -> String {
 /// the old file or the new one, never a truncated file (rename is atomic on POSIX file
 /// systems within one directory).
 pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), IoError> {
-    let err = |cause| IoError::Write { path: path.to_owned(), cause };
-    let file_name = path
-        .file_name()
-        .ok_or_else(|| err(std::io::Error::new(std::io::ErrorKind::InvalidInput, "path has no file name")))?;
+    let err = |cause| IoError::Write {
+        path: path.to_owned(),
+        cause,
+    };
+    let file_name = path.file_name().ok_or_else(|| {
+        err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            "path has no file name",
+        ))
+    })?;
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_owned(),
         _ => PathBuf::from("."),
