@@ -4,9 +4,8 @@
 //! To the reference format the header's `P` is the pressure measured here (k); to the jamkit
 //! format the source file and block are recorded as provenance. Output is written atomically.
 
-use crate::info::load;
-use anyhow::Context;
-use jamkit_core::{evaluate, Harmonic, NeighborList, Observables};
+use crate::info::{load, neighbours};
+use jamkit_core::{evaluate, Harmonic, Observables};
 use jamkit_io::{write_jamkit, write_reference, JamkitPacking, Metadata, ReferencePacking};
 use std::path::PathBuf;
 
@@ -40,10 +39,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     match args.to {
         Target::Reference => {
             let p = &loaded.packing;
-            let mut nl = NeighborList::new(0.3);
-            nl.build(p).with_context(|| {
-                format!("{}: cannot evaluate the packing", args.input.display())
-            })?;
+            let nl = neighbours(&args.input, p)?;
             let pressure =
                 Observables::from_evaluation(p, &evaluate(p, &nl, &Harmonic::default())).pressure;
             write_reference(

@@ -122,12 +122,27 @@ pub(crate) struct Summary {
     pub created_by: Option<String>,
 }
 
-/// Recompute the properties of a loaded packing.
-pub(crate) fn summarise(file: &Path, l: &Loaded) -> anyhow::Result<Summary> {
-    let p = &l.packing;
+/// Packing fractions below this are refused before the neighbour search: the core's cell
+/// list allocates about A/(2.8 R_s + skin)² cells, which for an absurd box (say 1e6 R_s on
+/// a side) exhausts memory. Jammed packings have φ ≈ 0.84.
+const MIN_PHI: f64 = 1e-3;
+
+/// A neighbour list for `p` (skin 0.3 R_s), with a readable error for unusable boxes.
+pub(crate) fn neighbours(file: &Path, p: &Packing) -> anyhow::Result<NeighborList> {
+    let phi = p.phi();
+    if phi < MIN_PHI {
+        bail!("{}: packing fraction φ = {phi:e} is below {MIN_PHI}; not a packing this tool evaluates", file.display());
+    }
     let mut nl = NeighborList::new(0.3);
     nl.build(p)
         .with_context(|| format!("{}: cannot evaluate the packing", file.display()))?;
+    Ok(nl)
+}
+
+/// Recompute the properties of a loaded packing.
+pub(crate) fn summarise(file: &Path, l: &Loaded) -> anyhow::Result<Summary> {
+    let p = &l.packing;
+    let nl = neighbours(file, p)?;
     let e = evaluate(p, &nl, &Harmonic::default());
     let obs = Observables::from_evaluation(p, &e);
     let ra = rattler_analysis(p.n(), &contacts(p, &nl));

@@ -196,7 +196,21 @@ fn bad_input_fails_with_a_located_message() {
         "{err}"
     );
     assert!(out.stdout.is_empty());
-    std::fs::remove_file(f).unwrap();
+    // an absurd box is refused with a message, not a crash of the neighbour search
+    let mut dilute =
+        String::from("jamkit-packing 1\nn = 64\np0 = 0\nlxx = 1e300\nlyx = 0\nlyy = 1e300\n");
+    for k in 0..64 {
+        dilute.push_str(&format!(
+            "{} {} 1.0\n",
+            k as f64 / 64.0,
+            (k * 7 % 64) as f64 / 64.0
+        ));
+    }
+    std::fs::write(&f, dilute).unwrap();
+    let out = jamkit(&["info", f.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("packing fraction"));
+    std::fs::remove_file(&f).unwrap();
     let out = jamkit(&["info", "/nonexistent/packing.txt"]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("cannot read /nonexistent/packing.txt"));
