@@ -21,8 +21,9 @@
 //!
 //! Numbers are written by the reference code from long double with 19 decimals; they are
 //! read as the nearest f64. Positions are converted to fractional coordinates with the
-//! block's box. The writer uses fixed notation with 19 decimals (20 significant digits for
-//! |x| < 1), the reference code's layout, which round-trips every f64 value.
+//! block's box. The writer uses the reference code's layout: fixed notation with 19
+//! decimals, more for |x| < 1 so that at least 20 significant digits are written, which
+//! round-trips every f64 value.
 
 use crate::text::{count, display_name, number, read_text, write_atomic};
 use crate::IoError;
@@ -37,7 +38,8 @@ pub struct ReferencePacking {
     pub packing: Packing,
     /// The header's `P`: the pressure the reference code measured (units k).
     pub pressure: f64,
-    /// 1-based line number of the block's header line in its file.
+    /// 1-based line number of the block's header line in its file (0 for a block built
+    /// with [`ReferencePacking::new`]).
     pub line: usize,
 }
 
