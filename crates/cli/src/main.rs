@@ -4,6 +4,7 @@ use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 mod bench;
+mod convert;
 mod create;
 mod info;
 
@@ -23,6 +24,8 @@ enum Command {
     Info(info::Args),
     /// Time the engines on fixed cases.
     Bench(bench::Args),
+    /// Convert a packing between the jamkit and the reference format.
+    Convert(convert::Args),
 }
 
 fn main() -> ExitCode {
@@ -31,6 +34,7 @@ fn main() -> ExitCode {
         Command::Create(a) => create::run(a),
         Command::Info(a) => info::run(a),
         Command::Bench(a) => bench::run(a),
+        Command::Convert(a) => convert::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
