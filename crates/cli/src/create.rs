@@ -1,10 +1,328 @@
-//! `jamkit create`.
+//! `jamkit create`: an ensemble of shear-stabilised packings at one (N, P0), made in parallel.
+//!
+//! Every packing is written (atomically) as soon as it is done, as
+//! `OUT/N{N}-P{P0}-s{seed}-{index:05}.jamkit` in jamkit's own format, with its creation
+//! record (iterations, termination, residuals, seconds) in the file's header. A row per
+//! packing is appended to `OUT/summary.csv` as it finishes; at the end the summary is
+//! rewritten from the packing files, in index order. A rerun skips every packing whose file
+//! exists, so a killed run loses at most the packings in flight.
+
+use anyhow::{bail, Context, Result};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use jamkit_core::{
+    contacts, evaluate, rattler_analysis, Harmonic, NeighborList, Observables, Real,
+};
+use jamkit_io::{read_jamkit, write_atomic, write_jamkit, CsvAppender, JamkitPacking, Metadata};
+use jamkit_sim::create::{create, CreateParams, Created};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::time::Instant;
 
 /// Arguments of `jamkit create`.
-#[derive(clap::Args)]
-pub struct Args {}
+#[derive(clap::Args, Clone)]
+pub struct Args {
+    /// Number of disks N (even, at least 4; half small R = 1, half large R = 1.4).
+    #[arg(long)]
+    pub n: usize,
+    /// Target pressure P0 (units of k; the paper uses 1e-7 … 1e-1).
+    #[arg(long, allow_negative_numbers = true)]
+    pub pressure: f64,
+    /// Number of packings.
+    #[arg(long, default_value_t = 1)]
+    pub count: u64,
+    /// Master seed; member k uses a seed derived from (seed, N, P0, k).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Index of the first packing (array jobs split an ensemble by index ranges).
+    #[arg(long, default_value_t = 0)]
+    pub first_index: u64,
+    /// Output directory (created if missing).
+    #[arg(long, default_value = "jamkit-out")]
+    pub out: PathBuf,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// FIRE iteration budget of the final stage.
+    #[arg(long, default_value_t = 5_000_000)]
+    pub max_iter: usize,
+    /// No progress bar or final message.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// One row of `summary.csv`.
+#[derive(Serialize, Clone, Debug)]
+pub struct SummaryRow {
+    /// Packing file name (relative to the output directory).
+    pub file: String,
+    /// Number of disks.
+    pub n: usize,
+    /// Target pressure P0 (k).
+    pub p0: Real,
+    /// Master seed.
+    pub seed: u64,
+    /// Member index.
+    pub index: u64,
+    /// Measured pressure P (k).
+    pub pressure: Real,
+    /// Packing fraction.
+    pub phi: Real,
+    /// Contact number Z among non-rattlers.
+    pub z: Real,
+    /// Contacts between non-rattlers N_c.
+    pub contacts: usize,
+    /// Rattlers.
+    pub rattlers: usize,
+    /// Excess contacts N_c − (2N'+1).
+    pub excess_contacts: i64,
+    /// σxx (k, tension-positive).
+    pub sigma_xx: Real,
+    /// σyy (k).
+    pub sigma_yy: Real,
+    /// σxy (k).
+    pub sigma_xy: Real,
+    /// Energy U (k·R_s²).
+    pub energy: Real,
+    /// Enthalpy H = U + P0·A (k·R_s²).
+    pub enthalpy: Real,
+    /// FIRE iterations, both stages.
+    pub iterations: u64,
+    /// Why the final stage stopped.
+    pub termination: String,
+    /// Largest non-rattler net force / mean contact force.
+    pub res_force: Real,
+    /// |P − P0| / P0.
+    pub res_pressure: Real,
+    /// |σxy| / P0.
+    pub res_shear: Real,
+    /// |τ| / P0.
+    pub res_tau: Real,
+    /// Tolerance applied (max of 1e-12 and the round-off floor).
+    pub tolerance: Real,
+    /// Wall time of the creation (s).
+    pub seconds: Real,
+}
+
+fn file_name(n: usize, p0: Real, seed: u64, index: u64) -> String {
+    format!("N{n}-P{p0:e}-s{seed}-{index:05}.jamkit")
+}
+
+fn record(c: &Created, seconds: Real) -> Vec<(String, String)> {
+    let r = &c.relax.residuals;
+    vec![
+        ("iterations".into(), c.iterations().to_string()),
+        (
+            "resolve_iterations".into(),
+            c.resolve.iterations.to_string(),
+        ),
+        ("termination".into(), c.relax.reason.as_str().into()),
+        ("res_force".into(), format!("{:?}", r.force)),
+        ("res_pressure".into(), format!("{:?}", r.pressure)),
+        ("res_shear".into(), format!("{:?}", r.shear_stress)),
+        ("res_tau".into(), format!("{:?}", r.tau)),
+        ("tolerance".into(), format!("{:?}", c.relax.tolerance)),
+        ("seconds".into(), format!("{seconds:.6}")),
+    ]
+}
+
+/// The summary row of a stored packing, from the packing itself and its creation record.
+pub fn summary_row(path: &Path, jp: &JamkitPacking) -> Result<SummaryRow> {
+    let p = &jp.packing;
+    let mut nl = NeighborList::new(0.3);
+    nl.build(p)
+        .with_context(|| format!("{}: cannot build neighbour list", path.display()))?;
+    let e = evaluate(p, &nl, &Harmonic::default());
+    let obs = Observables::from_evaluation(p, &e);
+    let ra = rattler_analysis(p.n(), &contacts(p, &nl));
+    let extra = |k: &str| {
+        jp.meta
+            .extra
+            .iter()
+            .find(|(key, _)| key == k)
+            .map(|(_, v)| v.as_str())
+    };
+    let num = |k: &str| -> Result<Real> {
+        let v =
+            extra(k).with_context(|| format!("{}: creation record lacks `{k}`", path.display()))?;
+        v.parse()
+            .with_context(|| format!("{}: `{k} = {v}` is not a number", path.display()))
+    };
+    Ok(SummaryRow {
+        file: path
+            .file_name()
+            .map(|f| f.to_string_lossy().into_owned())
+            .unwrap_or_default(),
+        n: p.n(),
+        p0: p.p0,
+        seed: jp.meta.seed.unwrap_or(0),
+        index: jp.meta.index.unwrap_or(0),
+        pressure: obs.pressure,
+        phi: obs.phi,
+        z: ra.z(),
+        contacts: ra.contacts,
+        rattlers: ra.n_rattlers,
+        excess_contacts: ra.excess_contacts(),
+        sigma_xx: obs.stress[0],
+        sigma_yy: obs.stress[2],
+        sigma_xy: obs.stress[1],
+        energy: obs.energy,
+        enthalpy: obs.enthalpy,
+        iterations: num("iterations")? as u64,
+        termination: extra("termination").unwrap_or("unknown").to_string(),
+        res_force: num("res_force")?,
+        res_pressure: num("res_pressure")?,
+        res_shear: num("res_shear")?,
+        res_tau: num("res_tau")?,
+        tolerance: num("tolerance")?,
+        seconds: num("seconds")?,
+    })
+}
+
+/// What a `create` run did.
+pub struct Report {
+    /// Packings made in this run.
+    pub made: u64,
+    /// Packings found already done and skipped.
+    pub skipped: u64,
+    /// Rows of the final summary, in index order.
+    pub rows: Vec<SummaryRow>,
+    /// Path of the summary table.
+    pub summary: PathBuf,
+}
+
+fn validate(args: &Args) -> Result<()> {
+    CreateParams::new(args.n, args.pressure, args.seed, 0)
+        .validate()
+        .context("bad --n or --pressure")?;
+    if args.count == 0 {
+        bail!("--count must be at least 1");
+    }
+    if args.threads == Some(0) {
+        bail!("--threads must be at least 1");
+    }
+    if args.max_iter == 0 {
+        bail!("--max-iter must be at least 1");
+    }
+    Ok(())
+}
+
+/// Create the ensemble described by `args` (see the module docs).
+pub fn run_ensemble(args: &Args) -> Result<Report> {
+    validate(args)?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create output directory {}", args.out.display()))?;
+    let indices: Vec<u64> = (args.first_index..args.first_index + args.count).collect();
+    let path_of = |k: u64| {
+        args.out
+            .join(file_name(args.n, args.pressure, args.seed, k))
+    };
+    let todo: Vec<u64> = indices
+        .iter()
+        .copied()
+        .filter(|&k| !path_of(k).exists())
+        .collect();
+    let skipped = (indices.len() - todo.len()) as u64;
+    let summary = args.out.join("summary.csv");
+    let table = Mutex::new(CsvAppender::open(&summary)?);
+    let bar = ProgressBar::new(todo.len() as u64);
+    if args.quiet || !std::io::stderr().is_terminal() {
+        bar.set_draw_target(ProgressDrawTarget::hidden());
+    }
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:40}] {pos}/{len} packings, ETA {eta}",
+        )
+        .expect("valid template"),
+    );
+    let created_by = format!("jamkit {} create", env!("CARGO_PKG_VERSION"));
+    let work = |k: u64| -> Result<()> {
+        let mut params = CreateParams::new(args.n, args.pressure, args.seed, k);
+        params.fire.max_iter = args.max_iter;
+        let t = Instant::now();
+        let c = create(&params)?;
+        let secs = t.elapsed().as_secs_f64();
+        let path = path_of(k);
+        let jp = JamkitPacking {
+            packing: c.packing.clone(),
+            meta: Metadata {
+                seed: Some(args.seed),
+                index: Some(k),
+                created_by: Some(created_by.clone()),
+                extra: record(&c, secs),
+            },
+        };
+        write_jamkit(&path, &jp)?;
+        let row = summary_row(&path, &jp)?;
+        table
+            .lock()
+            .map_err(|_| anyhow::anyhow!("summary writer poisoned"))?
+            .write(&row)?;
+        bar.inc(1);
+        Ok(())
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads.unwrap_or(0))
+        .build()?;
+    let results: Vec<Result<()>> = pool.install(|| todo.par_iter().map(|&k| work(k)).collect());
+    bar.finish_and_clear();
+    for r in results {
+        r?;
+    }
+    drop(table);
+    // the final summary, from the files themselves, in index order
+    let mut rows = Vec::with_capacity(indices.len());
+    for &k in &indices {
+        let path = path_of(k);
+        let jp = read_jamkit(&path)?;
+        rows.push(summary_row(&path, &jp)?);
+    }
+    write_summary(&summary, &rows)?;
+    Ok(Report {
+        made: todo.len() as u64,
+        skipped,
+        rows,
+        summary,
+    })
+}
+
+/// Rewrite a summary table atomically.
+fn write_summary(path: &Path, rows: &[SummaryRow]) -> Result<()> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    for r in rows {
+        w.serialize(r)?;
+    }
+    let bytes = w
+        .into_inner()
+        .map_err(|e| anyhow::anyhow!("summary buffer: {e}"))?;
+    write_atomic(path, &bytes)?;
+    Ok(())
+}
 
 /// Run `jamkit create`.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("jamkit create is not built yet")
+pub fn run(args: Args) -> Result<()> {
+    let t = Instant::now();
+    let report = run_ensemble(&args)?;
+    if !args.quiet {
+        let bad = report
+            .rows
+            .iter()
+            .filter(|r| r.termination != "converged")
+            .count();
+        eprintln!(
+            "{} packing(s) made, {} already present, in {:.2} s; summary: {}{}",
+            report.made,
+            report.skipped,
+            t.elapsed().as_secs_f64(),
+            report.summary.display(),
+            if bad > 0 {
+                format!(" ({bad} NOT converged: see the termination column)")
+            } else {
+                String::new()
+            }
+        );
+    }
+    Ok(())
 }

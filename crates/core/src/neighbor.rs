@@ -98,8 +98,18 @@ impl NeighborList {
         }
         self.pairs.clear();
         self.d_max = d_max;
-        let ny = (c.lyy / range).floor() as usize;
-        let nx = (c.lxx / (range * (1.0 + (c.lyx / c.lyy).abs()))).floor() as usize;
+        // cells at least as large as the list range; in a dilute box, coarser cells so that
+        // there are at most about 2N of them (memory stays O(N))
+        let cap = (2 * n).max(9);
+        let mut ny = ((c.lyy / range).floor() as usize).min(cap);
+        let mut nx = ((c.lxx / (range * (1.0 + (c.lyx / c.lyy).abs()))).floor() as usize).min(cap);
+        while nx * ny > cap {
+            if nx >= ny {
+                nx /= 2;
+            } else {
+                ny /= 2;
+            }
+        }
         if nx >= 3 && ny >= 3 && n >= 64 {
             self.build_cells(p, nx, ny, range);
         } else {
@@ -294,6 +304,22 @@ mod tests {
             let mut got: Vec<(u32, u32)> = nl.pairs().iter().map(|q| (q.i, q.j)).collect();
             got.sort();
             assert_eq!(got, brute(&p, 0.3), "tilt {tilt}");
+        }
+    }
+
+    #[test]
+    fn dilute_and_huge_boxes_stay_small_in_memory() {
+        for l in [1e3, 1e6, 1e300] {
+            let mut p = random_packing(100, 0.85, 0.0, 1);
+            p.cell = Cell::new(l, 0.0, l).unwrap();
+            let mut nl = NeighborList::new(0.3);
+            nl.build(&p).unwrap();
+            assert!(
+                nl.heads.len() <= 200,
+                "{} cells for N = 100",
+                nl.heads.len()
+            );
+            assert_eq!(nl.pairs().len(), brute(&p, 0.3).len());
         }
     }
 

@@ -105,3 +105,42 @@ fn bad_parameters_are_errors() {
         assert!(e.to_string().contains("invalid parameter"), "{e}");
     }
 }
+
+#[test]
+fn reminimising_reference_packings_leaves_them_in_place() {
+    use jamkit_sim::{minimize, BoxMode, FireParams};
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../tests/data/reference/packings");
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| !p.file_name().unwrap().to_string_lossy().starts_with("log"))
+        .collect();
+    files.sort();
+    assert_eq!(files.len(), 21);
+    for f in files {
+        let start = jamkit_io::read_reference(&f).unwrap().packing;
+        let mut p = start.clone();
+        let mut nl = NeighborList::new(0.3);
+        let out = minimize(
+            &mut p,
+            &mut nl,
+            &Harmonic::default(),
+            BoxMode::Free,
+            &FireParams::default(),
+        )
+        .unwrap();
+        assert!(out.converged(), "{}: {:?}", f.display(), out);
+        let mut worst: f64 = 0.0;
+        for i in 0..p.n() {
+            let (a, b) = (start.pos(i), p.pos(i));
+            worst = worst.max((a[0] - b[0]).hypot(a[1] - b[1]));
+        }
+        assert!(
+            worst < 1e-9,
+            "{}: moved {worst:e} in {} iterations",
+            f.display(),
+            out.iterations
+        );
+    }
+}

@@ -1,0 +1,129 @@
+//! `jamkit create` run as a user would: output files, summary, resume, bad input.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn jamkit(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_jamkit"))
+        .args(args)
+        .output()
+        .expect("run jamkit")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn summary_rows(dir: &Path) -> Vec<Vec<String>> {
+    let text = std::fs::read_to_string(dir.join("summary.csv")).unwrap();
+    text.lines()
+        .skip(1)
+        .map(|l| l.split(',').map(String::from).collect())
+        .collect()
+}
+
+#[test]
+fn creates_writes_and_resumes() {
+    let dir = scratch("create-resume");
+    let d = dir.to_str().unwrap();
+    let out = jamkit(&[
+        "create",
+        "--n",
+        "16",
+        "--pressure",
+        "1e-2",
+        "--count",
+        "3",
+        "--seed",
+        "5",
+        "--out",
+        d,
+        "--quiet",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rows = summary_rows(&dir);
+    assert_eq!(rows.len(), 3);
+    for (k, r) in rows.iter().enumerate() {
+        assert_eq!(r[0], format!("N16-P1e-2-s5-0000{k}.jamkit"));
+        assert_eq!(r[4], k.to_string(), "index column");
+        assert_eq!(r[17], "converged");
+    }
+    let first = std::fs::read(dir.join("N16-P1e-2-s5-00001.jamkit")).unwrap();
+    // a "killed" run: remove one packing; the rerun remakes exactly it, bit for bit, and
+    // extends the ensemble
+    std::fs::remove_file(dir.join("N16-P1e-2-s5-00001.jamkit")).unwrap();
+    let out = jamkit(&[
+        "create",
+        "--n",
+        "16",
+        "--pressure",
+        "1e-2",
+        "--count",
+        "4",
+        "--seed",
+        "5",
+        "--out",
+        d,
+    ]);
+    assert!(out.status.success());
+    let msg = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        msg.contains("2 packing(s) made, 2 already present"),
+        "{msg}"
+    );
+    let again = std::fs::read(dir.join("N16-P1e-2-s5-00001.jamkit")).unwrap();
+    let strip = |b: &[u8]| {
+        String::from_utf8_lossy(b)
+            .lines()
+            .filter(|l| !l.starts_with("seconds"))
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    assert_eq!(
+        strip(&first),
+        strip(&again),
+        "same seed and index, same packing"
+    );
+    assert_eq!(summary_rows(&dir).len(), 4);
+    // the packing files are readable by `info`
+    let out = jamkit(&[
+        "info",
+        "--json",
+        dir.join("N16-P1e-2-s5-00003.jamkit").to_str().unwrap(),
+    ]);
+    assert!(out.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!((v["pressure"].as_f64().unwrap() - 1e-2).abs() < 1e-12);
+}
+
+#[test]
+fn bad_arguments_are_clear_errors() {
+    let dir = scratch("create-bad");
+    let d = dir.to_str().unwrap();
+    for (args, needle) in [
+        (vec!["--n", "15", "--pressure", "1e-3"], "N = 15"),
+        (vec!["--n", "2", "--pressure", "1e-3"], "N = 2"),
+        (vec!["--n", "16", "--pressure", "-1"], "pressure = -1"),
+        (vec!["--n", "16", "--pressure", "0"], "pressure = 0"),
+        (vec!["--n", "16", "--pressure", "nan"], "pressure = NaN"),
+        (vec!["--n", "16", "--pressure", "inf"], "pressure = inf"),
+        (
+            vec!["--n", "16", "--pressure", "1e-3", "--count", "0"],
+            "--count",
+        ),
+    ] {
+        let mut a = vec!["create", "--out", d];
+        a.extend(args);
+        let out = jamkit(&a);
+        assert_eq!(out.status.code(), Some(2), "{a:?}");
+        let msg = String::from_utf8_lossy(&out.stderr);
+        assert!(msg.contains(needle), "{a:?}: {msg}");
+        assert!(!msg.contains("panicked"));
+    }
+}
