@@ -22,6 +22,17 @@ pub struct Args {
     full: bool,
 }
 
+/// CPU time of the calling thread (s), from /proc/thread-self/stat (Linux; 10 ms ticks).
+/// Shown beside wall time because a busy machine inflates wall time but not CPU time.
+fn thread_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/thread-self/stat").ok()?;
+    // fields after the parenthesised command name; utime and stime are fields 14 and 15
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
+}
+
 /// Run the benchmarks.
 pub fn run(args: Args) -> Result<()> {
     let all = args.only == "all";
@@ -82,8 +93,8 @@ fn bench_create(args: &Args) -> Result<()> {
 /// for a fixed number of iterations with an unreachable tolerance.
 fn bench_fire() -> Result<()> {
     println!(
-        "{:<8} {:>6} {:>10} {:>12} {:>12}",
-        "case", "N", "seconds", "iterations", "ns/(N·it)"
+        "{:<8} {:>6} {:>10} {:>10} {:>12} {:>12} {:>14}",
+        "case", "N", "seconds", "cpu s", "iterations", "ns/(N·it)", "cpu ns/(N·it)"
     );
     for n in [256usize, 1024, 4096] {
         let mut p = create(&CreateParams::new(n, 1e-2, 2, 0))?.packing;
@@ -104,6 +115,7 @@ fn bench_fire() -> Result<()> {
         };
         let mut nl = NeighborList::new(0.3);
         let t = Instant::now();
+        let cpu0 = thread_cpu_seconds();
         let out = minimize(
             &mut p,
             &mut nl,
@@ -112,18 +124,24 @@ fn bench_fire() -> Result<()> {
             &params,
         )?;
         let secs = t.elapsed().as_secs_f64();
+        let cpu = cpu0
+            .and_then(|c0| thread_cpu_seconds().map(|c1| c1 - c0))
+            .unwrap_or(f64::NAN);
         anyhow::ensure!(
             out.iterations > 0,
             "FIRE benchmark stopped at once: {:?}",
             out.reason
         );
+        let per = |t: f64| t * 1e9 / (out.iterations as f64 * n as f64);
         println!(
-            "{:<8} {:>6} {:>10.4} {:>12} {:>12.1}",
+            "{:<8} {:>6} {:>10.4} {:>10.2} {:>12} {:>12.1} {:>14.1}",
             "fire",
             n,
             secs,
+            cpu,
             out.iterations,
-            secs * 1e9 / (out.iterations as f64 * n as f64)
+            per(secs),
+            per(cpu)
         );
     }
     Ok(())

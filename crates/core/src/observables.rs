@@ -41,8 +41,18 @@ pub fn evaluate_into<P: PairPotential>(
     let forces = &mut out.forces[..];
     let (mut e, mut wxx, mut wxy, mut wyy, mut fsum) = (0.0, 0.0, 0.0, 0.0, 0.0);
     let mut nc = 0usize;
+    // Pairs come sorted by i: the force on i is summed in registers and stored once per run
+    // of equal i, which keeps the loop free of a store-to-load chain through forces[i].
+    let (mut cur, mut fix, mut fiy) = (usize::MAX, 0.0, 0.0);
     for q in nl.pairs() {
         let (i, j) = (q.i as usize, q.j as usize);
+        if i != cur {
+            if cur != usize::MAX {
+                forces[cur][0] += fix;
+                forces[cur][1] += fiy;
+            }
+            (cur, fix, fiy) = (i, 0.0, 0.0);
+        }
         let si = frac[i];
         let sj = frac[j];
         let dsx = si[0] - sj[0] + q.shift[0];
@@ -63,10 +73,14 @@ pub fn evaluate_into<P: PairPotential>(
         fsum -= du;
         nc += 1;
         let (fx, fy) = (-g * rx, -g * ry);
-        forces[i][0] += fx;
-        forces[i][1] += fy;
+        fix += fx;
+        fiy += fy;
         forces[j][0] -= fx;
         forces[j][1] -= fy;
+    }
+    if cur != usize::MAX {
+        forces[cur][0] += fix;
+        forces[cur][1] += fiy;
     }
     out.energy = e;
     out.virial = [wxx, wxy, wyy];

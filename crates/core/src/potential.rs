@@ -7,8 +7,9 @@ use crate::Real;
 
 /// A finite-range repulsive pair potential U(r; d), zero for r ≥ d.
 pub trait PairPotential: Sync + Send {
-    /// For r < d: (U, dU/dr, d²U/dr²). Units: energy k·R_s², force k·R_s, stiffness k.
-    /// Called only with 0 < r < d.
+    /// For 0 < r ≤ d: (U, dU/dr, d²U/dr²). Units: energy k·R_s², force k·R_s, stiffness k.
+    /// U and dU/dr must vanish at r = d (callers evaluate out-of-range pairs at r = d to
+    /// stay branch-free); d²U/dr² there is the one-sided limit from inside.
     fn eval(&self, r: Real, d: Real) -> (Real, Real, Real);
 }
 

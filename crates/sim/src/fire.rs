@@ -216,12 +216,14 @@ fn residuals(
     exact: bool,
 ) -> (Residuals, Real) {
     let max_f2 = if exact {
+        // without a rigid network (every particle rattles) nothing is exempt
         let ra = rattler_analysis(p.n(), &contacts(p, nl));
+        let exempt = |k: usize| ra.n_nonrattlers() > 0 && ra.rattler[k];
         e.forces
             .iter()
-            .zip(&ra.rattler)
-            .filter(|(_, &r)| !r)
-            .map(|(f, _)| f[0] * f[0] + f[1] * f[1])
+            .enumerate()
+            .filter(|(k, _)| !exempt(*k))
+            .map(|(_, f)| f[0] * f[0] + f[1] * f[1])
             .fold(0.0, Real::max)
     } else {
         e.forces
@@ -321,10 +323,13 @@ pub fn minimize_until<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>
         let stol = params.stress_tol.max(params.floor_factor * floor);
         let stress_ok = res.pressure < stol && res.shear_stress < stol && res.tau < stol;
         // the all-particle force maximum bounds the non-rattler one; the exact test (with a
-        // rattler analysis) runs now and then, for states held up by a rattler's force
+        // rattler analysis) runs now and then near convergence, for a state held up only by
+        // a rattler's force (far from equilibrium, rattler detection means little)
         if stress_ok
             && (res.force < ftol
-                || (iter % 64 == 0 && residuals(p, nl, e, mode, true).0.force < ftol))
+                || (iter % 64 == 0
+                    && res.force < 1e3 * ftol
+                    && residuals(p, nl, e, mode, true).0.force < ftol))
         {
             return Ok(finish(p, nl, e, Termination::Converged, iter, evaluations));
         }
