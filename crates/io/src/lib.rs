@@ -24,6 +24,7 @@
 pub mod error;
 pub mod native;
 pub mod reference;
+pub mod study;
 pub mod table;
 mod text;
 
