@@ -170,13 +170,30 @@ fn stats(n: usize, p0: f64, rs: &[&MemberRecord]) -> EnsembleStats {
     }
 }
 
+/// A number for a table: fixed notation between 1e-3 and 1e4, scientific otherwise, with
+/// `digits` significant digits.
+fn num(x: f64, digits: usize) -> String {
+    let a = x.abs();
+    if a != 0.0 && (a < 1e-3 || a >= 1e4) {
+        format!("{:.*e}", digits.saturating_sub(1), x)
+    } else {
+        let mag = if a == 0.0 {
+            0
+        } else {
+            a.log10().floor() as i32
+        };
+        let decimals = (digits as i32 - 1 - mag).max(0) as usize;
+        format!("{x:.decimals$}")
+    }
+}
+
 fn est(e: &Estimate) -> String {
     if e.count == 0 || !e.mean.is_finite() {
         "–".into()
     } else if e.sem.is_finite() {
-        format!("{:.4e} ± {:.1e}", e.mean, e.sem)
+        format!("{} ± {}", num(e.mean, 4), num(e.sem, 2))
     } else {
-        format!("{:.4e}", e.mean)
+        num(e.mean, 4)
     }
 }
 
@@ -314,6 +331,14 @@ mod tests {
                 seconds: 0.0,
             }),
         }
+    }
+
+    #[test]
+    fn number_formatting() {
+        assert_eq!(num(0.84123, 4), "0.8412");
+        assert_eq!(num(4.15, 4), "4.150");
+        assert_eq!(num(1.234e-5, 3), "1.23e-5");
+        assert_eq!(num(0.0, 2), "0.0");
     }
 
     #[test]

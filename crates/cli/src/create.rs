@@ -209,6 +209,29 @@ fn validate(args: &Args) -> Result<()> {
     Ok(())
 }
 
+/// Make member `k` of the ensemble of `args`, write its file, return its summary row.
+pub fn make_one(args: &Args, k: u64) -> Result<SummaryRow> {
+    let mut params = CreateParams::new(args.n, args.pressure, args.seed, k);
+    params.fire.max_iter = args.max_iter;
+    let t = Instant::now();
+    let c = create(&params)?;
+    let secs = t.elapsed().as_secs_f64();
+    let path = args
+        .out
+        .join(file_name(args.n, args.pressure, args.seed, k));
+    let jp = JamkitPacking {
+        packing: c.packing.clone(),
+        meta: Metadata {
+            seed: Some(args.seed),
+            index: Some(k),
+            created_by: Some(format!("jamkit {} create", env!("CARGO_PKG_VERSION"))),
+            extra: record(&c, secs),
+        },
+    };
+    write_jamkit(&path, &jp)?;
+    summary_row(&path, &jp)
+}
+
 /// Create the ensemble described by `args` (see the module docs).
 pub fn run_ensemble(args: &Args) -> Result<Report> {
     validate(args)?;
@@ -237,25 +260,8 @@ pub fn run_ensemble(args: &Args) -> Result<Report> {
         )
         .expect("valid template"),
     );
-    let created_by = format!("jamkit {} create", env!("CARGO_PKG_VERSION"));
     let work = |k: u64| -> Result<()> {
-        let mut params = CreateParams::new(args.n, args.pressure, args.seed, k);
-        params.fire.max_iter = args.max_iter;
-        let t = Instant::now();
-        let c = create(&params)?;
-        let secs = t.elapsed().as_secs_f64();
-        let path = path_of(k);
-        let jp = JamkitPacking {
-            packing: c.packing.clone(),
-            meta: Metadata {
-                seed: Some(args.seed),
-                index: Some(k),
-                created_by: Some(created_by.clone()),
-                extra: record(&c, secs),
-            },
-        };
-        write_jamkit(&path, &jp)?;
-        let row = summary_row(&path, &jp)?;
+        let row = make_one(args, k)?;
         table
             .lock()
             .map_err(|_| anyhow::anyhow!("summary writer poisoned"))?

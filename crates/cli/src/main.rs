@@ -7,6 +7,7 @@ mod bench;
 mod convert;
 mod create;
 mod info;
+mod study;
 
 /// jamkit: a toolkit for jammed soft-disk packings.
 #[derive(Parser)]
@@ -22,6 +23,10 @@ enum Command {
     Create(create::Args),
     /// Print a packing's properties.
     Info(info::Args),
+    /// Run a study: ensembles over an (N, P0) grid, ending in its report.
+    Study(study::Args),
+    /// Write the report of a study directory from its stored records.
+    Report(study::ReportArgs),
     /// Time the engines on fixed cases.
     Bench(bench::Args),
     /// Convert a packing between the jamkit and the reference format.
@@ -34,6 +39,8 @@ fn main() -> ExitCode {
         Command::Create(a) => create::run(a),
         Command::Info(a) => info::run(a),
         Command::Bench(a) => bench::run(a),
+        Command::Study(a) => study::run(a),
+        Command::Report(a) => study::run_report(a),
         Command::Convert(a) => convert::run(a),
     };
     match result {
