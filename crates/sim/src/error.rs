@@ -19,4 +19,7 @@ pub enum SimError {
     /// The state handed in is invalid.
     #[error(transparent)]
     Core(#[from] CoreError),
+    /// An observer could not record a result (e.g. a file write failed).
+    #[error("output failed: {0}")]
+    Output(String),
 }

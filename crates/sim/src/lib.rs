@@ -7,6 +7,8 @@
 pub mod create;
 pub mod error;
 pub mod fire;
+pub mod newton;
+pub mod shear;
 
 pub use error::SimError;
 pub use fire::{minimize, minimize_until, BoxMode, FireParams, Outcome, Residuals, Termination};

@@ -1,0 +1,743 @@
+//! Quasistatic simple shear and the search for contact changes.
+//!
+//! **Deformation.** Simple shear at fixed area and aspect ratio: the box L1 = (Lxx, 0),
+//! L2 = (Lyx, Lyy) of the starting packing becomes L2 = (Lyx + γ·Lyy, Lyy) at geometric strain
+//! γ (dimensionless). The reference code's strain is Δα = (1 + δ)·γ with
+//! δ = √(Lyy/Lxx) − 1; both are reported.
+//!
+//! **Relaxation.** Every strain is reached from an already relaxed state: the box is set on
+//! that state's fractional coordinates (an affine displacement of the particles by the strain
+//! increment) and the particles relax at fixed box with [`crate::newton`] to the design
+//! guide's force criterion. Which relaxed state a strain starts from:
+//! * stepping up: the previous step;
+//! * a bisection probe: the highest relaxed strain below it that shows no change (the lower
+//!   end of the bracket), so that every probe is approached from below, along the path the
+//!   forward shear takes, and its network is judged on the state relaxed at that strain;
+//! * the next search: the last relaxed probe of the previous search, whichever end of the
+//!   bracket that was — what the reference code does, so the step sequence matches its files.
+//! The starting packing itself is first relaxed at γ = 0 with the same criterion.
+//!
+//! **Contact changes.** The network is the set of contacts between non-rattlers
+//! ([`jamkit_core::rattler_analysis`]). A search compares every relaxed state with the network
+//! at its start and brackets the first strain at which it differs:
+//! 1. step x → x·f, starting at x₀ (the first search: x₀ = 1e-8, f = 10, i.e.
+//!    x = 1e-9·10^ζ, ζ = 1, 2, …; later searches: from the last relaxed strain x_last with
+//!    f = 10^(1/16), x = x_last·10^(k/16), k = 1, 2, …);
+//! 2. bisect in log x, x_mid = √(x_lo·x_hi), until x_hi/x_lo ≤ 1 + 1e-6.
+//! By default x is Δα, as in the reference code (its schedule is in its own strain variable);
+//! [`StrainUnits::Gamma`] runs the same schedule in γ. The change is reported between the
+//! states at x_lo (before) and x_hi (after). Its class ([`ChangeKind`]): *break* (contacts
+//! lost — a particle losing its third contact turns rattler and takes its other contacts out
+//! of the network: still one break), *make* (contacts gained), *make_rattler* (contacts gained
+//! and a former rattler joins the network), *mixed* (both gained and lost). Successive
+//! searches are each referenced to the network just after the previous change.
+//!
+//! **Moduli** (units k, per unit γ). G0 = (σxy(γ₀) − σxy(0))/γ₀ at the small strain
+//! Δα₀ = 1e-7 — the reference's "G0_per_gamma". After each change,
+//! G = (σxy(γ_a(1 + ε)) − σxy(γ_a))/(γ_a·ε) with ε = 1e-4 from the post-change state γ_a,
+//! reported only if the network does not change again within that step. Before the first
+//! change, σxy(γ) − σxy(0) = G2·γ + λ·γ² is fitted by least squares to all relaxed states
+//! without change, and Q = λ·γ*/G2 (γ* the last strain before the change; the paper's
+//! Sec. V).
+//!
+//! **Rigidity.** At fixed box N' non-rattlers have 2N' − 2 degrees of freedom (translations
+//! removed); a state of self-stress needs N_c ≥ 2N' − 1 contacts between them. A relaxed state
+//! with fewer contacts (or none) has lost rigidity: the search records it and stops.
+//!
+//! Results stream to a [`ShearObserver`] as they are produced, so that a killed run keeps what
+//! it had written.
+
+use crate::newton::{Newton, NewtonParams, Relaxation};
+use crate::{SimError, Termination};
+use jamkit_core::{
+    contacts, evaluate, rattler_analysis, Cell, Harmonic, NeighborList, Observables, Packing,
+    RattlerAnalysis, Real,
+};
+
+/// The strain variable of a schedule.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StrainUnits {
+    /// Geometric strain γ = ΔLyx/Lyy.
+    Gamma,
+    /// The reference code's Δα = (1 + δ)·γ.
+    DAlpha,
+}
+
+/// The contact-change search schedule (defaults: the reference code's).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Schedule {
+    /// Variable the numbers below are in.
+    pub units: StrainUnits,
+    /// First strain of the first search (1e-8).
+    pub first_strain: Real,
+    /// Step factor of the first search (10).
+    pub first_factor: Real,
+    /// Step factor of later searches, relative to the last relaxed strain (10^(1/16)).
+    pub later_factor: Real,
+    /// Bisection stops once x_hi/x_lo ≤ 1 + this (1e-6).
+    pub bracket_tol: Real,
+    /// No strain beyond this is tried (1.0).
+    pub max_strain: Real,
+    /// Strain of the G0 probe (1e-7: the reference's G0 at Δα = 1e-7).
+    pub g0_strain: Real,
+    /// Relative strain step ε of the modulus probe after each change (1e-4).
+    pub modulus_step: Real,
+}
+
+impl Default for Schedule {
+    fn default() -> Self {
+        Self {
+            units: StrainUnits::DAlpha,
+            first_strain: 1e-8,
+            first_factor: 10.0,
+            later_factor: (10.0 as Real).powf(1.0 / 16.0),
+            bracket_tol: 1e-6,
+            max_strain: 1.0,
+            g0_strain: 1e-7,
+            modulus_step: 1e-4,
+        }
+    }
+}
+
+impl Schedule {
+    /// Check the schedule once.
+    pub fn validate(&self) -> Result<(), SimError> {
+        let positive = [
+            ("first_strain", self.first_strain),
+            ("bracket_tol", self.bracket_tol),
+            ("max_strain", self.max_strain),
+            ("g0_strain", self.g0_strain),
+            ("modulus_step", self.modulus_step),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(SimError::InvalidParameter {
+                    name,
+                    value: v.to_string(),
+                    why: "must be positive and finite",
+                });
+            }
+        }
+        for (name, v) in [
+            ("first_factor", self.first_factor),
+            ("later_factor", self.later_factor),
+        ] {
+            if !(v.is_finite() && v > 1.0) {
+                return Err(SimError::InvalidParameter {
+                    name,
+                    value: v.to_string(),
+                    why: "must be finite and greater than 1",
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Parameters of a shear run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ShearParams {
+    /// Search schedule.
+    pub schedule: Schedule,
+    /// Number of successive contact changes to find (the paper: up to 25).
+    pub changes: usize,
+    /// Relaxation settings.
+    pub relax: NewtonParams,
+    /// Verlet skin (R_s).
+    pub skin: Real,
+}
+
+impl Default for ShearParams {
+    fn default() -> Self {
+        Self {
+            schedule: Schedule::default(),
+            changes: 3,
+            relax: NewtonParams::default(),
+            skin: 0.3,
+        }
+    }
+}
+
+/// Mechanical state of one relaxed strain step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StateSummary {
+    /// Geometric strain γ.
+    pub gamma: Real,
+    /// Reference strain Δα = (1 + δ)·γ.
+    pub dalpha: Real,
+    /// Stress [σxx, σxy, σyy], tension-positive (k).
+    pub stress: [Real; 3],
+    /// Pressure P = −(σxx + σyy)/2 (k).
+    pub pressure: Real,
+    /// Elastic energy U (k·R_s²).
+    pub energy: Real,
+    /// N_c: contacts between non-rattlers.
+    pub contacts: usize,
+    /// Z = 2N_c/N'.
+    pub z: Real,
+    /// Number of rattlers.
+    pub rattlers: usize,
+}
+
+/// What a relaxed step was for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Phase {
+    /// The starting packing relaxed at γ = 0.
+    Start,
+    /// The G0 probe.
+    G0,
+    /// A step of the search schedule.
+    Step,
+    /// A bisection probe.
+    Bisect,
+    /// The modulus probe after a change.
+    Modulus,
+    /// A step of fixed-strain stepping.
+    Fixed,
+}
+
+impl Phase {
+    /// Lower-case name for tables.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Phase::Start => "start",
+            Phase::G0 => "g0",
+            Phase::Step => "step",
+            Phase::Bisect => "bisect",
+            Phase::Modulus => "modulus",
+            Phase::Fixed => "fixed",
+        }
+    }
+}
+
+/// One relaxed strain step, as streamed to the observer.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepRecord {
+    /// Index of the search (0-based; the number of changes found before it).
+    pub search: usize,
+    /// What the step was for.
+    pub phase: Phase,
+    /// The relaxed state.
+    pub state: StateSummary,
+    /// Contacts made relative to the reference network (the search's start, or for fixed
+    /// stepping the previous step).
+    pub made: usize,
+    /// Contacts broken relative to the same reference.
+    pub broken: usize,
+    /// How the relaxation went.
+    pub relaxation: Relaxation,
+}
+
+/// Class of a contact change.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ChangeKind {
+    /// Contacts lost only (including a particle turning rattler).
+    Break,
+    /// Contacts gained only, between particles that were already in the network.
+    Make,
+    /// Contacts gained only, and a former rattler joins the network.
+    MakeRattler,
+    /// Contacts both gained and lost.
+    Mixed,
+}
+
+impl ChangeKind {
+    /// The name used in tables and JSON.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            ChangeKind::Break => "break",
+            ChangeKind::Make => "make",
+            ChangeKind::MakeRattler => "make_rattler",
+            ChangeKind::Mixed => "mixed",
+        }
+    }
+}
+
+/// The difference between two networks.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Classification {
+    /// The class.
+    pub kind: ChangeKind,
+    /// Pairs in the new network only (sorted, i < j, 0-based input indices).
+    pub made: Vec<(u32, u32)>,
+    /// Pairs in the old network only.
+    pub broken: Vec<(u32, u32)>,
+    /// Particles that were rattlers and are now in the network.
+    pub joined: Vec<u32>,
+    /// Particles that were in the network and are now rattlers.
+    pub became_rattlers: Vec<u32>,
+}
+
+/// Pairs of sorted `a` missing from sorted `b`.
+fn missing(a: &[(u32, u32)], b: &[(u32, u32)]) -> Vec<(u32, u32)> {
+    a.iter()
+        .filter(|x| b.binary_search(x).is_err())
+        .copied()
+        .collect()
+}
+
+/// Classify the change from network `before` to `after`; `None` if they are equal.
+pub fn classify(before: &RattlerAnalysis, after: &RattlerAnalysis) -> Option<Classification> {
+    if before.network == after.network {
+        return None;
+    }
+    let made = missing(&after.network, &before.network);
+    let broken = missing(&before.network, &after.network);
+    let flips = |from: bool| -> Vec<u32> {
+        (0..before.rattler.len())
+            .filter(|&i| before.rattler[i] == from && after.rattler[i] != from)
+            .map(|i| i as u32)
+            .collect()
+    };
+    let joined = flips(true);
+    let kind = match (made.is_empty(), broken.is_empty()) {
+        (false, false) => ChangeKind::Mixed,
+        (true, _) => ChangeKind::Break,
+        (false, true) if joined.is_empty() => ChangeKind::Make,
+        (false, true) => ChangeKind::MakeRattler,
+    };
+    Some(Classification {
+        kind,
+        made,
+        broken,
+        joined,
+        became_rattlers: flips(false),
+    })
+}
+
+/// One contact change found by the search.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ChangeEvent {
+    /// 1 for the first change, 2 for the second, …
+    pub index: usize,
+    /// Class and pairs.
+    pub change: Classification,
+    /// The last relaxed state without the change.
+    pub before: StateSummary,
+    /// The first relaxed state with it.
+    pub after: StateSummary,
+    /// Shear modulus dσxy/dγ just after the change (k); `None` if the probe saw another change.
+    pub modulus_after: Option<Real>,
+    /// Whether the post-change network is still rigid (see the module docs).
+    pub rigid: bool,
+}
+
+/// Least-squares fit σxy − σxy(0) = G2·γ + λ·γ² before the first change.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct QuadraticFit {
+    /// Linear coefficient G2 (k).
+    pub g2: Real,
+    /// Quadratic coefficient λ (k).
+    pub lambda: Real,
+    /// Q = λ·γ*/G2.
+    pub q: Real,
+    /// Number of states fitted.
+    pub points: usize,
+}
+
+/// Why a run ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StopReason {
+    /// All requested changes found (or all fixed steps done).
+    Completed,
+    /// The schedule reached its maximum strain.
+    MaxStrain,
+    /// A change left a network that is no longer rigid.
+    LostRigidity,
+    /// A relaxation did not converge; its state is not used.
+    NotConverged(Termination),
+}
+
+impl StopReason {
+    /// Lower-case name for tables and JSON.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            StopReason::Completed => "completed",
+            StopReason::MaxStrain => "max_strain",
+            StopReason::LostRigidity => "lost_rigidity",
+            StopReason::NotConverged(_) => "not_converged",
+        }
+    }
+}
+
+/// Receives results as they are produced (writers, loggers). Errors abort the run.
+pub trait ShearObserver {
+    /// A relaxed strain step.
+    fn step(&mut self, step: &StepRecord) -> Result<(), SimError>;
+    /// A contact change, with the relaxed packing just after it.
+    fn event(&mut self, event: &ChangeEvent, after: &Packing) -> Result<(), SimError>;
+}
+
+/// An observer that keeps nothing.
+pub struct NoObserver;
+
+impl ShearObserver for NoObserver {
+    fn step(&mut self, _: &StepRecord) -> Result<(), SimError> {
+        Ok(())
+    }
+    fn event(&mut self, _: &ChangeEvent, _: &Packing) -> Result<(), SimError> {
+        Ok(())
+    }
+}
+
+/// Result of [`find_changes`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct ChangeRun {
+    /// The starting packing relaxed at γ = 0.
+    pub start: StateSummary,
+    /// G0 = (σxy(γ₀) − σxy(0))/γ₀ (k); NaN if the probe saw a change or did not converge.
+    pub g0: Real,
+    /// The quadratic fit before the first change, if there were at least two points.
+    pub fit: Option<QuadraticFit>,
+    /// The changes, in order.
+    pub events: Vec<ChangeEvent>,
+    /// Why the run ended.
+    pub stop: StopReason,
+    /// Number of relaxations.
+    pub relaxations: usize,
+}
+
+/// A relaxed state on the shear path.
+#[derive(Clone)]
+struct Relaxed {
+    x: Real,
+    packing: Packing,
+    analysis: RattlerAnalysis,
+    summary: StateSummary,
+    relaxation: Relaxation,
+}
+
+/// The shear path of one packing: the unstrained box, the relaxer and its buffers.
+struct Path<'a> {
+    cell0: Cell,
+    /// x = scale·γ.
+    scale: Real,
+    one_plus_delta: Real,
+    nl: NeighborList,
+    newton: Newton,
+    params: &'a ShearParams,
+    relaxations: usize,
+}
+
+impl<'a> Path<'a> {
+    fn new(p: &Packing, params: &'a ShearParams) -> Self {
+        let one_plus_delta = 1.0 + p.cell.delta();
+        Self {
+            cell0: p.cell,
+            scale: match params.schedule.units {
+                StrainUnits::Gamma => 1.0,
+                StrainUnits::DAlpha => one_plus_delta,
+            },
+            one_plus_delta,
+            nl: NeighborList::new(params.skin),
+            newton: Newton::new(),
+            params,
+            relaxations: 0,
+        }
+    }
+
+    /// Relax at schedule strain `x`, starting from `base` displaced affinely.
+    fn relax_at(&mut self, base: &Packing, x: Real) -> Result<Relaxed, SimError> {
+        let gamma = x / self.scale;
+        let mut p = base.clone();
+        p.set_cell_affine(self.cell0.sheared(gamma));
+        let pot = Harmonic::default();
+        let relaxation = self
+            .newton
+            .relax(&mut p, &mut self.nl, &pot, &self.params.relax)?;
+        self.relaxations += 1;
+        let analysis = rattler_analysis(p.n(), &contacts(&p, &self.nl));
+        let obs = Observables::from_evaluation(&p, &evaluate(&p, &self.nl, &pot));
+        let summary = StateSummary {
+            gamma,
+            dalpha: gamma * self.one_plus_delta,
+            stress: obs.stress,
+            pressure: obs.pressure,
+            energy: obs.energy,
+            contacts: analysis.contacts,
+            z: analysis.z(),
+            rattlers: analysis.n_rattlers,
+        };
+        Ok(Relaxed {
+            x,
+            packing: p,
+            analysis,
+            summary,
+            relaxation,
+        })
+    }
+}
+
+fn record(
+    obs: &mut dyn ShearObserver,
+    search: usize,
+    phase: Phase,
+    s: &Relaxed,
+    reference: &RattlerAnalysis,
+) -> Result<(), SimError> {
+    obs.step(&StepRecord {
+        search,
+        phase,
+        state: s.summary,
+        made: missing(&s.analysis.network, &reference.network).len(),
+        broken: missing(&reference.network, &s.analysis.network).len(),
+        relaxation: s.relaxation,
+    })
+}
+
+/// Whether a network with N' non-rattlers and N_c contacts can hold a state of self-stress at
+/// fixed box: N' > 0 and N_c ≥ 2N' − 1.
+pub fn is_rigid(a: &RattlerAnalysis) -> bool {
+    let n = a.n_nonrattlers();
+    n > 0 && a.contacts + 1 >= 2 * n
+}
+
+fn fit_quadratic(points: &[(Real, Real)], gamma_star: Real) -> Option<QuadraticFit> {
+    if points.len() < 2 || !(gamma_star > 0.0) {
+        return None;
+    }
+    // scaled variable t = γ/γ* keeps the normal equations well conditioned
+    let (mut s2, mut s3, mut s4, mut b1, mut b2) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for &(g, s) in points {
+        let t = g / gamma_star;
+        s2 += t * t;
+        s3 += t * t * t;
+        s4 += t * t * t * t;
+        b1 += t * s;
+        b2 += t * t * s;
+    }
+    let det = s2 * s4 - s3 * s3;
+    if !(det.abs() > 1e-300) {
+        return None;
+    }
+    let a = (b1 * s4 - b2 * s3) / det; // = G2·γ*
+    let b = (s2 * b2 - s3 * b1) / det; // = λ·γ*²
+    let g2 = a / gamma_star;
+    let lambda = b / (gamma_star * gamma_star);
+    Some(QuadraticFit {
+        g2,
+        lambda,
+        q: lambda * gamma_star / g2,
+        points: points.len(),
+    })
+}
+
+/// Search `params.changes` successive contact changes of `packing` under simple shear (see
+/// the module docs), streaming steps and events to `observer`.
+pub fn find_changes(
+    packing: &Packing,
+    params: &ShearParams,
+    observer: &mut dyn ShearObserver,
+) -> Result<ChangeRun, SimError> {
+    params.schedule.validate()?;
+    params.relax.validate()?;
+    packing.validate()?;
+    let sch = &params.schedule;
+    let mut path = Path::new(packing, params);
+    let start = path.relax_at(packing, 0.0)?;
+    let mut run = ChangeRun {
+        start: start.summary,
+        g0: Real::NAN,
+        fit: None,
+        events: Vec::new(),
+        stop: StopReason::Completed,
+        relaxations: 0,
+    };
+    record(observer, 0, Phase::Start, &start, &start.analysis)?;
+    if !start.relaxation.outcome.converged() {
+        run.stop = StopReason::NotConverged(start.relaxation.outcome.reason);
+        run.relaxations = path.relaxations;
+        return Ok(run);
+    }
+    if !is_rigid(&start.analysis) {
+        run.stop = StopReason::LostRigidity;
+        run.relaxations = path.relaxations;
+        return Ok(run);
+    }
+    // G0 probe
+    let g0 = path.relax_at(&start.packing, sch.g0_strain)?;
+    record(observer, 0, Phase::G0, &g0, &start.analysis)?;
+    if g0.relaxation.outcome.converged() && g0.analysis.network == start.analysis.network {
+        run.g0 = (g0.summary.stress[1] - start.summary.stress[1]) / g0.summary.gamma;
+    }
+    let mut fit_points: Vec<(Real, Real)> = Vec::new();
+    if run.g0.is_finite() {
+        fit_points.push((g0.summary.gamma, g0.summary.stress[1] - start.summary.stress[1]));
+    }
+    let mut reference = start.analysis.clone();
+    let mut last = start;
+    'searches: for k in 0..params.changes {
+        let (mut x, factor) = if k == 0 {
+            (sch.first_strain, sch.first_factor)
+        } else {
+            (last.x * sch.later_factor, sch.later_factor)
+        };
+        let mut lo = last;
+        // 1. step up until the network differs from the reference
+        let mut hi = loop {
+            if x > sch.max_strain {
+                run.stop = StopReason::MaxStrain;
+                break 'searches;
+            }
+            let s = path.relax_at(&lo.packing, x)?;
+            record(observer, k, Phase::Step, &s, &reference)?;
+            if !s.relaxation.outcome.converged() {
+                run.stop = StopReason::NotConverged(s.relaxation.outcome.reason);
+                break 'searches;
+            }
+            if s.analysis.network != reference.network {
+                break s;
+            }
+            if k == 0 {
+                fit_points.push((s.summary.gamma, s.summary.stress[1] - run.start.stress[1]));
+            }
+            lo = s;
+            x *= factor;
+        };
+        // 2. bisect in log strain (arithmetically while the lower end is γ = 0)
+        let mut last_is_hi = true;
+        while hi.x > lo.x * (1.0 + sch.bracket_tol) {
+            let mid = if lo.x > 0.0 {
+                (lo.x * hi.x).sqrt()
+            } else {
+                0.5 * hi.x
+            };
+            let s = path.relax_at(&lo.packing, mid)?;
+            record(observer, k, Phase::Bisect, &s, &reference)?;
+            if !s.relaxation.outcome.converged() {
+                run.stop = StopReason::NotConverged(s.relaxation.outcome.reason);
+                break 'searches;
+            }
+            if s.analysis.network != reference.network {
+                hi = s;
+                last_is_hi = true;
+            } else {
+                if k == 0 {
+                    fit_points.push((s.summary.gamma, s.summary.stress[1] - run.start.stress[1]));
+                }
+                lo = s;
+                last_is_hi = false;
+            }
+        }
+        let change = classify(&reference, &hi.analysis)
+            .expect("the upper end of the bracket differs from the reference network");
+        if k == 0 {
+            run.fit = fit_quadratic(&fit_points, lo.summary.gamma);
+        }
+        // 3. modulus just after the change
+        let probe_x = hi.x * (1.0 + sch.modulus_step);
+        let probe = path.relax_at(&hi.packing, probe_x)?;
+        record(observer, k, Phase::Modulus, &probe, &reference)?;
+        let modulus_after = (probe.relaxation.outcome.converged()
+            && probe.analysis.network == hi.analysis.network)
+            .then(|| {
+                (probe.summary.stress[1] - hi.summary.stress[1])
+                    / (probe.summary.gamma - hi.summary.gamma)
+            });
+        let rigid = is_rigid(&hi.analysis);
+        let event = ChangeEvent {
+            index: k + 1,
+            change,
+            before: lo.summary,
+            after: hi.summary,
+            modulus_after,
+            rigid,
+        };
+        observer.event(&event, &hi.packing)?;
+        run.events.push(event);
+        if !rigid {
+            run.stop = StopReason::LostRigidity;
+            break;
+        }
+        reference = hi.analysis.clone();
+        last = if last_is_hi { hi } else { lo };
+    }
+    run.relaxations = path.relaxations;
+    Ok(run)
+}
+
+/// Result of [`shear_steps`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct StepRun {
+    /// The relaxed states, the start (γ = 0) first.
+    pub states: Vec<StateSummary>,
+    /// Why the run ended.
+    pub stop: StopReason,
+}
+
+/// Fixed-strain stepping for stress–strain curves: relax at x_m = x_max·m/M, m = 0 … M (x in
+/// `params.schedule.units`), each step from the previous one. Each record's made/broken counts
+/// are relative to the previous step.
+pub fn shear_steps(
+    packing: &Packing,
+    to_strain: Real,
+    steps: usize,
+    params: &ShearParams,
+    observer: &mut dyn ShearObserver,
+) -> Result<StepRun, SimError> {
+    params.relax.validate()?;
+    packing.validate()?;
+    if !to_strain.is_finite() || steps == 0 {
+        return Err(SimError::InvalidParameter {
+            name: "to_strain/steps",
+            value: format!("{to_strain}/{steps}"),
+            why: "need a finite strain and at least one step",
+        });
+    }
+    let mut path = Path::new(packing, params);
+    let mut prev = path.relax_at(packing, 0.0)?;
+    record(observer, 0, Phase::Start, &prev, &prev.analysis)?;
+    let mut run = StepRun {
+        states: vec![prev.summary],
+        stop: StopReason::Completed,
+    };
+    for m in 0..=steps {
+        if !prev.relaxation.outcome.converged() {
+            run.stop = StopReason::NotConverged(prev.relaxation.outcome.reason);
+            break;
+        }
+        if m == steps {
+            break;
+        }
+        let x = to_strain * (m + 1) as Real / steps as Real;
+        let s = path.relax_at(&prev.packing, x)?;
+        record(observer, 0, Phase::Fixed, &s, &prev.analysis)?;
+        run.states.push(s.summary);
+        prev = s;
+    }
+    Ok(run)
+}
+
+/// Timing of [`bench_shear`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BenchResult {
+    /// Wall time of the search (s), excluding packing creation.
+    pub seconds: Real,
+    /// Relaxations performed.
+    pub relaxations: usize,
+    /// Changes found.
+    pub changes: usize,
+}
+
+/// Benchmark: create a packing (N, P0, seed, index) and time the search for `changes`
+/// contact changes with the default schedule.
+pub fn bench_shear(
+    n: usize,
+    p0: Real,
+    seed: u64,
+    index: u64,
+    changes: usize,
+) -> Result<BenchResult, SimError> {
+    let made = crate::create::create(&crate::create::CreateParams::new(n, p0, seed, index))?;
+    let params = ShearParams {
+        changes,
+        ..Default::default()
+    };
+    let t = std::time::Instant::now();
+    let run = find_changes(&made.packing, &params, &mut NoObserver)?;
+    Ok(BenchResult {
+        seconds: t.elapsed().as_secs_f64(),
+        relaxations: run.relaxations,
+        changes: run.events.len(),
+    })
+}
