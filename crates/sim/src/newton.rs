@@ -118,22 +118,44 @@ pub struct Newton {
     saved: Vec<[Real; 2]>,
 }
 
-/// Residual and tolerance of an evaluation, as in [`crate::fire`].
-fn force_residual(p: &Packing, nl: &NeighborList, e: &Evaluation, floor_factor: Real) -> (Real, Real) {
+/// Largest net force on a rattler relative to the mean contact force that still counts as
+/// relaxed. Rattlers carry no load, so the design guide's criterion ignores them; but the
+/// geometric rattler rule assumes force balance, and in a state far from it (just after an
+/// affine step) it can declare most of the network "rattlers" and hide large forces. A
+/// loose bound on rattler forces rules such states out.
+const RATTLER_FORCE_TOL: Real = 1e-6;
+
+/// Residual and round-off floor of an evaluation, as in [`crate::fire`]: the largest net
+/// force on a non-rattler relative to the mean contact force — or, when a rattler's force
+/// exceeds [`RATTLER_FORCE_TOL`] (or the network is empty), the largest force of all.
+fn force_residual(
+    p: &Packing,
+    nl: &NeighborList,
+    e: &Evaluation,
+    floor_factor: Real,
+) -> (Real, Real) {
     if e.contacts == 0 {
         return (Real::INFINITY, Real::INFINITY);
     }
     let fmean = e.force_sum / e.contacts as Real;
     let ra = rattler_analysis(p.n(), &contacts(p, nl));
-    let max_f2 = e
-        .forces
-        .iter()
-        .zip(&ra.rattler)
-        .filter(|(_, &r)| !r)
-        .map(|(f, _)| f[0] * f[0] + f[1] * f[1])
-        .fold(0.0, Real::max);
+    let (mut network, mut rattlers) = (0.0 as Real, 0.0 as Real);
+    for (f, &r) in e.forces.iter().zip(&ra.rattler) {
+        let f2 = f[0] * f[0] + f[1] * f[1];
+        if r {
+            rattlers = rattlers.max(f2);
+        } else {
+            network = network.max(f2);
+        }
+    }
+    let (network, rattlers) = (network.sqrt() / fmean, rattlers.sqrt() / fmean);
+    let res = if ra.contacts == 0 || rattlers > RATTLER_FORCE_TOL {
+        network.max(rattlers)
+    } else {
+        network
+    };
     let floor = floor_factor * Real::EPSILON * p.cell.lxx.max(p.cell.lyy) / fmean;
-    (max_f2.sqrt() / fmean, floor)
+    (res, floor)
 }
 
 #[inline]

@@ -12,7 +12,9 @@
 //! * stepping up: the previous step;
 //! * a bisection probe: the highest relaxed strain below it that shows no change (the lower
 //!   end of the bracket), so that every probe is approached from below, along the path the
-//!   forward shear takes, and its network is judged on the state relaxed at that strain;
+//!   forward shear takes, and its network is judged on the state relaxed at that strain
+//!   ([`ProbeStart::LastRelaxed`] instead starts from the last probe, as the reference code
+//!   does; the two differ only across hysteretic changes);
 //! * the next search: the last relaxed probe of the previous search, whichever end of the
 //!   bracket that was — what the reference code does, so the step sequence matches its files.
 //! The starting packing itself is first relaxed at γ = 0 with the same criterion.
@@ -63,6 +65,19 @@ pub enum StrainUnits {
     DAlpha,
 }
 
+/// Which relaxed state a bisection probe starts from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ProbeStart {
+    /// The lower end of the bracket: every probe is approached from below, as in a forward
+    /// shear (the default).
+    BracketLow,
+    /// The last relaxed probe, wherever it lies — the reference code's choice. Across a
+    /// hysteretic (bistable) change a probe started above the change can stay on the new
+    /// branch, and the bisection then brackets the new branch's lower end instead of the
+    /// strain at which forward shear leaves the old branch.
+    LastRelaxed,
+}
+
 /// The contact-change search schedule (defaults: the reference code's).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Schedule {
@@ -82,6 +97,8 @@ pub struct Schedule {
     pub g0_strain: Real,
     /// Relative strain step ε of the modulus probe after each change (1e-4).
     pub modulus_step: Real,
+    /// Starting state of bisection probes.
+    pub probe_start: ProbeStart,
 }
 
 impl Default for Schedule {
@@ -95,6 +112,7 @@ impl Default for Schedule {
             max_strain: 1.0,
             g0_strain: 1e-7,
             modulus_step: 1e-4,
+            probe_start: ProbeStart::BracketLow,
         }
     }
 }
@@ -602,7 +620,11 @@ pub fn find_changes(
             } else {
                 0.5 * hi.x
             };
-            let s = path.relax_at(&lo.packing, mid)?;
+            let base = match (sch.probe_start, last_is_hi) {
+                (ProbeStart::LastRelaxed, true) => &hi.packing,
+                _ => &lo.packing,
+            };
+            let s = path.relax_at(base, mid)?;
             record(observer, k, Phase::Bisect, &s, &reference)?;
             if !s.relaxation.outcome.converged() {
                 run.stop = StopReason::NotConverged(s.relaxation.outcome.reason);

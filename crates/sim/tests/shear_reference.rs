@@ -1,0 +1,200 @@
+//! The contact-change search against the reference code (tests/data/reference): for every
+//! packing, the changes up to the first one in which a rattler joins the network come out in
+//! the same order, class and pairs, post-change Δα within 1e-5 (single contact) or 1e-3
+//! (multi-contact) relative, and G0 within 1e-5 relative.
+//!
+//! Two kinds of difference were investigated and are checked for what they are rather than
+//! passed by looser tolerances: contacts that are exact twins in the input (equal overlaps to
+//! round-off, by a symmetry of the packing) change together in f64, and hysteretic changes,
+//! where the reference's probe protocol ([`ProbeStart::LastRelaxed`]) must reproduce its
+//! number while forward shear leaves the old branch at a larger strain.
+
+use jamkit_core::{contacts, Cell, NeighborList, Packing, Real};
+use jamkit_sim::shear::{find_changes, ChangeKind, NoObserver, ProbeStart, ShearParams};
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+fn data_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/reference")
+}
+
+/// Minimal reader of the reference packing format (header with L1, L2, P0; Cartesian x, y, r).
+fn read_reference_packing(path: &Path) -> Packing {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines().filter(|l| !l.starts_with('#'));
+    let header = lines.next().unwrap();
+    let braces = |key: &str| -> [Real; 2] {
+        let rest = &header[header.find(key).unwrap() + key.len()..];
+        let inner = &rest[rest.find('{').unwrap() + 1..rest.find('}').unwrap()];
+        let v: Vec<Real> = inner.split(',').map(|s| s.trim().parse().unwrap()).collect();
+        [v[0], v[1]]
+    };
+    let l1 = braces("L1=");
+    let l2 = braces("L2=");
+    let p0: Real = header[header.find("P0=").unwrap() + 3..]
+        .split(',')
+        .next()
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
+    let cell = Cell::new(l1[0], l2[0], l2[1]).unwrap();
+    let (mut frac, mut radii) = (Vec::new(), Vec::new());
+    for l in lines {
+        let v: Vec<Real> = l
+            .split(',')
+            .map(str::trim)
+            .filter(|s| !s.is_empty())
+            .filter_map(|s| s.parse().ok())
+            .collect();
+        if v.len() == 3 {
+            frac.push(cell.to_frac([v[0], v[1]]));
+            radii.push(v[2]);
+        }
+    }
+    Packing::new(cell, frac, radii, p0).unwrap()
+}
+
+fn parse_pairs(s: &str) -> Vec<(u32, u32)> {
+    let mut v: Vec<(u32, u32)> = s
+        .split(';')
+        .filter(|t| !t.is_empty())
+        .map(|t| {
+            let (a, b) = t.split_once('-').unwrap();
+            (a.parse().unwrap(), b.parse().unwrap())
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+/// Overlap of each listed pair in the packing as given (R_s).
+fn overlaps(p: &Packing) -> HashMap<(u32, u32), Real> {
+    let mut nl = NeighborList::new(0.3);
+    nl.build(p).unwrap();
+    contacts(p, &nl)
+        .iter()
+        .map(|c| ((c.i, c.j), c.overlap))
+        .collect()
+}
+
+/// Whether our pairs are the reference's plus "twins": contacts whose overlap in the input
+/// equals that of a reference pair to 1e-12 relative, so that they change at the same strain
+/// to within f64 round-off (the reference's long-double run resolves the tie, we cannot).
+fn only_degenerate_twins(ours: &[(u32, u32)], reference: &[(u32, u32)], ov: &HashMap<(u32, u32), Real>) -> bool {
+    reference.iter().all(|q| ours.contains(q))
+        && ours.iter().filter(|q| !reference.contains(q)).all(|q| {
+            reference.iter().any(|r| {
+                let (a, b) = (ov.get(q), ov.get(r));
+                matches!((a, b), (Some(a), Some(b)) if (a - b).abs() <= 1e-12 * b.abs())
+            })
+        })
+}
+
+#[test]
+fn changes_match_the_reference_code() {
+    let csv = std::fs::read_to_string(data_dir().join("reference.csv")).unwrap();
+    let mut rows = csv.lines();
+    let names: Vec<&str> = rows.next().unwrap().split(',').collect();
+    let mut failures = Vec::new();
+    let mut explained = Vec::new();
+    let mut compared = 0;
+    for line in rows {
+        let row: HashMap<&str, &str> = names.iter().copied().zip(line.split(',')).collect();
+        let file = row["file"];
+        let p = read_reference_packing(&data_dir().join("packings").join(file));
+        // compare up to the first event in which a rattler joins (it and later ones excluded)
+        let comparable = (1..=3)
+            .take_while(|k| row[format!("cc{k}_rattler_joins").as_str()] != "1")
+            .count();
+        let params = ShearParams {
+            changes: comparable.max(1),
+            ..Default::default()
+        };
+        let t = std::time::Instant::now();
+        let run = find_changes(&p, &params, &mut NoObserver).unwrap();
+        let g0_ref: Real = row["G0_per_gamma"].parse().unwrap();
+        let g0_err = (run.g0 - g0_ref).abs() / g0_ref.abs();
+        println!(
+            "{file}: G0 {:.10e} (ref {g0_ref:.10e}, rel {g0_err:.1e}), {} relaxations, {:.3} s",
+            run.g0,
+            run.relaxations,
+            t.elapsed().as_secs_f64()
+        );
+        if g0_err > 1e-5 {
+            failures.push(format!("{file}: G0 {} vs {g0_ref}", run.g0));
+        }
+        for k in 1..=comparable {
+            let col = |c: &str| row[format!("cc{k}_{c}").as_str()];
+            let made = parse_pairs(col("made_pairs"));
+            let broken = parse_pairs(col("broken_pairs"));
+            let post: Real = col("post_dalpha").parse().unwrap();
+            let Some(e) = run.events.get(k - 1) else {
+                failures.push(format!("{file}: change {k} not found ({:?})", run.stop));
+                break;
+            };
+            let kind = match (made.is_empty(), broken.is_empty()) {
+                (false, false) => ChangeKind::Mixed,
+                (true, false) => ChangeKind::Break,
+                _ => ChangeKind::Make,
+            };
+            let rel = (e.after.dalpha - post).abs() / post;
+            let multi = made.len() + broken.len() > 1;
+            let tol = if multi { 1e-3 } else { 1e-5 };
+            println!(
+                "  cc{k}: {} made {:?} broken {:?} Δα {:.12e} (ref {post:.12e}, rel {rel:.1e})",
+                e.change.kind.as_str(),
+                e.change.made,
+                e.change.broken,
+                e.after.dalpha
+            );
+            compared += 1;
+            if e.change.kind != kind || e.change.made != made || e.change.broken != broken {
+                let ov = overlaps(&p);
+                if e.change.kind == kind
+                    && only_degenerate_twins(&e.change.made, &made, &ov)
+                    && only_degenerate_twins(&e.change.broken, &broken, &ov)
+                    && rel <= 1e-5
+                {
+                    // later searches start from a different network: stop comparing here
+                    explained.push(format!("{file} cc{k}: degenerate twin contacts"));
+                    break;
+                }
+                failures.push(format!(
+                    "{file} cc{k}: got {:?} +{:?} -{:?}, reference {:?} +{made:?} -{broken:?}",
+                    e.change.kind, e.change.made, e.change.broken, kind
+                ));
+                break;
+            }
+            if rel > tol {
+                // A hysteretic change: the reference starts bisection probes from its last
+                // probe, which above the change can stay on the new branch; forward shear from
+                // below leaves the old branch later. The reference's own probe protocol must
+                // then reproduce its number.
+                let mut theirs = params.clone();
+                theirs.schedule.probe_start = ProbeStart::LastRelaxed;
+                theirs.changes = k;
+                let r = find_changes(&p, &theirs, &mut NoObserver).unwrap();
+                let ok = multi
+                    && e.after.dalpha > post
+                    && r.events.get(k - 1).is_some_and(|f| {
+                        f.change.made == made
+                            && f.change.broken == broken
+                            && (f.after.dalpha - post).abs() <= 1e-5 * post
+                    });
+                if ok {
+                    explained.push(format!(
+                        "{file} cc{k}: hysteretic; forward shear Δα {:.10e}, reference probes {:.10e}",
+                        e.after.dalpha, r.events[k - 1].after.dalpha
+                    ));
+                    continue; // same post-change network: later changes stay comparable
+                }
+                failures.push(format!("{file} cc{k}: Δα {} vs {post} (rel {rel:.1e})", e.after.dalpha));
+            }
+        }
+    }
+    println!("{compared} changes compared; explained: {explained:#?}");
+    assert!(compared >= 50, "only {compared} changes compared");
+    assert!(explained.len() <= 2, "more exceptions than investigated: {explained:#?}");
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
