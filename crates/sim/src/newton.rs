@@ -9,9 +9,10 @@
 //! potential's u'(r), u''(r), the Hessian block of a contact is
 //! K_ij = u''·n̂n̂ᵀ + (u'/r)·(I − n̂n̂ᵀ) (units k), with ∂²U/∂x_i∂x_i ∋ K_ij and
 //! ∂²U/∂x_i∂x_j = −K_ij. Each iteration solves H·Δx = f (f the net forces) by preconditioned
-//! conjugate gradients (2×2 block-Jacobi, matrix-free products over the contacts), removes the
-//! mean of Δx (the two translation modes are null modes; removing them keeps the centre of
-//! mass where it was) and takes the step with a backtracking line search.
+//! conjugate gradients (2×2 block-Jacobi, matrix-free products over the contacts), removes
+//! the mean of Δx over the non-rattlers from every particle (the two translations are null
+//! modes; removing them keeps the centroid of the network where it was) and takes the step
+//! with a backtracking line search.
 //!
 //! **Rattlers.** The tangential term u'/r < 0 makes the Hessian of a particle held by fewer
 //! than three contacts indefinite. For contacts that touch a rattler (from the current
@@ -160,7 +161,10 @@ fn force_residual(
 
 #[inline]
 fn dot(a: &[[Real; 2]], b: &[[Real; 2]]) -> Real {
-    a.iter().zip(b).map(|(x, y)| x[0] * y[0] + x[1] * y[1]).sum()
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| x[0] * y[0] + x[1] * y[1])
+        .sum()
 }
 
 #[inline]
@@ -193,31 +197,50 @@ impl Newton {
         let mut evaluations = 0usize;
         let mut cg_total = 0usize;
         let mut iter = 0usize;
-        let outcome = |reason, iterations, evaluations, res: Real, tol: Real, floor, nl: &NeighborList| Outcome {
-            reason,
-            iterations,
-            evaluations,
-            neighbor_builds: nl.builds() - builds0,
-            residuals: Residuals {
-                force: res,
-                ..Default::default()
-            },
-            tolerance: tol,
-            floor,
-        };
+        let outcome =
+            |reason, iterations, evaluations, res: Real, tol: Real, floor, nl: &NeighborList| {
+                Outcome {
+                    reason,
+                    iterations,
+                    evaluations,
+                    neighbor_builds: nl.builds() - builds0,
+                    residuals: Residuals {
+                        force: res,
+                        ..Default::default()
+                    },
+                    tolerance: tol,
+                    floor,
+                }
+            };
         evaluate_into(p, nl, pot, &mut self.eval);
         evaluations += 1;
         loop {
             if !self.eval.energy.is_finite() {
                 return Ok(Relaxation {
-                    outcome: outcome(Termination::NonFinite, iter, evaluations, Real::NAN, Real::NAN, Real::NAN, nl),
+                    outcome: outcome(
+                        Termination::NonFinite,
+                        iter,
+                        evaluations,
+                        Real::NAN,
+                        Real::NAN,
+                        Real::NAN,
+                        nl,
+                    ),
                     cg_iterations: cg_total,
                     fire_fallback: false,
                 });
             }
             if self.eval.contacts == 0 {
                 return Ok(Relaxation {
-                    outcome: outcome(Termination::NoContacts, iter, evaluations, 0.0, 0.0, 0.0, nl),
+                    outcome: outcome(
+                        Termination::NoContacts,
+                        iter,
+                        evaluations,
+                        0.0,
+                        0.0,
+                        0.0,
+                        nl,
+                    ),
                     cg_iterations: cg_total,
                     fire_fallback: false,
                 });
@@ -226,7 +249,15 @@ impl Newton {
             let tol = params.force_tol.max(floor);
             if res < tol {
                 return Ok(Relaxation {
-                    outcome: outcome(Termination::Converged, iter, evaluations, res, tol, floor, nl),
+                    outcome: outcome(
+                        Termination::Converged,
+                        iter,
+                        evaluations,
+                        res,
+                        tol,
+                        floor,
+                        nl,
+                    ),
                     cg_iterations: cg_total,
                     fire_fallback: false,
                 });
@@ -351,13 +382,18 @@ impl Newton {
                 }
             }
         }
-        // remove the translation (null) component of the step
+        // remove the translation (null) component of the step, so that the centroid of the
+        // network stays put (rattlers moving do not drag it along)
         let mut mean = [0.0; 2];
-        for v in &self.dx {
-            mean[0] += v[0];
-            mean[1] += v[1];
+        let mut count = 0usize;
+        for (v, &r) in self.dx.iter().zip(&ra.rattler) {
+            if !r || ra.contacts == 0 {
+                mean[0] += v[0];
+                mean[1] += v[1];
+                count += 1;
+            }
         }
-        let inv = 1.0 / n as Real;
+        let inv = 1.0 / count.max(1) as Real;
         for v in &mut self.dx {
             v[0] -= mean[0] * inv;
             v[1] -= mean[1] * inv;
@@ -461,12 +497,22 @@ mod tests {
         assert!(!r.fire_fallback);
         assert!(r.outcome.iterations <= 6, "{r:?}");
         let mut nl2 = NeighborList::new(0.3);
-        let f = fire::minimize(&mut b, &mut nl2, &pot, BoxMode::Fixed, &FireParams::default()).unwrap();
+        let f = fire::minimize(
+            &mut b,
+            &mut nl2,
+            &pot,
+            BoxMode::Fixed,
+            &FireParams::default(),
+        )
+        .unwrap();
         assert!(f.converged());
         // same minimum up to a translation (rattlers may end elsewhere and shift the mean)
         let ra = rattler_analysis(a.n(), &contacts(&a, &nl));
         let network: Vec<usize> = (0..a.n()).filter(|&i| !ra.rattler[i]).collect();
-        let diff = |i: usize| a.cell.min_image([a.frac[i][0] - b.frac[i][0], a.frac[i][1] - b.frac[i][1]]);
+        let diff = |i: usize| {
+            a.cell
+                .min_image([a.frac[i][0] - b.frac[i][0], a.frac[i][1] - b.frac[i][1]])
+        };
         let mut mean = [0.0; 2];
         for &i in &network {
             let d = diff(i);

@@ -416,17 +416,22 @@ pub struct ChangeRun {
 }
 
 /// A relaxed state on the shear path.
-#[derive(Clone)]
-struct Relaxed {
-    x: Real,
-    packing: Packing,
-    analysis: RattlerAnalysis,
-    summary: StateSummary,
-    relaxation: Relaxation,
+#[derive(Clone, Debug)]
+pub struct RelaxedState {
+    /// Strain in the schedule's units.
+    pub x: Real,
+    /// The relaxed packing (box sheared by γ = x/scale).
+    pub packing: Packing,
+    /// Its contact network.
+    pub analysis: RattlerAnalysis,
+    /// Its mechanical state.
+    pub summary: StateSummary,
+    /// How the relaxation went.
+    pub relaxation: Relaxation,
 }
 
-/// The shear path of one packing: the unstrained box, the relaxer and its buffers.
-struct Path<'a> {
+/// The shear path of one packing: its unstrained box, the relaxer and its buffers.
+pub struct ShearPath<'a> {
     cell0: Cell,
     /// x = scale·γ.
     scale: Real,
@@ -437,8 +442,9 @@ struct Path<'a> {
     relaxations: usize,
 }
 
-impl<'a> Path<'a> {
-    fn new(p: &Packing, params: &'a ShearParams) -> Self {
+impl<'a> ShearPath<'a> {
+    /// The path of `p`: strain is measured from `p`'s box.
+    pub fn new(p: &Packing, params: &'a ShearParams) -> Self {
         let one_plus_delta = 1.0 + p.cell.delta();
         Self {
             cell0: p.cell,
@@ -454,8 +460,14 @@ impl<'a> Path<'a> {
         }
     }
 
-    /// Relax at schedule strain `x`, starting from `base` displaced affinely.
-    fn relax_at(&mut self, base: &Packing, x: Real) -> Result<Relaxed, SimError> {
+    /// Number of relaxations so far.
+    pub fn relaxations(&self) -> usize {
+        self.relaxations
+    }
+
+    /// Relax at strain `x` (schedule units), starting from `base` (a packing on this path)
+    /// displaced affinely: its fractional coordinates in the box sheared by γ = x/scale.
+    pub fn relax_at(&mut self, base: &Packing, x: Real) -> Result<RelaxedState, SimError> {
         let gamma = x / self.scale;
         let mut p = base.clone();
         p.set_cell_affine(self.cell0.sheared(gamma));
@@ -476,7 +488,7 @@ impl<'a> Path<'a> {
             z: analysis.z(),
             rattlers: analysis.n_rattlers,
         };
-        Ok(Relaxed {
+        Ok(RelaxedState {
             x,
             packing: p,
             analysis,
@@ -490,7 +502,7 @@ fn record(
     obs: &mut dyn ShearObserver,
     search: usize,
     phase: Phase,
-    s: &Relaxed,
+    s: &RelaxedState,
     reference: &RattlerAnalysis,
 ) -> Result<(), SimError> {
     obs.step(&StepRecord {
@@ -501,6 +513,15 @@ fn record(
         broken: missing(&reference.network, &s.analysis.network).len(),
         relaxation: s.relaxation,
     })
+}
+
+/// The stop reason for a relaxation that did not converge: an overlap-free state at fixed box
+/// (no contacts left) means the packing unjammed.
+fn not_converged(r: &Relaxation) -> StopReason {
+    match r.outcome.reason {
+        Termination::NoContacts => StopReason::LostRigidity,
+        reason => StopReason::NotConverged(reason),
+    }
 }
 
 /// Whether a network with N' non-rattlers and N_c contacts can hold a state of self-stress at
@@ -551,7 +572,7 @@ pub fn find_changes(
     params.relax.validate()?;
     packing.validate()?;
     let sch = &params.schedule;
-    let mut path = Path::new(packing, params);
+    let mut path = ShearPath::new(packing, params);
     let start = path.relax_at(packing, 0.0)?;
     let mut run = ChangeRun {
         start: start.summary,
@@ -563,7 +584,7 @@ pub fn find_changes(
     };
     record(observer, 0, Phase::Start, &start, &start.analysis)?;
     if !start.relaxation.outcome.converged() {
-        run.stop = StopReason::NotConverged(start.relaxation.outcome.reason);
+        run.stop = not_converged(&start.relaxation);
         run.relaxations = path.relaxations;
         return Ok(run);
     }
@@ -580,7 +601,10 @@ pub fn find_changes(
     }
     let mut fit_points: Vec<(Real, Real)> = Vec::new();
     if run.g0.is_finite() {
-        fit_points.push((g0.summary.gamma, g0.summary.stress[1] - start.summary.stress[1]));
+        fit_points.push((
+            g0.summary.gamma,
+            g0.summary.stress[1] - start.summary.stress[1],
+        ));
     }
     let mut reference = start.analysis.clone();
     let mut last = start;
@@ -600,7 +624,7 @@ pub fn find_changes(
             let s = path.relax_at(&lo.packing, x)?;
             record(observer, k, Phase::Step, &s, &reference)?;
             if !s.relaxation.outcome.converged() {
-                run.stop = StopReason::NotConverged(s.relaxation.outcome.reason);
+                run.stop = not_converged(&s.relaxation);
                 break 'searches;
             }
             if s.analysis.network != reference.network {
@@ -627,7 +651,7 @@ pub fn find_changes(
             let s = path.relax_at(base, mid)?;
             record(observer, k, Phase::Bisect, &s, &reference)?;
             if !s.relaxation.outcome.converged() {
-                run.stop = StopReason::NotConverged(s.relaxation.outcome.reason);
+                run.stop = not_converged(&s.relaxation);
                 break 'searches;
             }
             if s.analysis.network != reference.network {
@@ -706,7 +730,7 @@ pub fn shear_steps(
             why: "need a finite strain and at least one step",
         });
     }
-    let mut path = Path::new(packing, params);
+    let mut path = ShearPath::new(packing, params);
     let mut prev = path.relax_at(packing, 0.0)?;
     record(observer, 0, Phase::Start, &prev, &prev.analysis)?;
     let mut run = StepRun {
@@ -715,7 +739,7 @@ pub fn shear_steps(
     };
     for m in 0..=steps {
         if !prev.relaxation.outcome.converged() {
-            run.stop = StopReason::NotConverged(prev.relaxation.outcome.reason);
+            run.stop = not_converged(&prev.relaxation);
             break;
         }
         if m == steps {
@@ -762,4 +786,220 @@ pub fn bench_shear(
         relaxations: run.relaxations,
         changes: run.events.len(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::create::{create, CreateParams};
+    use jamkit_core::Contact;
+
+    fn contact(i: u32, j: u32, r: [Real; 2]) -> Contact {
+        Contact {
+            i,
+            j,
+            r,
+            overlap: 0.01,
+            shift: [0.0; 2],
+        }
+    }
+
+    /// Particles 1..=6 form a clique (5 contacts each: never rattlers); particle 0 touches
+    /// 1, 2, 3 from directions 90°, 210°, 330° (centre inside their triangle: not a rattler);
+    /// particle 7 touches 4 and 5 only (a rattler).
+    fn hand_made() -> Vec<Contact> {
+        let dir = |a: Real| [2.0 * a.to_radians().cos(), 2.0 * a.to_radians().sin()];
+        let mut cs: Vec<Contact> = [90.0, 210.0, 330.0]
+            .iter()
+            .enumerate()
+            .map(|(k, &a)| {
+                let d = dir(a);
+                contact(0, k as u32 + 1, [-d[0], -d[1]])
+            })
+            .collect();
+        for a in 1..=6u32 {
+            for b in (a + 1)..=6 {
+                cs.push(contact(a, b, [1.0, 0.1 * b as Real]));
+            }
+        }
+        cs.push(contact(4, 7, [0.0, 2.0]));
+        cs.push(contact(5, 7, [0.0, 2.0]));
+        cs
+    }
+
+    fn without(cs: &[Contact], i: u32, j: u32) -> Vec<Contact> {
+        cs.iter()
+            .filter(|c| (c.i, c.j) != (i, j))
+            .copied()
+            .collect()
+    }
+
+    #[test]
+    fn classify_break_make_and_no_change() {
+        let cs = hand_made();
+        let a = rattler_analysis(8, &cs);
+        assert!(!a.rattler[0] && a.rattler[7]);
+        assert_eq!(classify(&a, &a), None);
+        let b = rattler_analysis(8, &without(&cs, 1, 2));
+        let c = classify(&a, &b).unwrap();
+        assert_eq!(c.kind, ChangeKind::Break);
+        assert_eq!((c.made, c.broken), (vec![], vec![(1, 2)]));
+        // the reverse is a make among network particles
+        let c = classify(&b, &a).unwrap();
+        assert_eq!(c.kind, ChangeKind::Make);
+        assert_eq!((c.made, c.broken), (vec![(1, 2)], vec![]));
+        assert!(c.joined.is_empty());
+    }
+
+    #[test]
+    fn rattler_creation_is_one_break() {
+        let cs = hand_made();
+        let a = rattler_analysis(8, &cs);
+        // particle 0 loses contact 0-1: its two others leave the network with it
+        let b = rattler_analysis(8, &without(&cs, 0, 1));
+        let c = classify(&a, &b).unwrap();
+        assert_eq!(c.kind, ChangeKind::Break);
+        assert_eq!(c.broken, vec![(0, 1), (0, 2), (0, 3)]);
+        assert_eq!(c.became_rattlers, vec![0]);
+        // a rattler created because its three contacts no longer surround it: no contact is
+        // lost at all, still one break of three network contacts
+        let mut tilted = cs.clone();
+        let dir = |a: Real| [2.0 * a.to_radians().cos(), 2.0 * a.to_radians().sin()];
+        for (k, ang) in [10.0, 60.0, 120.0].into_iter().enumerate() {
+            let d = dir(ang);
+            tilted[k].r = [-d[0], -d[1]];
+        }
+        let c = classify(&a, &rattler_analysis(8, &tilted)).unwrap();
+        assert_eq!((c.kind, c.broken.len()), (ChangeKind::Break, 3));
+    }
+
+    #[test]
+    fn rattler_joining_and_mixed() {
+        let cs = hand_made();
+        let a = rattler_analysis(8, &cs);
+        // rattler 7 (touching 4 and 5 from above) gains a third contact below it
+        let mut joined = cs.clone();
+        joined.push(contact(6, 7, [1.0, -1.5]));
+        joined.push(contact(3, 7, [-1.0, -1.5]));
+        let b = rattler_analysis(8, &joined);
+        assert!(!b.rattler[7]);
+        let c = classify(&a, &b).unwrap();
+        assert_eq!(c.kind, ChangeKind::MakeRattler);
+        assert_eq!(c.joined, vec![7]);
+        assert_eq!(c.made, vec![(3, 7), (4, 7), (5, 7), (6, 7)]);
+        // one contact made and another broken at once
+        let mut mixed = without(&cs, 1, 2);
+        mixed.push(contact(0, 4, [0.0, 2.0]));
+        let c = classify(&a, &rattler_analysis(8, &mixed)).unwrap();
+        assert_eq!(c.kind, ChangeKind::Mixed);
+        assert_eq!((c.made, c.broken), (vec![(0, 4)], vec![(1, 2)]));
+    }
+
+    #[test]
+    fn rigidity_count() {
+        let a = rattler_analysis(8, &hand_made());
+        assert!(is_rigid(&a));
+        let chain: Vec<Contact> = (0..5).map(|k| contact(k, k + 1, [2.0, 0.0])).collect();
+        assert!(!is_rigid(&rattler_analysis(6, &chain)));
+    }
+
+    /// Shearing forward through the schedule to just below the first change and back along
+    /// the same strains returns the network particles to where they started.
+    #[test]
+    fn forward_to_just_below_the_first_change_and_back() {
+        let made = create(&CreateParams::new(32, 1e-2, 11, 0)).unwrap().packing;
+        let params = ShearParams {
+            changes: 1,
+            ..Default::default()
+        };
+        let run = find_changes(&made, &params, &mut NoObserver).unwrap();
+        let before = run.events[0].before.dalpha;
+        let mut path = ShearPath::new(&made, &params);
+        let start = path.relax_at(&made, 0.0).unwrap();
+        let mut strains: Vec<Real> = (1..)
+            .map(|z| 1e-9 * (10.0 as Real).powi(z))
+            .take_while(|&x| x < before)
+            .collect();
+        strains.push(before);
+        let mut state = start.clone();
+        for &x in strains
+            .iter()
+            .chain(strains.iter().rev().skip(1))
+            .chain([&0.0])
+        {
+            state = path.relax_at(&state.packing, x).unwrap();
+            assert!(state.relaxation.outcome.converged());
+            assert_eq!(state.analysis.network, start.analysis.network, "x = {x}");
+        }
+        let network: Vec<usize> = (0..made.n())
+            .filter(|&i| !start.analysis.rattler[i])
+            .collect();
+        let disp = |i: usize| {
+            let (a, b) = (state.packing.frac[i], start.packing.frac[i]);
+            start.packing.cell.min_image([a[0] - b[0], a[1] - b[1]])
+        };
+        let mut mean = [0.0; 2];
+        for &i in &network {
+            mean[0] += disp(i)[0] / network.len() as Real;
+            mean[1] += disp(i)[1] / network.len() as Real;
+        }
+        let worst = network
+            .iter()
+            .map(|&i| disp(i)[0].hypot(disp(i)[1]))
+            .fold(0.0, Real::max);
+        let worst_rel = network
+            .iter()
+            .map(|&i| (disp(i)[0] - mean[0]).hypot(disp(i)[1] - mean[1]))
+            .fold(0.0, Real::max);
+        // Newton keeps the network's centroid fixed: no translation to remove either
+        assert!(
+            worst_rel < 1e-9,
+            "largest displacement relative to the centroid {worst_rel:e}"
+        );
+        assert!(worst < 1e-9, "largest displacement {worst:e}");
+    }
+
+    #[test]
+    fn fixed_steps_follow_the_modulus() {
+        let made = create(&CreateParams::new(16, 1e-2, 3, 1)).unwrap().packing;
+        let params = ShearParams::default();
+        let run = shear_steps(&made, 1e-6, 4, &params, &mut NoObserver).unwrap();
+        assert_eq!(run.stop, StopReason::Completed);
+        assert_eq!(run.states.len(), 5);
+        let changes = find_changes(
+            &made,
+            &ShearParams {
+                changes: 0,
+                ..params
+            },
+            &mut NoObserver,
+        )
+        .unwrap();
+        let s = &run.states;
+        let slope = (s[1].stress[1] - s[0].stress[1]) / (s[1].gamma - s[0].gamma);
+        assert!(
+            (slope - changes.g0).abs() < 1e-3 * changes.g0,
+            "{slope} vs {}",
+            changes.g0
+        );
+        assert!(s.windows(2).all(|w| w[1].stress[1] > w[0].stress[1]));
+    }
+
+    #[test]
+    fn unjammed_input_stops_cleanly_and_bad_schedules_are_errors() {
+        let cell = Cell::square(20.0).unwrap();
+        let p = Packing::new(
+            cell,
+            vec![[0.1, 0.1], [0.5, 0.5], [0.8, 0.2]],
+            vec![1.0; 3],
+            1e-3,
+        )
+        .unwrap();
+        let run = find_changes(&p, &ShearParams::default(), &mut NoObserver).unwrap();
+        assert_eq!(run.stop, StopReason::LostRigidity);
+        assert!(run.events.is_empty());
+        let mut bad = ShearParams::default();
+        bad.schedule.later_factor = 1.0;
+        assert!(find_changes(&p, &bad, &mut NoObserver).is_err());
+    }
 }
