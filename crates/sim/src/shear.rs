@@ -763,6 +763,8 @@ pub struct BenchResult {
     pub relaxations: usize,
     /// Changes found.
     pub changes: usize,
+    /// Why the search ended.
+    pub stop: StopReason,
 }
 
 /// Benchmark: create a packing (N, P0, seed, index) and time the search for `changes`
@@ -785,6 +787,7 @@ pub fn bench_shear(
         seconds: t.elapsed().as_secs_f64(),
         relaxations: run.relaxations,
         changes: run.events.len(),
+        stop: run.stop,
     })
 }
 

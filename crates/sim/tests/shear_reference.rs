@@ -26,7 +26,10 @@ fn read_reference_packing(path: &Path) -> Packing {
     let braces = |key: &str| -> [Real; 2] {
         let rest = &header[header.find(key).unwrap() + key.len()..];
         let inner = &rest[rest.find('{').unwrap() + 1..rest.find('}').unwrap()];
-        let v: Vec<Real> = inner.split(',').map(|s| s.trim().parse().unwrap()).collect();
+        let v: Vec<Real> = inner
+            .split(',')
+            .map(|s| s.trim().parse().unwrap())
+            .collect();
         [v[0], v[1]]
     };
     let l1 = braces("L1=");
@@ -81,7 +84,11 @@ fn overlaps(p: &Packing) -> HashMap<(u32, u32), Real> {
 /// Whether our pairs are the reference's plus "twins": contacts whose overlap in the input
 /// equals that of a reference pair to 1e-12 relative, so that they change at the same strain
 /// to within f64 round-off (the reference's long-double run resolves the tie, we cannot).
-fn only_degenerate_twins(ours: &[(u32, u32)], reference: &[(u32, u32)], ov: &HashMap<(u32, u32), Real>) -> bool {
+fn only_degenerate_twins(
+    ours: &[(u32, u32)],
+    reference: &[(u32, u32)],
+    ov: &HashMap<(u32, u32), Real>,
+) -> bool {
     reference.iter().all(|q| ours.contains(q))
         && ours.iter().filter(|q| !reference.contains(q)).all(|q| {
             reference.iter().any(|r| {
@@ -189,12 +196,18 @@ fn changes_match_the_reference_code() {
                     ));
                     continue; // same post-change network: later changes stay comparable
                 }
-                failures.push(format!("{file} cc{k}: Δα {} vs {post} (rel {rel:.1e})", e.after.dalpha));
+                failures.push(format!(
+                    "{file} cc{k}: Δα {} vs {post} (rel {rel:.1e})",
+                    e.after.dalpha
+                ));
             }
         }
     }
     println!("{compared} changes compared; explained: {explained:#?}");
     assert!(compared >= 50, "only {compared} changes compared");
-    assert!(explained.len() <= 2, "more exceptions than investigated: {explained:#?}");
+    assert!(
+        explained.len() <= 2,
+        "more exceptions than investigated: {explained:#?}"
+    );
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
