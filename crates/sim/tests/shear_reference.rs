@@ -9,7 +9,7 @@
 //! where the reference's probe protocol ([`ProbeStart::LastRelaxed`]) must reproduce its
 //! number while forward shear leaves the old branch at a larger strain.
 
-use jamkit_core::{contacts, Cell, NeighborList, Packing, Real};
+use jamkit_core::{contacts, NeighborList, Packing, Real};
 use jamkit_sim::shear::{find_changes, ChangeKind, NoObserver, ProbeStart, ShearParams};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -18,44 +18,8 @@ fn data_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/reference")
 }
 
-/// Minimal reader of the reference packing format (header with L1, L2, P0; Cartesian x, y, r).
 fn read_reference_packing(path: &Path) -> Packing {
-    let text = std::fs::read_to_string(path).unwrap();
-    let mut lines = text.lines().filter(|l| !l.starts_with('#'));
-    let header = lines.next().unwrap();
-    let braces = |key: &str| -> [Real; 2] {
-        let rest = &header[header.find(key).unwrap() + key.len()..];
-        let inner = &rest[rest.find('{').unwrap() + 1..rest.find('}').unwrap()];
-        let v: Vec<Real> = inner
-            .split(',')
-            .map(|s| s.trim().parse().unwrap())
-            .collect();
-        [v[0], v[1]]
-    };
-    let l1 = braces("L1=");
-    let l2 = braces("L2=");
-    let p0: Real = header[header.find("P0=").unwrap() + 3..]
-        .split(',')
-        .next()
-        .unwrap()
-        .trim()
-        .parse()
-        .unwrap();
-    let cell = Cell::new(l1[0], l2[0], l2[1]).unwrap();
-    let (mut frac, mut radii) = (Vec::new(), Vec::new());
-    for l in lines {
-        let v: Vec<Real> = l
-            .split(',')
-            .map(str::trim)
-            .filter(|s| !s.is_empty())
-            .filter_map(|s| s.parse().ok())
-            .collect();
-        if v.len() == 3 {
-            frac.push(cell.to_frac([v[0], v[1]]));
-            radii.push(v[2]);
-        }
-    }
-    Packing::new(cell, frac, radii, p0).unwrap()
+    jamkit_io::read_reference(path).unwrap().packing
 }
 
 fn parse_pairs(s: &str) -> Vec<(u32, u32)> {

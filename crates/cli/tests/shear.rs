@@ -1,0 +1,148 @@
+//! `jamkit shear` run as a user would: JSON and table outputs, fixed stepping, bad input.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn packing(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../tests/data/reference/packings")
+        .join(name)
+}
+
+fn jamkit(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_jamkit"))
+        .args(args)
+        .output()
+        .expect("run jamkit")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("jamkit-shear-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+#[test]
+fn search_json_and_tables() {
+    let file = packing("N16~P1e-3~0001.txt");
+    let out_dir = scratch("search");
+    let out = jamkit(&[
+        "shear",
+        file.to_str().unwrap(),
+        "--changes",
+        "3",
+        "--json",
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert_eq!(text.trim().lines().count(), 1, "one JSON object");
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let g0 = v["g0"].as_f64().unwrap();
+    assert!((g0 - 0.10880112213531165).abs() < 1e-5 * g0);
+    let events = v["events"].as_array().unwrap();
+    assert_eq!(events.len(), 3);
+    let kinds: Vec<&str> = events.iter().map(|e| e["kind"].as_str().unwrap()).collect();
+    assert_eq!(kinds, ["break", "make", "break"]);
+    assert_eq!(events[0]["broken"], serde_json::json!([[4, 15]]));
+    assert_eq!(events[1]["made"], serde_json::json!([[5, 7]]));
+    for (k, e) in events.iter().enumerate() {
+        assert_eq!(e["index"].as_u64().unwrap(), k as u64 + 1);
+        for key in [
+            "strain_before",
+            "strain_after",
+            "dalpha_before",
+            "dalpha_after",
+        ] {
+            assert!(e[key].as_f64().unwrap() > 0.0, "{key}");
+        }
+        assert!(e["strain_after"].as_f64() > e["strain_before"].as_f64());
+    }
+    let post = events[0]["dalpha_after"].as_f64().unwrap();
+    assert!((post - 5.9562499680036068490e-04).abs() < 1e-5 * post);
+    // tables and packings, one row per step / event
+    let steps = std::fs::read_to_string(out_dir.join("steps.csv")).unwrap();
+    assert_eq!(
+        steps.lines().count() - 1,
+        v["relaxations"].as_u64().unwrap() as usize
+    );
+    let ev = std::fs::read_to_string(out_dir.join("events.csv")).unwrap();
+    assert_eq!(ev.lines().count(), 4);
+    for k in 1..=3 {
+        let snap = out_dir.join(format!("change_{k:03}.jamkit"));
+        let info = jamkit(&["info", "--json", snap.to_str().unwrap()]);
+        assert!(info.status.success());
+    }
+    // a second run into the same directory refuses to overwrite
+    let again = jamkit(&[
+        "shear",
+        file.to_str().unwrap(),
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]);
+    assert!(!again.status.success());
+    assert!(String::from_utf8_lossy(&again.stderr).contains("exists"));
+    let _ = std::fs::remove_dir_all(&out_dir);
+}
+
+#[test]
+fn fixed_steps_json() {
+    let file = packing("N16~P1e-1~0002.txt");
+    let out = jamkit(&[
+        "shear",
+        file.to_str().unwrap(),
+        "--to-strain",
+        "1e-3",
+        "--steps",
+        "5",
+        "--units",
+        "gamma",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let steps = v["steps"].as_array().unwrap();
+    assert_eq!(steps.len(), 6);
+    let last = steps[5]["gamma"].as_f64().unwrap();
+    assert!((last - 1e-3).abs() < 1e-15);
+    assert!(steps[5]["sigma_xy"].as_f64() > steps[1]["sigma_xy"].as_f64());
+}
+
+#[test]
+fn bad_input_is_a_clear_error() {
+    let dir = scratch("bad");
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("bad.txt");
+    std::fs::write(&bad, "N = 2, L = 3\n{\n1 , 2\n}\n").unwrap();
+    for args in [
+        vec!["shear", bad.to_str().unwrap()],
+        vec!["shear", dir.join("missing.txt").to_str().unwrap()],
+        vec![
+            "shear",
+            packing("N16~P1e-3~0001.txt").to_str().unwrap(),
+            "--units",
+            "furlongs",
+        ],
+        vec![
+            "shear",
+            packing("N16~P1e-3~0001.txt").to_str().unwrap(),
+            "--later-factor",
+            "0.5",
+        ],
+    ] {
+        let out = jamkit(&args);
+        assert!(!out.status.success(), "{args:?} should fail");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.starts_with("error:"), "{args:?}: {err}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
