@@ -22,9 +22,10 @@
 //! **Convergence** uses the same criterion as [`crate::fire`]: the largest net force on a
 //! non-rattler divided by the mean contact force must fall below max(force_tol, c·ε·L/f̄),
 //! the round-off floor (f̄ the mean contact force, L the larger box edge, ε the machine
-//! epsilon). Near that floor energy differences are pure round-off, so a line-search step is
-//! also accepted when it lowers the force norm while the energy changes by no more than its
-//! round-off. Whenever Newton fails (iteration budget, negative curvature of the network — an
+//! epsilon). Near convergence energy differences are pure round-off (U is uncertain by about
+//! ε·L·Σ_contacts|u'|, since each overlap carries an absolute error ε·L), so a line-search
+//! step is also accepted when it lowers the force norm while the energy rises by no more than
+//! that. Whenever Newton fails (iteration budget, negative curvature of the network — an
 //! instability —, or a line search that cannot make progress) the relaxation hands over to
 //! FIRE, which is slow but robust, and reports that in [`Relaxation::fire_fallback`].
 
@@ -427,7 +428,10 @@ impl Newton {
         let c = p.cell;
         let (ixx, iyy) = (1.0 / c.lxx, 1.0 / c.lyy);
         let ixy = -c.lyx * ixx * iyy;
-        let round_off = 16.0 * Real::EPSILON * u0.abs();
+        // Rounding error of U: every overlap carries an absolute error of about ε·L (positions
+        // are O(L) numbers), so U = Σ ½δ² is uncertain by about ε·L·Σδ = ε·L·Σ|u'| — far more
+        // than ε·U at small overlaps.
+        let round_off = 4.0 * Real::EPSILON * c.lxx.max(c.lyy) * self.eval.force_sum;
         for _ in 0..30 {
             for ((s, s0), v) in p.frac.iter_mut().zip(&self.saved).zip(&self.dx) {
                 s[0] = s0[0] + alpha * (ixx * v[0] + ixy * v[1]);
