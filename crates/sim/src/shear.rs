@@ -43,8 +43,10 @@
 //! Sec. V).
 //!
 //! **Rigidity.** At fixed box N' non-rattlers have 2N' − 2 degrees of freedom (translations
-//! removed); a state of self-stress needs N_c ≥ 2N' − 1 contacts between them. A relaxed state
-//! with fewer contacts (or none) has lost rigidity: the search records it and stops.
+//! removed); a state of self-stress needs N_c ≥ 2N' − 1 contacts between them. A change that
+//! leaves fewer contacts has lost rigidity: the search records the event (flagged not rigid)
+//! and stops. A step whose relaxation ends without any contact (the packing unjammed) is
+//! bracketed like any change: its network is empty.
 //!
 //! Results stream to a [`ShearObserver`] as they are produced, so that a killed run keeps what
 //! it had written.
@@ -515,6 +517,13 @@ fn record(
     })
 }
 
+/// Whether a relaxed state can be used by the search: converged, or free of contacts (an
+/// exact, trivial minimum at fixed box: the packing unjammed, and its empty network is a
+/// change like any other).
+fn usable(r: &Relaxation) -> bool {
+    r.outcome.converged() || r.outcome.reason == Termination::NoContacts
+}
+
 /// The stop reason for a relaxation that did not converge: an overlap-free state at fixed box
 /// (no contacts left) means the packing unjammed.
 fn not_converged(r: &Relaxation) -> StopReason {
@@ -623,7 +632,7 @@ pub fn find_changes(
             }
             let s = path.relax_at(&lo.packing, x)?;
             record(observer, k, Phase::Step, &s, &reference)?;
-            if !s.relaxation.outcome.converged() {
+            if !usable(&s.relaxation) {
                 run.stop = not_converged(&s.relaxation);
                 break 'searches;
             }
@@ -650,7 +659,7 @@ pub fn find_changes(
             };
             let s = path.relax_at(base, mid)?;
             record(observer, k, Phase::Bisect, &s, &reference)?;
-            if !s.relaxation.outcome.converged() {
+            if !usable(&s.relaxation) {
                 run.stop = not_converged(&s.relaxation);
                 break 'searches;
             }

@@ -10,7 +10,9 @@
 //! number while forward shear leaves the old branch at a larger strain.
 
 use jamkit_core::{contacts, NeighborList, Packing, Real};
-use jamkit_sim::shear::{find_changes, ChangeKind, NoObserver, ProbeStart, ShearParams};
+use jamkit_sim::shear::{
+    find_changes, ChangeKind, NoObserver, ProbeStart, ShearParams, StopReason,
+};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
@@ -174,4 +176,28 @@ fn changes_match_the_reference_code() {
         "more exceptions than investigated: {explained:#?}"
     );
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// A small packing at low pressure unjams under shear after a few changes: the loss of every
+/// contact is bracketed like any change, recorded as a break that leaves no rigid network,
+/// and the search stops cleanly there.
+#[test]
+fn unjamming_is_bracketed_and_stops_the_search() {
+    let p = read_reference_packing(&data_dir().join("packings/N16~P1e-3~0002.txt"));
+    let params = ShearParams {
+        changes: 25,
+        ..Default::default()
+    };
+    let run = find_changes(&p, &params, &mut NoObserver).unwrap();
+    assert_eq!(run.stop, StopReason::LostRigidity);
+    let (last, earlier) = run.events.split_last().unwrap();
+    assert!(earlier.iter().all(|e| e.rigid));
+    assert!(!last.rigid);
+    assert_eq!(last.change.kind, ChangeKind::Break);
+    assert_eq!(last.after.contacts, 0);
+    assert_eq!(last.change.broken.len(), last.before.contacts);
+    assert!(last.after.dalpha <= last.before.dalpha * (1.0 + 1e-6));
+    // a marginal network (N_c = 2N' − 1) whose pressure falls continuously to zero
+    assert_eq!(last.before.contacts + 1, 2 * (p.n() - last.before.rattlers));
+    assert!(last.before.pressure > 0.0 && last.after.pressure < 1e-12 * p.p0);
 }
