@@ -44,7 +44,7 @@ fn search_json_and_tables() {
     assert_eq!(text.trim().lines().count(), 1, "one JSON object");
     let v: serde_json::Value = serde_json::from_str(&text).unwrap();
     let g0 = v["g0"].as_f64().unwrap();
-    assert!((g0 - 0.10880112213531165).abs() < 1e-5 * g0);
+    assert!((g0 - 0.108_801_122_135_311_65).abs() < 1e-5 * g0);
     let events = v["events"].as_array().unwrap();
     assert_eq!(events.len(), 3);
     let kinds: Vec<&str> = events.iter().map(|e| e["kind"].as_str().unwrap()).collect();
@@ -64,7 +64,7 @@ fn search_json_and_tables() {
         assert!(e["strain_after"].as_f64() > e["strain_before"].as_f64());
     }
     let post = events[0]["dalpha_after"].as_f64().unwrap();
-    assert!((post - 5.9562499680036068490e-04).abs() < 1e-5 * post);
+    assert!((post - 5.956_249_968_003_607e-4).abs() < 1e-5 * post);
     // tables and packings, one row per step / event
     let steps = std::fs::read_to_string(out_dir.join("steps.csv")).unwrap();
     assert_eq!(

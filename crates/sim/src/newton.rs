@@ -324,8 +324,8 @@ impl Newton {
             ];
             self.blocks.push(Block { i, j, k });
             for m in [i, j] {
-                for a in 0..3 {
-                    self.precond[m][a] += k[a];
+                for (d, ka) in self.precond[m].iter_mut().zip(k) {
+                    *d += ka;
                 }
             }
         }
@@ -360,7 +360,7 @@ impl Newton {
             it += 1;
             matvec(&self.blocks, &self.d, &mut self.ad);
             let dad = dot(&self.d, &self.ad);
-            if !(dad > 0.0) {
+            if dad.is_nan() || dad <= 0.0 {
                 if it == 1 {
                     return None;
                 }
@@ -414,7 +414,7 @@ impl Newton {
         let u0 = self.eval.energy;
         let f0 = dot(&self.eval.forces, &self.eval.forces);
         let slope = dot(&self.eval.forces, &self.dx); // −dU/dα at α = 0
-        if !(slope > 0.0) {
+        if slope.is_nan() || slope <= 0.0 {
             return Ok(false);
         }
         let longest = max_norm(&self.dx);

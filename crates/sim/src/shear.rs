@@ -17,6 +17,7 @@
 //!   does; the two differ only across hysteretic changes);
 //! * the next search: the last relaxed probe of the previous search, whichever end of the
 //!   bracket that was — what the reference code does, so the step sequence matches its files.
+//!
 //! The starting packing itself is first relaxed at γ = 0 with the same criterion.
 //!
 //! **Contact changes.** The network is the set of contacts between non-rattlers
@@ -26,6 +27,7 @@
 //!    x = 1e-9·10^ζ, ζ = 1, 2, …; later searches: from the last relaxed strain x_last with
 //!    f = 10^(1/16), x = x_last·10^(k/16), k = 1, 2, …);
 //! 2. bisect in log x, x_mid = √(x_lo·x_hi), until x_hi/x_lo ≤ 1 + 1e-6.
+//!
 //! By default x is Δα, as in the reference code (its schedule is in its own strain variable);
 //! [`StrainUnits::Gamma`] runs the same schedule in γ. The change is reported between the
 //! states at x_lo (before) and x_hi (after). Its class ([`ChangeKind`]): *break* (contacts
@@ -541,7 +543,7 @@ pub fn is_rigid(a: &RattlerAnalysis) -> bool {
 }
 
 fn fit_quadratic(points: &[(Real, Real)], gamma_star: Real) -> Option<QuadraticFit> {
-    if points.len() < 2 || !(gamma_star > 0.0) {
+    if points.len() < 2 || gamma_star.is_nan() || gamma_star <= 0.0 {
         return None;
     }
     // scaled variable t = γ/γ* keeps the normal equations well conditioned
@@ -555,7 +557,7 @@ fn fit_quadratic(points: &[(Real, Real)], gamma_star: Real) -> Option<QuadraticF
         b2 += t * t * s;
     }
     let det = s2 * s4 - s3 * s3;
-    if !(det.abs() > 1e-300) {
+    if det.is_nan() || det.abs() <= 1e-300 {
         return None;
     }
     let a = (b1 * s4 - b2 * s3) / det; // = G2·γ*
