@@ -37,7 +37,8 @@
 //! searches are each referenced to the network just after the previous change.
 //!
 //! **Moduli** (units k, per unit γ). G0 = (σxy(γ₀) − σxy(0))/γ₀ at the small strain
-//! Δα₀ = 1e-7 — the reference's "G0_per_gamma". After each change,
+//! Δα₀ = 1e-7 — the reference's "G0_per_gamma" (if the network already differs there, at
+//! Δα₀/10, Δα₀/100, … down to Δα₀·1e-5; NaN if it still does). After each change,
 //! G = (σxy(γ_a(1 + ε)) − σxy(γ_a))/(γ_a·ε) with ε = 1e-4 from the post-change state γ_a,
 //! reported only if the network does not change again within that step. Before the first
 //! change, σxy(γ) − σxy(0) = G2·γ + λ·γ² is fitted by least squares to all relaxed states
@@ -407,7 +408,8 @@ impl ShearObserver for NoObserver {
 pub struct ChangeRun {
     /// The starting packing relaxed at γ = 0.
     pub start: StateSummary,
-    /// G0 = (σxy(γ₀) − σxy(0))/γ₀ (k); NaN if the probe saw a change or did not converge.
+    /// G0 = (σxy(γ₀) − σxy(0))/γ₀ (k); NaN if every probe saw a change or one did not
+    /// converge.
     pub g0: Real,
     /// The quadratic fit before the first change, if there were at least two points.
     pub fit: Option<QuadraticFit>,
@@ -519,6 +521,9 @@ fn record(
     })
 }
 
+/// How often the G0 probe strain is divided by 10 when the network changes below it.
+const G0_RETRIES: usize = 6;
+
 /// Whether a relaxed state can be used by the search: converged, or free of contacts (an
 /// exact, trivial minimum at fixed box: the packing unjammed, and its empty network is a
 /// change like any other).
@@ -604,18 +609,23 @@ pub fn find_changes(
         run.relaxations = path.relaxations;
         return Ok(run);
     }
-    // G0 probe
-    let g0 = path.relax_at(&start.packing, sch.g0_strain)?;
-    record(observer, 0, Phase::G0, &g0, &start.analysis)?;
-    if g0.relaxation.outcome.converged() && g0.analysis.network == start.analysis.network {
-        run.g0 = (g0.summary.stress[1] - start.summary.stress[1]) / g0.summary.gamma;
-    }
+    // G0 probe; if the network already changes there (γ* below the probe strain, as at very
+    // low pressure), retry at strains ten times smaller
     let mut fit_points: Vec<(Real, Real)> = Vec::new();
-    if run.g0.is_finite() {
-        fit_points.push((
-            g0.summary.gamma,
-            g0.summary.stress[1] - start.summary.stress[1],
-        ));
+    let mut g0_x = sch.g0_strain;
+    for _ in 0..G0_RETRIES {
+        let g0 = path.relax_at(&start.packing, g0_x)?;
+        record(observer, 0, Phase::G0, &g0, &start.analysis)?;
+        if !g0.relaxation.outcome.converged() {
+            break;
+        }
+        if g0.analysis.network == start.analysis.network {
+            let ds = g0.summary.stress[1] - start.summary.stress[1];
+            run.g0 = ds / g0.summary.gamma;
+            fit_points.push((g0.summary.gamma, ds));
+            break;
+        }
+        g0_x /= 10.0;
     }
     let mut reference = start.analysis.clone();
     let mut last = start;
