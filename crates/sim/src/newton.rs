@@ -268,8 +268,11 @@ impl Newton {
             }
             iter += 1;
             let fmean = self.eval.force_sum / self.eval.contacts as Real;
-            // Solve to a predicted residual well below the target (or round-off).
-            let target = 0.05 * tol * fmean;
+            // Inexact Newton (Eisenstat & Walker, SIAM J. Sci. Comput. 17, 16 (1996)): the
+            // linearisation error after a step is O(|f|²), so solving the linear system much
+            // below |f|·(|f|/f̄) is wasted; never below what the final criterion needs.
+            let fmax = max_norm(&self.eval.forces);
+            let target = (0.05 * tol * fmean).max(fmax * (fmax / fmean).min(1e-2));
             let Some(cg_iters) = self.newton_direction(p, nl, pot, target) else {
                 break; // negative curvature: leave it to FIRE
             };
