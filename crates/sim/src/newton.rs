@@ -31,8 +31,8 @@
 
 use crate::{fire, BoxMode, FireParams, Outcome, Residuals, SimError, Termination};
 use jamkit_core::{
-    contacts, evaluate_into, rattler_analysis, Evaluation, NeighborList, Packing, PairPotential,
-    Real,
+    contacts, evaluate_into, rattler_analysis, Contact, Evaluation, NeighborList, Packing,
+    PairPotential, RattlerAnalysis, Real,
 };
 
 /// Parameters of the Newton relaxation.
@@ -132,7 +132,7 @@ const RATTLER_FORCE_TOL: Real = 1e-6;
 /// exceeds [`RATTLER_FORCE_TOL`] (or the network is empty), the largest force of all.
 fn force_residual(
     p: &Packing,
-    nl: &NeighborList,
+    ra: &RattlerAnalysis,
     e: &Evaluation,
     floor_factor: Real,
 ) -> (Real, Real) {
@@ -140,7 +140,6 @@ fn force_residual(
         return (Real::INFINITY, Real::INFINITY);
     }
     let fmean = e.force_sum / e.contacts as Real;
-    let ra = rattler_analysis(p.n(), &contacts(p, nl));
     let (mut network, mut rattlers) = (0.0 as Real, 0.0 as Real);
     for (f, &r) in e.forces.iter().zip(&ra.rattler) {
         let f2 = f[0] * f[0] + f[1] * f[1];
@@ -246,7 +245,9 @@ impl Newton {
                     fire_fallback: false,
                 });
             }
-            let (res, floor) = force_residual(p, nl, &self.eval, params.floor_factor);
+            let cs = contacts(p, nl);
+            let ra = rattler_analysis(n, &cs);
+            let (res, floor) = force_residual(p, &ra, &self.eval, params.floor_factor);
             let tol = params.force_tol.max(floor);
             if res < tol {
                 return Ok(Relaxation {
@@ -273,7 +274,7 @@ impl Newton {
             // below |f|·(|f|/f̄) is wasted; never below what the final criterion needs.
             let fmax = max_norm(&self.eval.forces);
             let target = (0.05 * tol * fmean).max(fmax * (fmax / fmean).min(1e-2));
-            let Some(cg_iters) = self.newton_direction(p, nl, pot, target) else {
+            let Some(cg_iters) = self.newton_direction(pot, &cs, &ra, target) else {
                 break; // negative curvature: leave it to FIRE
             };
             cg_total += cg_iters;
@@ -298,18 +299,16 @@ impl Newton {
     /// number of CG iterations, or `None` on negative curvature.
     fn newton_direction<P: PairPotential>(
         &mut self,
-        p: &Packing,
-        nl: &NeighborList,
         pot: &P,
+        cs: &[Contact],
+        ra: &RattlerAnalysis,
         target: Real,
     ) -> Option<usize> {
-        let n = p.n();
-        let cs = contacts(p, nl);
-        let ra = rattler_analysis(n, &cs);
+        let n = ra.rattler.len();
         self.blocks.clear();
         self.precond.clear();
         self.precond.resize(n, [0.0; 3]);
-        for c in &cs {
+        for c in cs {
             let (i, j) = (c.i as usize, c.j as usize);
             let r = (c.r[0] * c.r[0] + c.r[1] * c.r[1]).sqrt();
             let d = r + c.overlap;
