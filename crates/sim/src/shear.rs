@@ -15,8 +15,9 @@
 //!   forward shear takes, and its network is judged on the state relaxed at that strain
 //!   ([`ProbeStart::LastRelaxed`] instead starts from the last probe, as the reference code
 //!   does; the two differ only across hysteretic changes);
-//! * the next search: the last relaxed probe of the previous search, whichever end of the
-//!   bracket that was — what the reference code does, so the step sequence matches its files.
+//! * the next search: the first state with the previous change (the upper end of its
+//!   bracket), at strains x_after·10^(k/16) — what the reference code does, so the step
+//!   sequence matches its files.
 //!
 //! The starting packing itself is first relaxed at γ = 0 with the same criterion.
 //!
@@ -24,8 +25,8 @@
 //! ([`jamkit_core::rattler_analysis`]). A search compares every relaxed state with the network
 //! at its start and brackets the first strain at which it differs:
 //! 1. step x → x·f, starting at x₀ (the first search: x₀ = 1e-8, f = 10, i.e.
-//!    x = 1e-9·10^ζ, ζ = 1, 2, …; later searches: from the last relaxed strain x_last with
-//!    f = 10^(1/16), x = x_last·10^(k/16), k = 1, 2, …);
+//!    x = 1e-9·10^ζ, ζ = 1, 2, …; later searches: from the post-change strain x_after of
+//!    the previous change with f = 10^(1/16), x = x_after·10^(k/16), k = 1, 2, …);
 //! 2. bisect in log x, x_mid = √(x_lo·x_hi), until x_hi/x_lo ≤ 1 + 1e-6.
 //!
 //! By default x is Δα, as in the reference code (its schedule is in its own strain variable);
@@ -92,7 +93,8 @@ pub struct Schedule {
     pub first_strain: Real,
     /// Step factor of the first search (10).
     pub first_factor: Real,
-    /// Step factor of later searches, relative to the last relaxed strain (10^(1/16)).
+    /// Step factor of later searches, relative to the previous change's post-change strain
+    /// (10^(1/16)).
     pub later_factor: Real,
     /// Bisection stops once x_hi/x_lo ≤ 1 + this (1e-6).
     pub bracket_tol: Real,
@@ -717,7 +719,7 @@ pub fn find_changes(
             break;
         }
         reference = hi.analysis.clone();
-        last = if last_is_hi { hi } else { lo };
+        last = hi;
     }
     run.relaxations = path.relaxations;
     Ok(run)

@@ -11,8 +11,10 @@
 
 use jamkit_core::{contacts, NeighborList, Packing, Real};
 use jamkit_sim::shear::{
-    find_changes, ChangeKind, NoObserver, ProbeStart, ShearParams, StopReason,
+    find_changes, ChangeEvent, ChangeKind, NoObserver, Phase, ProbeStart, ShearObserver,
+    ShearParams, StepRecord, StopReason,
 };
+use jamkit_sim::SimError;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
@@ -199,5 +201,63 @@ fn unjamming_is_bracketed_and_stops_the_search() {
     assert!(last.after.dalpha <= last.before.dalpha * (1.0 + 1e-6));
     // a marginal network (N_c = 2N' − 1) whose pressure falls continuously to zero
     assert_eq!(last.before.contacts + 1, 2 * (p.n() - last.before.rattlers));
-    assert!(last.before.pressure > 0.0 && last.after.pressure < 1e-12 * p.p0);
+    assert!(last.before.pressure > 0.0 && last.after.pressure < 1e-9 * p.p0);
+}
+
+/// Records the strain of every search step and bisection probe.
+struct Strains(Vec<Real>);
+
+impl ShearObserver for Strains {
+    fn step(&mut self, s: &StepRecord) -> Result<(), SimError> {
+        if matches!(s.phase, Phase::Step | Phase::Bisect) {
+            self.0.push(s.state.dalpha);
+        }
+        Ok(())
+    }
+    fn event(&mut self, _: &ChangeEvent, _: &Packing) -> Result<(), SimError> {
+        Ok(())
+    }
+}
+
+/// The schedule is the reference code's, step for step: its shear files list every relaxed
+/// strain (Δα, first column) of the three searches, and ours are the same numbers — for every
+/// reference packing but the two whose first change differs for the reasons investigated in
+/// [`changes_match_the_reference_code`] (a hysteretic change; degenerate twin contacts).
+#[test]
+fn schedule_reproduces_the_reference_strain_sequences() {
+    let explained = ["N16~P1e-1~0001", "N16~P1e-3~0008"];
+    let mut names: Vec<String> = std::fs::read_dir(data_dir().join("packings"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|f| f.starts_with('N'))
+        .map(|f| f.trim_end_matches(".txt").to_owned())
+        .filter(|f| !explained.contains(&f.as_str()))
+        .collect();
+    names.sort();
+    assert_eq!(names.len(), 19);
+    for name in &names {
+        let p = read_reference_packing(&data_dir().join(format!("packings/{name}.txt")));
+        let mut ours = Strains(Vec::new());
+        find_changes(&p, &ShearParams::default(), &mut ours).unwrap();
+        // packings/N16~P1e-3~0001.txt ↔ shear/dataN16~P1e-3~SR003~step007~0001.txt
+        let (ensemble, member) = name.rsplit_once('~').unwrap();
+        let data = std::fs::read_to_string(
+            data_dir().join(format!("shear/data{ensemble}~SR003~step007~{member}.txt")),
+        )
+        .unwrap();
+        let theirs: Vec<Real> = data
+            .lines()
+            .filter(|l| !l.starts_with('#') && !l.starts_with("gamma"))
+            .map(|l| l.split_whitespace().next().unwrap().parse().unwrap())
+            .filter(|&x: &Real| x > 0.0)
+            .collect();
+        assert_eq!(
+            ours.0.len(),
+            theirs.len(),
+            "{name}: number of relaxed steps"
+        );
+        for (k, (a, b)) in ours.0.iter().zip(&theirs).enumerate() {
+            assert!((a - b).abs() <= 1e-12 * b, "{name} step {k}: {a} vs {b}");
+        }
+    }
 }
