@@ -11,8 +11,9 @@
 //! ∂²U/∂x_i∂x_j = −K_ij. Each iteration solves H·Δx = f (f the net forces) by preconditioned
 //! conjugate gradients (2×2 block-Jacobi, matrix-free products over the contacts), removes
 //! the mean of Δx over the non-rattlers from every particle (the two translations are null
-//! modes; removing them keeps the centroid of the network where it was) and takes the step
-//! with a backtracking line search.
+//! modes) and takes the step with a backtracking line search. At the end the centroid of the
+//! network is put back where it started, so a relaxation never translates the network, even
+//! when rattlers moved or FIRE finished the job.
 //!
 //! **Rattlers.** The tangential term u'/r < 0 makes the Hessian of a particle held by fewer
 //! than three contacts indefinite. For contacts that touch a rattler (from the current
@@ -118,6 +119,7 @@ pub struct Newton {
     d: Vec<[Real; 2]>,
     ad: Vec<[Real; 2]>,
     saved: Vec<[Real; 2]>,
+    initial: Vec<[Real; 2]>,
 }
 
 /// Largest net force on a rattler relative to the mean contact force that still counts as
@@ -194,6 +196,8 @@ impl Newton {
         let builds0 = nl.builds();
         nl.update(p)?;
         let n = p.n();
+        self.initial.clear();
+        self.initial.extend_from_slice(&p.frac);
         let mut evaluations = 0usize;
         let mut cg_total = 0usize;
         let mut iter = 0usize;
@@ -250,6 +254,7 @@ impl Newton {
             let (res, floor) = force_residual(p, &ra, &self.eval, params.floor_factor);
             let tol = params.force_tol.max(floor);
             if res < tol {
+                pin_centroid(p, &self.initial, &ra);
                 return Ok(Relaxation {
                     outcome: outcome(
                         Termination::Converged,
@@ -284,6 +289,7 @@ impl Newton {
         }
         // Newton could not finish: FIRE from the current (descended) state.
         let mut out = fire::minimize(p, nl, pot, BoxMode::Fixed, &params.fire)?;
+        pin_centroid(p, &self.initial, &rattler_analysis(n, &contacts(p, nl)));
         out.iterations += iter;
         out.evaluations += evaluations;
         out.neighbor_builds = nl.builds() - builds0;
@@ -454,6 +460,27 @@ impl Newton {
         p.frac.copy_from_slice(&self.saved);
         nl.update(p)?;
         Ok(false)
+    }
+}
+
+/// Translate all particles so that the centroid of the network (the non-rattlers of `ra`, or
+/// all particles if there are none) is where it was in `initial`: a relaxation never moves
+/// the network as a whole (translations are null modes), whatever its rattlers or a FIRE
+/// fallback did.
+fn pin_centroid(p: &mut Packing, initial: &[[Real; 2]], ra: &RattlerAnalysis) {
+    let mut shift = [0.0; 2];
+    let mut count = 0usize;
+    for ((s, s0), &r) in p.frac.iter().zip(initial).zip(&ra.rattler) {
+        if !r || ra.contacts == 0 {
+            shift[0] += s[0] - s0[0];
+            shift[1] += s[1] - s0[1];
+            count += 1;
+        }
+    }
+    let inv = 1.0 / count.max(1) as Real;
+    for s in &mut p.frac {
+        s[0] -= shift[0] * inv;
+        s[1] -= shift[1] * inv;
     }
 }
 

@@ -977,7 +977,7 @@ mod tests {
             .iter()
             .map(|&i| (disp(i)[0] - mean[0]).hypot(disp(i)[1] - mean[1]))
             .fold(0.0, Real::max);
-        // Newton keeps the network's centroid fixed: no translation to remove either
+        // relaxations keep the network's centroid fixed: no translation to remove either
         assert!(
             worst_rel < 1e-9,
             "largest displacement relative to the centroid {worst_rel:e}"
