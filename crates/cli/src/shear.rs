@@ -47,7 +47,7 @@ pub struct Args {
     #[arg(long, default_value = "dalpha")]
     pub units: String,
     /// First strain of the first search.
-    #[arg(long, default_value_t = 1e-8)]
+    #[arg(long, default_value = "1e-8")]
     pub first_strain: f64,
     /// Step factor of the first search.
     #[arg(long, default_value_t = 10.0)]
@@ -56,7 +56,7 @@ pub struct Args {
     #[arg(long)]
     pub later_factor: Option<f64>,
     /// Bisection stops when x_hi/x_lo ≤ 1 + this.
-    #[arg(long, default_value_t = 1e-6)]
+    #[arg(long, default_value = "1e-6")]
     pub bracket_tol: f64,
     /// Largest strain tried.
     #[arg(long, default_value_t = 1.0)]
@@ -66,7 +66,7 @@ pub struct Args {
     #[arg(long, default_value = "low")]
     pub probe_start: String,
     /// Force tolerance: largest non-rattler net force / mean contact force.
-    #[arg(long, default_value_t = 1e-12)]
+    #[arg(long, default_value = "1e-12")]
     pub force_tol: f64,
     /// Directory for steps.csv, events.csv and the post-change packings.
     #[arg(long)]
