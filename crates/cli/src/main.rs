@@ -7,6 +7,7 @@ mod bench;
 mod convert;
 mod create;
 mod info;
+mod shear;
 mod study;
 
 /// jamkit: a toolkit for jammed soft-disk packings.
@@ -31,6 +32,8 @@ enum Command {
     Bench(bench::Args),
     /// Convert a packing between the jamkit and the reference format.
     Convert(convert::Args),
+    /// Shear a packing quasistatically: contact-change search or fixed strain steps.
+    Shear(shear::Args),
 }
 
 fn main() -> ExitCode {
@@ -42,6 +45,7 @@ fn main() -> ExitCode {
         Command::Study(a) => study::run(a),
         Command::Report(a) => study::run_report(a),
         Command::Convert(a) => convert::run(a),
+        Command::Shear(a) => shear::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
