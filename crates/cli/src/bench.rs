@@ -11,7 +11,7 @@ use std::time::Instant;
 /// Arguments of `jamkit bench`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// Which group of cases: create, fire, or all.
+    /// Which group of cases: create, fire, shear, or all.
     #[arg(long, default_value = "all")]
     only: String,
     /// Packings per creation case (the figure printed is the mean).
@@ -51,6 +51,9 @@ pub fn run(args: Args) -> Result<()> {
     }
     if all || args.only == "fire" {
         bench_fire()?;
+    }
+    if all || args.only == "shear" {
+        bench_shear(&args)?;
     }
     Ok(())
 }
@@ -142,6 +145,38 @@ fn bench_fire() -> Result<()> {
             out.iterations,
             per(secs),
             per(cpu)
+        );
+    }
+    Ok(())
+}
+
+/// The contact-change search with the default schedule (the reference code: about 3.3 s for
+/// three changes at N = 16, 1.5 s (N = 64) and 9 s (N = 256) for the first at P = 1e-3).
+fn bench_shear(args: &Args) -> Result<()> {
+    println!(
+        "{:<8} {:>6} {:>8} {:>8} {:>10} {:>12}",
+        "case", "N", "P0", "changes", "seconds", "relaxations"
+    );
+    let mut cases: Vec<(usize, Real, usize)> = vec![(16, 1e-3, 3), (64, 1e-3, 1), (256, 1e-3, 1)];
+    if args.full {
+        cases.extend([(256, 1e-4, 1), (1024, 1e-3, 1)]);
+    }
+    for (n, p0, changes) in cases {
+        let (mut secs, mut relax) = (0.0, 0usize);
+        for k in 0..args.repeat {
+            let b = jamkit_sim::shear::bench_shear(n, p0, 1, k, changes)?;
+            secs += b.seconds;
+            relax += b.relaxations;
+        }
+        let r = args.repeat as f64;
+        println!(
+            "{:<8} {:>6} {:>8.0e} {:>8} {:>10.4} {:>12.0}",
+            "shear",
+            n,
+            p0,
+            changes,
+            secs / r,
+            relax as f64 / r
         );
     }
     Ok(())

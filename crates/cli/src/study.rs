@@ -26,9 +26,11 @@ use crate::create::{self, summary_row};
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use jamkit_io::study::{
-    read_record, read_records, write_record, CreateRecord, MemberRecord, RECORD_VERSION,
+    read_record, read_records, write_record, CreateRecord, EventRecord, MemberRecord, ShearRecord,
+    RECORD_VERSION,
 };
 use jamkit_io::{read_jamkit, write_atomic};
+use jamkit_sim::shear::{find_changes, NoObserver, ShearParams};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::io::IsTerminal;
@@ -199,7 +201,44 @@ fn run_member(study: &Study, dir: &Path, n: usize, p0: f64, k: u64) -> Result<Me
         shear: None,
         response: None,
     };
+    let mut record = record;
+    if study.changes > 0 {
+        record.shear = Some(shear_member(&jp.packing, study.changes)?);
+    }
     Ok(record)
+}
+
+/// The shear part of a member: the first `changes` contact changes.
+fn shear_member(p: &jamkit_core::Packing, changes: usize) -> Result<ShearRecord> {
+    let t = Instant::now();
+    let params = ShearParams {
+        changes,
+        ..Default::default()
+    };
+    let run = find_changes(p, &params, &mut NoObserver)?;
+    let pairs = |v: &[(u32, u32)]| v.iter().map(|&(i, j)| [i, j]).collect();
+    Ok(ShearRecord {
+        g0: run.g0.is_finite().then_some(run.g0),
+        q: run.fit.map(|f| f.q),
+        events: run
+            .events
+            .iter()
+            .map(|e| EventRecord {
+                index: e.index,
+                kind: e.change.kind.as_str().into(),
+                gamma_before: e.before.gamma,
+                gamma_after: e.after.gamma,
+                made: pairs(&e.change.made),
+                broken: pairs(&e.change.broken),
+                sigma_xy_before: e.before.stress[1],
+                sigma_xy_after: e.after.stress[1],
+                contacts_after: e.after.contacts,
+                modulus_after: e.modulus_after,
+            })
+            .collect(),
+        stop: run.stop.as_str().into(),
+        seconds: t.elapsed().as_secs_f64(),
+    })
 }
 
 /// Run `jamkit study`.
