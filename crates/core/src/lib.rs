@@ -33,6 +33,7 @@ pub mod potential;
 pub use cell::Cell;
 pub use contacts::{contacts, rattler_analysis, Contact, RattlerAnalysis};
 pub use error::CoreError;
+pub use hessian::{dof_map, hessian_entries, ContactBlock, HessianEntries, N_STRAIN};
 pub use neighbor::{NeighborList, Pair};
 pub use observables::{evaluate, evaluate_into, Evaluation, Observables};
 pub use packing::Packing;
