@@ -6,3 +6,4 @@
 
 pub mod create;
 pub mod fire;
+pub mod response;

@@ -1,0 +1,645 @@
+//! Linear response of a jammed packing to box deformations, from a sparse factorisation of
+//! the extended Hessian.
+//!
+//! # Degrees of freedom
+//!
+//! Box strains e = (ε_xx, ε_xy, ε_yy) with h → (I + ε)·h₀, and the non-affine displacements
+//! v_i of the non-rattlers (Cartesian, measured in the reference box): x_i = (I + ε)(y_i + v_i)
+//! (see [`jamkit_core::hessian`]). Simple shear by γ (Lyx → Lyx + γ·Lyy at fixed Lxx, Lyy)
+//! is exactly ε_xy = γ; compression is (e, 0, e) and pure shear (e, 0, −e). Rattlers are
+//! removed before the Hessian is built; they keep their fractional coordinates (they move
+//! affinely), and their contacts are dropped.
+//!
+//! # Solution
+//!
+//! With the extended Hessian of the enthalpy H = U + P₀·A split as [[H_yy, H_yε], [H_εy,
+//! H_εε]], the relaxed response to a unit strain s is v_s = −H_yy⁺·H_yε[:, s]. H_yy has
+//! exactly the two translation modes as null space once rattlers are gone. The two
+//! coordinates of one particle are pinned, the reduced SPD matrix is factorised by a sparse
+//! supernodal LLᵀ (faer, AMD ordering), the solution is padded with zeros and projected onto
+//! zero mean displacement, which is the Moore–Penrose solution H_yy⁺·b for any b with zero net
+//! force. The factorisation succeeding is *not* taken as proof of rigidity (round-off can make
+//! a zero pivot slightly positive): the residual of every solve is checked against the full
+//! H_yy, and the lowest non-zero eigenvalue is estimated by inverse iteration and compared
+//! with the largest (Gershgorin bound).
+//!
+//! # Moduli (units k, i.e. energy per area)
+//!
+//! * elastic constants C = (H_εε − H_εy·H_yy⁺·H_yε)/A, the relaxed enthalpy stiffness per unit
+//!   area on (ε_xx, ε_xy, ε_yy); the packing is stable to every box deformation (ε_all^+)
+//!   iff C is positive definite;
+//! * simple shear G = C_{xy,xy} = dσ_xy/dγ per unit geometric strain γ, at fixed box shape and
+//!   area: the same as the slope σ_xy/γ of a quasistatic shear simulation (the reference
+//!   code's G0 per unit γ; per unit Δα divide by 1 + δ);
+//! * bulk modulus K = −A·dP/dA = (C_xx,xx + 2C_xx,yy + C_yy,yy)/4 + (P − P₀)/2;
+//! * pure shear μ = ½·dτ/de along (e, 0, −e) = (C_xx,xx − 2C_xx,yy + C_yy,yy)/4 − (P − P₀)/2
+//!   (the reference analysis halves the pressure term of the box block and so reports
+//!   μ + P₀/4).
+//!
+//! Each modulus is computed twice: from the Schur complement (energy route) and from the
+//! derivative of the Born–Huang stress along the solved displacements (stress route):
+//! dσ_ab/dε_s = (1/A)·Σ_contacts [(u'' − g)(r̂·u)·r̂_a r_b + g(u_a r_b + r_a u_b)] − σ_ab·∂_s ln A,
+//! with g = u'/r and u the pair velocity ∂r_ij/∂ε_s = ε̂_s·r_ij + v_i − v_j.
+//!
+//! # Predicted contact changes under simple shear
+//!
+//! Every particle moves linearly, x_i(γ) = x_i + γ·u_i with the total velocity
+//! u_i = ∂x_i/∂γ = (y_{i,y}, 0) + v_i. A pair vector then moves with
+//! u_ij = u_i − u_j + n_y·Lyy·x̂ = (r_y, 0) + v_i − v_j (the image term comes from L2 tilting).
+//! The first positive root of |r_ij + γ·u_ij| = R_i + R_j is γ_ij: the break strain of a
+//! contact (always one positive root) or the make strain of a gap (if the pair approaches).
+//! γ*_bk is the minimum over contacts, γ*_mk over gaps, γ* over both — all among non-rattlers.
+//! Gaps are listed up to [`ResponseParams::gap_cutoff`]; no unlisted pair can close before
+//! γ_bound = c/(d_max + c + 2·max|v|) (c the cutoff), reported as
+//! [`Response::make_search_bound`].
+
+use std::time::Instant;
+
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, CholeskySymbolicParams, SymmetricOrdering};
+use faer::sparse::{SparseColMat, Triplet};
+use faer::{Conj, Mat, Par, Side};
+use jamkit_core::hessian::{dof_map, hessian_entries, HessianEntries, N_STRAIN, STRAIN_AB};
+use jamkit_core::{contacts, rattler_analysis, CoreError, NeighborList, Packing, PairPotential, Real};
+use serde::Serialize;
+use thiserror::Error;
+
+/// Why a linear response could not be computed.
+#[derive(Debug, Error)]
+pub enum ResponseError {
+    /// The packing or its box is invalid.
+    #[error(transparent)]
+    Core(#[from] CoreError),
+    /// Too few non-rattlers for a network.
+    #[error("no load-bearing network: {0} non-rattlers")]
+    NoNetwork(usize),
+    /// The particle Hessian has more zero modes than the two translations.
+    #[error("packing is not rigid: {0}")]
+    NotRigid(String),
+    /// The sparse solver failed for a reason other than a non-positive pivot.
+    #[error("sparse solver: {0}")]
+    Solver(String),
+    /// A non-finite number appeared.
+    #[error("non-finite value in {0}")]
+    NonFinite(&'static str),
+}
+
+/// Parameters of [`linear_response`].
+#[derive(Clone, Copy, Debug)]
+pub struct ResponseParams {
+    /// Gaps r − d up to this distance are candidates for contact making (R_s). 0.5 R_s lists
+    /// the first neighbour shell (about three pairs per contact); the completeness bound
+    /// [`Response::make_search_bound`] tells whether it sufficed. Reduced automatically when
+    /// the box is too small for it.
+    pub gap_cutoff: Real,
+    /// Parallelism of the factorisation and solves (`Par::Seq` for one core).
+    pub par: Par,
+    /// Largest accepted relative residual ‖H_yy v − b‖/‖b‖ of a solve.
+    pub max_residual: Real,
+    /// The particle Hessian is declared singular (a mode besides the translations) when its
+    /// estimated lowest non-zero eigenvalue is below this times its largest one.
+    pub rigidity_tolerance: Real,
+}
+
+impl Default for ResponseParams {
+    fn default() -> Self {
+        Self { gap_cutoff: 0.5, par: Par::Seq, max_residual: 1e-8, rigidity_tolerance: 1e-13 }
+    }
+}
+
+/// The index of simple shear ε_xy in strain vectors.
+pub const SHEAR: usize = 1;
+
+/// One predicted contact change: the strain γ and the 0-based pair (i < j).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Event {
+    /// Geometric simple-shear strain γ at which it happens.
+    pub strain: Real,
+    /// The pair [i, j].
+    pub pair: [u32; 2],
+}
+
+/// The linear-response prediction for one pair under simple shear.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct PairPrediction {
+    /// First particle.
+    pub i: u32,
+    /// Second particle (i < j).
+    pub j: u32,
+    /// Whether the pair is in contact (r < d).
+    pub contact: bool,
+    /// Whether either particle is a rattler (such pairs are left out of the minima).
+    pub rattler: bool,
+    /// Gap r − d (R_s); negative for a contact (minus the overlap).
+    pub gap: Real,
+    /// u∥ = u_ij·r̂_ij (R_s per unit γ); positive when the pair separates.
+    pub u_par: Real,
+    /// u⊥ = √(|u_ij|² − u∥²) ≥ 0 (R_s per unit γ).
+    pub u_perp: Real,
+    /// First positive strain γ_ij of |r + γu| = d, if any.
+    pub strain: Option<Real>,
+}
+
+/// Wall-clock seconds per phase of [`linear_response`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Timings {
+    /// Neighbour list, contacts and rattlers.
+    pub network: f64,
+    /// Hessian entries and sparse assembly.
+    pub assembly: f64,
+    /// Symbolic analysis (ordering) of the factorisation.
+    pub symbolic: f64,
+    /// Numeric LLᵀ factorisation.
+    pub numeric: f64,
+    /// The three strain solves, residual checks and the rigidity estimate.
+    pub solve: f64,
+    /// Moduli and per-pair predictions.
+    pub predictions: f64,
+}
+
+impl Timings {
+    /// Sum of all phases (s).
+    pub fn total(&self) -> f64 {
+        self.network + self.assembly + self.symbolic + self.numeric + self.solve + self.predictions
+    }
+}
+
+/// The linear response of a packing (see the module docs for definitions and units).
+#[derive(Clone, Debug)]
+pub struct Response {
+    /// Number of particles.
+    pub n: usize,
+    /// `rattler[i]` for every particle.
+    pub rattler: Vec<bool>,
+    /// Contacts between non-rattlers.
+    pub network_contacts: usize,
+    /// Non-affine displacement v_i per unit strain for each of (ε_xx, ε_xy, ε_yy), Cartesian
+    /// (R_s); zero for rattlers.
+    pub nonaffine: [Vec<[Real; 2]>; N_STRAIN],
+    /// Total velocity u_i = ∂x_i/∂γ under simple shear (R_s per unit γ).
+    pub shear_velocity: Vec<[Real; 2]>,
+    /// Elastic constants C (k), the relaxed enthalpy stiffness per unit area on (ε_xx, ε_xy, ε_yy).
+    pub elastic: [[Real; N_STRAIN]; N_STRAIN],
+    /// Stress response dσ_s/dε_t (k), rows σ = (σ_xx, σ_xy, σ_yy), columns ε = (ε_xx, ε_xy, ε_yy).
+    pub stress_response: [[Real; N_STRAIN]; N_STRAIN],
+    /// Stress [σ_xx, σ_xy, σ_yy] of the network contacts (k).
+    pub stress: [Real; 3],
+    /// Pressure P of the network contacts (k).
+    pub pressure: Real,
+    /// Target pressure P₀ (k).
+    pub p0: Real,
+    /// Simple-shear modulus G = dσ_xy/dγ, energy route (k).
+    pub g: Real,
+    /// The same from the stress route (k).
+    pub g_stress: Real,
+    /// Bulk modulus K, energy route (k).
+    pub bulk: Real,
+    /// The same from the stress route (k).
+    pub bulk_stress: Real,
+    /// Pure-shear modulus μ, energy route (k).
+    pub pure_shear: Real,
+    /// The same from the stress route (k).
+    pub pure_shear_stress: Real,
+    /// Eigenvalues of C, ascending (k).
+    pub elastic_eigenvalues: [Real; N_STRAIN],
+    /// Whether C is positive definite: stable to every box deformation.
+    pub stable: bool,
+    /// Largest relative residual of the three solves against the full H_yy.
+    pub residual: Real,
+    /// Estimated lowest non-zero eigenvalue of H_yy (k), an upper bound from inverse iteration.
+    pub lambda_min: Real,
+    /// Gershgorin bound on the largest eigenvalue of H_yy (k).
+    pub lambda_max_bound: Real,
+    /// The gap cutoff actually used (R_s).
+    pub gap_cutoff: Real,
+    /// Every contact and every gap up to the cutoff, in neighbour-list order.
+    pub pairs: Vec<PairPrediction>,
+    /// First predicted break γ*_bk.
+    pub first_break: Option<Event>,
+    /// First predicted make γ*_mk.
+    pub first_make: Option<Event>,
+    /// No pair beyond the cutoff can make contact below this strain.
+    pub make_search_bound: Real,
+    /// Wall-clock times per phase.
+    pub timings: Timings,
+}
+
+impl Response {
+    /// The first predicted contact change γ* = min(γ*_bk, γ*_mk).
+    pub fn first_change(&self) -> Option<Event> {
+        match (self.first_break, self.first_make) {
+            (Some(b), Some(m)) => Some(if m.strain < b.strain { m } else { b }),
+            (b, m) => b.or(m),
+        }
+    }
+
+    /// Whether the first make is certainly among the listed gaps (γ*_mk below the bound).
+    pub fn make_complete(&self) -> bool {
+        self.first_make.is_some_and(|m| m.strain < self.make_search_bound)
+    }
+
+    /// Number of non-rattlers N'.
+    pub fn n_nonrattlers(&self) -> usize {
+        self.rattler.iter().filter(|&&r| !r).count()
+    }
+}
+
+/// The pinned, factorised particle Hessian H_yy of the non-rattlers.
+///
+/// Solves H_yy·x = b in the Moore–Penrose sense for right-hand sides with zero net force.
+pub struct ParticleSolver {
+    symbolic: faer::sparse::linalg::cholesky::SymbolicCholesky<usize>,
+    values: Vec<Real>,
+    n_dof: usize,
+    par: Par,
+}
+
+impl ParticleSolver {
+    /// Factorise the particle block of `ent` over the rows of `dof` (n_dof rows), pinning the
+    /// first two rows. Returns the solver and the symbolic and numeric times (s).
+    pub fn new(
+        ent: &HessianEntries,
+        dof: &[Option<usize>],
+        n_dof: usize,
+        par: Par,
+    ) -> Result<(Self, f64, f64), ResponseError> {
+        let m = n_dof - 2;
+        let mut trip = Vec::with_capacity(10 * ent.contacts.len() + m);
+        ent.for_each_particle_entry(dof, |r, c, v| {
+            if r >= 2 && c >= 2 && r >= c {
+                trip.push(Triplet::new(r - 2, c - 2, v));
+            }
+        });
+        let h = SparseColMat::<usize, Real>::try_new_from_triplets(m, m, &trip)
+            .map_err(|e| ResponseError::Solver(format!("assembly: {e:?}")))?;
+        drop(trip);
+        let t = Instant::now();
+        let symbolic = factorize_symbolic_cholesky(
+            h.symbolic(),
+            Side::Lower,
+            SymmetricOrdering::Amd,
+            CholeskySymbolicParams::default(),
+        )
+        .map_err(|e| ResponseError::Solver(format!("symbolic analysis: {e:?}")))?;
+        let t_sym = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let mut values = vec![0.0; symbolic.len_val()];
+        let mut buf = MemBuffer::new(symbolic.factorize_numeric_llt_scratch::<Real>(par, Default::default()));
+        symbolic
+            .factorize_numeric_llt(
+                &mut values,
+                h.as_ref(),
+                Side::Lower,
+                Default::default(),
+                par,
+                MemStack::new(&mut buf),
+                Default::default(),
+            )
+            .map_err(|e| {
+                ResponseError::NotRigid(format!(
+                    "the pinned particle Hessian is not positive definite ({e:?}): a floppy mode besides the translations"
+                ))
+            })?;
+        let t_num = t.elapsed().as_secs_f64();
+        Ok((Self { symbolic, values, n_dof, par }, t_sym, t_num))
+    }
+
+    /// Solve for the columns of `rhs` (n_dof × k) in place: each column is projected to zero
+    /// net force, solved with the first particle pinned, and shifted to zero mean displacement.
+    pub fn solve_in_place(&self, rhs: &mut Mat<Real>) {
+        let (n, k) = (self.n_dof, rhs.ncols());
+        let np = (n / 2) as Real;
+        for c in 0..k {
+            for a in 0..2 {
+                let mean = (0..n / 2).map(|p| rhs[(2 * p + a, c)]).sum::<Real>() / np;
+                for p in 0..n / 2 {
+                    rhs[(2 * p + a, c)] -= mean;
+                }
+            }
+        }
+        let mut red = Mat::<Real>::from_fn(n - 2, k, |r, c| rhs[(r + 2, c)]);
+        let llt = faer::sparse::linalg::cholesky::LltRef::new(&self.symbolic, &self.values);
+        let mut buf = MemBuffer::new(self.symbolic.solve_in_place_scratch::<Real>(k, self.par));
+        llt.solve_in_place_with_conj(Conj::No, red.as_mut(), self.par, MemStack::new(&mut buf));
+        for c in 0..k {
+            rhs[(0, c)] = 0.0;
+            rhs[(1, c)] = 0.0;
+            for r in 0..n - 2 {
+                rhs[(r + 2, c)] = red[(r, c)];
+            }
+            for a in 0..2 {
+                let mean = (0..n / 2).map(|p| rhs[(2 * p + a, c)]).sum::<Real>() / np;
+                for p in 0..n / 2 {
+                    rhs[(2 * p + a, c)] -= mean;
+                }
+            }
+        }
+    }
+}
+
+/// y = H_yy·x for the particle block, straight from the contact blocks.
+fn apply_particle_block(ent: &HessianEntries, dof: &[Option<usize>], x: &[Real], y: &mut [Real]) {
+    y.iter_mut().for_each(|v| *v = 0.0);
+    for b in &ent.contacts {
+        let (Some(ri), Some(rj)) = (dof[b.i as usize], dof[b.j as usize]) else {
+            continue;
+        };
+        let d = [x[ri] - x[rj], x[ri + 1] - x[rj + 1]];
+        for a in 0..2 {
+            let f = b.k[a][0] * d[0] + b.k[a][1] * d[1];
+            y[ri + a] += f;
+            y[rj + a] -= f;
+        }
+    }
+}
+
+fn norm(v: &[Real]) -> Real {
+    v.iter().map(|x| x * x).sum::<Real>().sqrt()
+}
+
+/// Symmetric 3×3 eigenvalues, ascending (closed form, trigonometric method).
+fn sym3_eigenvalues(m: &[[Real; 3]; 3]) -> [Real; 3] {
+    let p1 = m[0][1] * m[0][1] + m[0][2] * m[0][2] + m[1][2] * m[1][2];
+    let q = (m[0][0] + m[1][1] + m[2][2]) / 3.0;
+    if p1 == 0.0 {
+        let mut d = [m[0][0], m[1][1], m[2][2]];
+        d.sort_by(|a, b| a.total_cmp(b));
+        return d;
+    }
+    let p2 = (m[0][0] - q).powi(2) + (m[1][1] - q).powi(2) + (m[2][2] - q).powi(2) + 2.0 * p1;
+    let p = (p2 / 6.0).sqrt();
+    let b = |i: usize, j: usize| (m[i][j] - if i == j { q } else { 0.0 }) / p;
+    let det = b(0, 0) * (b(1, 1) * b(2, 2) - b(1, 2) * b(2, 1)) - b(0, 1) * (b(1, 0) * b(2, 2) - b(1, 2) * b(2, 0))
+        + b(0, 2) * (b(1, 0) * b(2, 1) - b(1, 1) * b(2, 0));
+    let phi = (det / 2.0).clamp(-1.0, 1.0).acos() / 3.0;
+    let e1 = q + 2.0 * p * phi.cos();
+    let e3 = q + 2.0 * p * (phi + 2.0 * std::f64::consts::PI / 3.0).cos();
+    let e2 = 3.0 * q - e1 - e3;
+    [e3, e2, e1]
+}
+
+/// Whether a symmetric 3×3 matrix is positive definite (Sylvester's criterion via Cholesky).
+fn sym3_positive_definite(m: &[[Real; 3]; 3]) -> bool {
+    let l00 = m[0][0];
+    if !(l00 > 0.0) {
+        return false;
+    }
+    let l10 = m[1][0] / l00.sqrt();
+    let l20 = m[2][0] / l00.sqrt();
+    let d1 = m[1][1] - l10 * l10;
+    if !(d1 > 0.0) {
+        return false;
+    }
+    let l21 = (m[2][1] - l20 * l10) / d1.sqrt();
+    m[2][2] - l20 * l20 - l21 * l21 > 0.0
+}
+
+/// First positive root of |r + γu|² = d², if any (see the module docs).
+pub fn first_root(r: [Real; 2], u: [Real; 2], d: Real) -> Option<Real> {
+    let a = u[0] * u[0] + u[1] * u[1];
+    let b = r[0] * u[0] + r[1] * u[1];
+    let c = r[0] * r[0] + r[1] * r[1] - d * d;
+    if a == 0.0 {
+        return None;
+    }
+    let disc = b * b - a * c;
+    if c < 0.0 {
+        // inside: exactly one positive root; the two forms avoid cancellation
+        let s = disc.sqrt();
+        Some(if b <= 0.0 { (s - b) / a } else { -c / (b + s) })
+    } else if b < 0.0 && disc >= 0.0 {
+        Some(c / (disc.sqrt() - b))
+    } else {
+        None
+    }
+}
+
+/// The linear response of `p` (see the module docs).
+pub fn linear_response<P: PairPotential>(
+    p: &Packing,
+    pot: &P,
+    params: &ResponseParams,
+) -> Result<Response, ResponseError> {
+    p.validate()?;
+    let t0 = Instant::now();
+    let d_max = 2.0 * p.max_radius();
+    let half = 0.5 * p.cell.lxx.min(p.cell.lyy);
+    // keep the list range below half the box, with a margin against round-off
+    let gap_cutoff = params.gap_cutoff.min(0.999 * (half - d_max)).max(0.0);
+    let mut nl = NeighborList::new(gap_cutoff);
+    nl.build(p)?;
+    let cs = contacts(p, &nl);
+    let ra = rattler_analysis(p.n(), &cs);
+    let n_act = ra.n_nonrattlers();
+    if n_act < 2 {
+        return Err(ResponseError::NoNetwork(n_act));
+    }
+    let active: Vec<bool> = ra.rattler.iter().map(|&r| !r).collect();
+    let t_network = t0.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    let ent = hessian_entries(p, &nl, pot, Some(&active));
+    if ent.contacts.iter().any(|b| !(b.g.is_finite() && b.ddu.is_finite())) {
+        return Err(ResponseError::NonFinite("Hessian entries"));
+    }
+    let (dof, nd) = dof_map(&active);
+    let (solver, t_sym, t_num) = ParticleSolver::new(&ent, &dof, nd, params.par)?;
+    let t_assembly = t.elapsed().as_secs_f64() - t_sym - t_num;
+
+    let t = Instant::now();
+    let cols = ent.mixed_columns(&dof, nd);
+    let mut v = Mat::<Real>::from_fn(nd, N_STRAIN, |r, s| -cols[s][r]);
+    solver.solve_in_place(&mut v);
+    let mut hv = vec![0.0; nd];
+    let mut residual: Real = 0.0;
+    for s in 0..N_STRAIN {
+        let xs: Vec<Real> = (0..nd).map(|r| v[(r, s)]).collect();
+        apply_particle_block(&ent, &dof, &xs, &mut hv);
+        let res: Vec<Real> = hv.iter().zip(&cols[s]).map(|(a, b)| a + b).collect();
+        let bn = norm(&cols[s]);
+        if bn > 0.0 {
+            residual = residual.max(norm(&res) / bn);
+        }
+    }
+    if !residual.is_finite() || v.col_iter().any(|c| c.iter().any(|x| !x.is_finite())) {
+        return Err(ResponseError::NonFinite("strain response"));
+    }
+    let (lambda_min, lambda_max_bound) = rigidity_estimate(&ent, &dof, nd, &solver);
+    let t_solve = t.elapsed().as_secs_f64();
+    if residual > params.max_residual {
+        return Err(ResponseError::NotRigid(format!(
+            "relative residual {residual:.3e} of the strain solves exceeds {:.1e}",
+            params.max_residual
+        )));
+    }
+    if !(lambda_min > params.rigidity_tolerance * lambda_max_bound) {
+        return Err(ResponseError::NotRigid(format!(
+            "lowest non-zero eigenvalue of the particle Hessian {lambda_min:.3e} is below {:.1e} × {lambda_max_bound:.3e}",
+            params.rigidity_tolerance
+        )));
+    }
+
+    let t = Instant::now();
+    let area = p.cell.area();
+    let mut c_abs = ent.strain;
+    for s1 in 0..N_STRAIN {
+        for s2 in 0..N_STRAIN {
+            c_abs[s1][s2] += (0..nd).map(|r| cols[s1][r] * v[(r, s2)]).sum::<Real>();
+        }
+    }
+    let mut elastic = [[0.0; N_STRAIN]; N_STRAIN];
+    for s1 in 0..N_STRAIN {
+        for s2 in 0..N_STRAIN {
+            elastic[s1][s2] = 0.5 * (c_abs[s1][s2] + c_abs[s2][s1]) / area;
+        }
+    }
+    let nonaffine: [Vec<[Real; 2]>; N_STRAIN] = std::array::from_fn(|s| {
+        (0..p.n()).map(|i| dof[i].map_or([0.0; 2], |r| [v[(r, s)], v[(r + 1, s)]])).collect()
+    });
+    // network stress and the stress route
+    let mut w = [0.0; 3];
+    let mut dw = [[0.0; N_STRAIN]; N_STRAIN];
+    for b in &ent.contacts {
+        let r = b.r;
+        for (k, &(a, c)) in STRAIN_AB.iter().enumerate() {
+            w[k] += b.g * r[a] * r[c];
+        }
+        let rr = (r[0] * r[0] + r[1] * r[1]).sqrt();
+        let n = [r[0] / rr, r[1] / rr];
+        for (s, &(sa, sb)) in STRAIN_AB.iter().enumerate() {
+            let (vi, vj) = (nonaffine[s][b.i as usize], nonaffine[s][b.j as usize]);
+            let mut u = [vi[0] - vj[0], vi[1] - vj[1]];
+            u[sa] += r[sb];
+            let un = n[0] * u[0] + n[1] * u[1];
+            for (k, &(a, c)) in STRAIN_AB.iter().enumerate() {
+                dw[k][s] += (b.ddu - b.g) * un * n[a] * r[c] + b.g * (u[a] * r[c] + r[a] * u[c]);
+            }
+        }
+    }
+    let stress = [w[0] / area, w[1] / area, w[2] / area];
+    let pressure = -0.5 * (stress[0] + stress[2]);
+    let mut stress_response = [[0.0; N_STRAIN]; N_STRAIN];
+    for k in 0..N_STRAIN {
+        for s in 0..N_STRAIN {
+            let dlna = if s == SHEAR { 0.0 } else { 1.0 };
+            stress_response[k][s] = dw[k][s] / area - stress[k] * dlna;
+        }
+    }
+    let c = &elastic;
+    let sr = &stress_response;
+    let dp = pressure - p.p0;
+    let g = c[1][1];
+    let bulk = 0.25 * (c[0][0] + 2.0 * c[0][2] + c[2][2]) + 0.5 * dp;
+    let pure_shear = 0.25 * (c[0][0] - 2.0 * c[0][2] + c[2][2]) - 0.5 * dp;
+    let g_stress = sr[1][1];
+    let bulk_stress = 0.25 * (sr[0][0] + sr[0][2] + sr[2][0] + sr[2][2]);
+    let pure_shear_stress = 0.25 * (sr[0][0] - sr[0][2] - sr[2][0] + sr[2][2]);
+    let elastic_eigenvalues = sym3_eigenvalues(&elastic);
+    let stable = sym3_positive_definite(&elastic);
+
+    // simple-shear predictions
+    let shear_velocity: Vec<[Real; 2]> =
+        (0..p.n()).map(|i| [p.pos(i)[1] + nonaffine[SHEAR][i][0], nonaffine[SHEAR][i][1]]).collect();
+    let mut pairs = Vec::with_capacity(nl.pairs().len());
+    let (mut first_break, mut first_make): (Option<Event>, Option<Event>) = (None, None);
+    let vs = &nonaffine[SHEAR];
+    for q in nl.pairs() {
+        let (i, j) = (q.i as usize, q.j as usize);
+        let (si, sj) = (p.frac[i], p.frac[j]);
+        let r = p.cell.to_cart([si[0] - sj[0] + q.shift[0], si[1] - sj[1] + q.shift[1]]);
+        let rr = (r[0] * r[0] + r[1] * r[1]).sqrt();
+        let gap = rr - q.d;
+        if gap >= gap_cutoff {
+            continue;
+        }
+        let u = [r[1] + vs[i][0] - vs[j][0], vs[i][1] - vs[j][1]];
+        let u_par = (u[0] * r[0] + u[1] * r[1]) / rr;
+        let u_perp = (u[0] * u[0] + u[1] * u[1] - u_par * u_par).max(0.0).sqrt();
+        let strain = first_root(r, u, q.d);
+        let rattler = ra.rattler[i] || ra.rattler[j];
+        let contact = gap < 0.0;
+        if let (Some(gm), false) = (strain, rattler) {
+            let slot = if contact { &mut first_break } else { &mut first_make };
+            if slot.is_none_or(|e| gm < e.strain) {
+                *slot = Some(Event { strain: gm, pair: [q.i, q.j] });
+            }
+        }
+        pairs.push(PairPrediction { i: q.i, j: q.j, contact, rattler, gap, u_par, u_perp, strain });
+    }
+    let v_max = vs.iter().map(|x| x[0].hypot(x[1])).fold(0.0, Real::max);
+    let make_search_bound = gap_cutoff / (d_max + gap_cutoff + 2.0 * v_max);
+    let t_pred = t.elapsed().as_secs_f64();
+
+    Ok(Response {
+        n: p.n(),
+        network_contacts: ent.contacts.len(),
+        rattler: ra.rattler,
+        nonaffine,
+        shear_velocity,
+        elastic,
+        stress_response,
+        stress,
+        pressure,
+        p0: p.p0,
+        g,
+        g_stress,
+        bulk,
+        bulk_stress,
+        pure_shear,
+        pure_shear_stress,
+        elastic_eigenvalues,
+        stable,
+        residual,
+        lambda_min,
+        lambda_max_bound,
+        gap_cutoff,
+        pairs,
+        first_break,
+        first_make,
+        make_search_bound,
+        timings: Timings {
+            network: t_network,
+            assembly: t_assembly,
+            symbolic: t_sym,
+            numeric: t_num,
+            solve: t_solve,
+            predictions: t_pred,
+        },
+    })
+}
+
+/// Inverse iteration on the projected H_yy⁺ (8 steps from a fixed pseudo-random start):
+/// returns (an upper bound on the lowest non-zero eigenvalue, the Gershgorin bound on the
+/// largest). A spurious near-zero mode dominates H⁺ by orders of magnitude and shows at once.
+fn rigidity_estimate(ent: &HessianEntries, dof: &[Option<usize>], nd: usize, solver: &ParticleSolver) -> (Real, Real) {
+    let mut row_abs = vec![0.0; nd];
+    for b in &ent.contacts {
+        let (Some(ri), Some(rj)) = (dof[b.i as usize], dof[b.j as usize]) else {
+            continue;
+        };
+        for a in 0..2 {
+            let s = 2.0 * (b.k[a][0].abs() + b.k[a][1].abs());
+            row_abs[ri + a] += s;
+            row_abs[rj + a] += s;
+        }
+    }
+    let lmax = row_abs.iter().cloned().fold(0.0, Real::max);
+    // a deterministic, non-symmetric start vector (splitmix-style hash of the row)
+    let mut x = Mat::<Real>::from_fn(nd, 1, |r, _| {
+        let mut z = (r as u64).wrapping_add(0x9E37_79B9_7F4A_7C15).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z ^= z >> 31;
+        (z % 1_000_003) as Real / 1_000_003.0 - 0.5
+    });
+    let mut lambda = Real::INFINITY;
+    for _ in 0..8 {
+        let n0 = x.col(0).iter().map(|v| v * v).sum::<Real>().sqrt();
+        if !(n0 > 0.0) {
+            break;
+        }
+        x.col_mut(0).iter_mut().for_each(|v| *v /= n0);
+        solver.solve_in_place(&mut x);
+        let n1 = x.col(0).iter().map(|v| v * v).sum::<Real>().sqrt();
+        lambda = 1.0 / n1;
+    }
+    (lambda, lmax)
+}
