@@ -49,7 +49,16 @@ impl NeighborList {
     /// An empty list with the given skin (R_s). 0.3·R_s suits the paper's packings: the list
     /// holds about twice the contacts and rebuilds rarely.
     pub fn new(skin: Real) -> Self {
-        Self { skin, pairs: Vec::new(), ref_frac: Vec::new(), ref_cell: None, d_max: 0.0, builds: 0, heads: Vec::new(), next: Vec::new() }
+        Self {
+            skin,
+            pairs: Vec::new(),
+            ref_frac: Vec::new(),
+            ref_cell: None,
+            d_max: 0.0,
+            builds: 0,
+            heads: Vec::new(),
+            next: Vec::new(),
+        }
     }
 
     /// The listed pairs.
@@ -77,7 +86,10 @@ impl NeighborList {
         let range = d_max + self.skin;
         let half = 0.5 * c.lxx.min(c.lyy);
         if range > half {
-            return Err(CoreError::BoxTooSmall { range, half_width: half });
+            return Err(CoreError::BoxTooSmall {
+                range,
+                half_width: half,
+            });
         }
         for s in &p.frac {
             if !(s[0].is_finite() && s[1].is_finite()) {
@@ -110,8 +122,17 @@ impl NeighborList {
         let lim = d + self.skin;
         debug_assert!(lim <= range + 1e-12);
         if r[0] * r[0] + r[1] * r[1] < lim * lim {
-            let (a, b, shift) = if i < j { (i, j, n) } else { (j, i, [-n[0], -n[1]]) };
-            self.pairs.push(Pair { i: a as u32, j: b as u32, shift, d });
+            let (a, b, shift) = if i < j {
+                (i, j, n)
+            } else {
+                (j, i, [-n[0], -n[1]])
+            };
+            self.pairs.push(Pair {
+                i: a as u32,
+                j: b as u32,
+                shift,
+                d,
+            });
         }
     }
 
@@ -133,7 +154,10 @@ impl NeighborList {
         let cell_of = |s: [Real; 2]| -> (usize, usize) {
             let u = s[0] - s[0].floor();
             let v = s[1] - s[1].floor();
-            (((u * nx as Real) as usize).min(nx - 1), ((v * ny as Real) as usize).min(ny - 1))
+            (
+                ((u * nx as Real) as usize).min(nx - 1),
+                ((v * ny as Real) as usize).min(ny - 1),
+            )
         };
         for i in 0..n {
             let (cx, cy) = cell_of(p.frac[i]);
@@ -162,23 +186,46 @@ impl NeighborList {
         self.pairs.sort_unstable_by_key(|q| (q.i, q.j));
     }
 
-    /// Whether the list is still exact for `p` (see the module docs for the criterion).
-    pub fn is_valid(&self, p: &Packing) -> bool {
-        let Some(rc) = self.ref_cell else { return false };
+    /// Largest particle displacement since the build, measured in the build box (R_s);
+    /// infinite before the first build.
+    pub fn max_displacement(&self, p: &Packing) -> Real {
+        let Some(rc) = self.ref_cell else {
+            return Real::INFINITY;
+        };
         if self.ref_frac.len() != p.n() {
-            return false;
+            return Real::INFINITY;
         }
         let mut dmax2: Real = 0.0;
         for (s, s0) in p.frac.iter().zip(&self.ref_frac) {
             let d = rc.to_cart([s[0] - s0[0], s[1] - s0[1]]);
             dmax2 = dmax2.max(d[0] * d[0] + d[1] * d[1]);
         }
-        let twice = 2.0 * dmax2.sqrt();
-        if !(twice <= self.skin) {
+        dmax2.sqrt()
+    }
+
+    /// Whether the list is exact for `p` given an upper bound `dmax` on the particle
+    /// displacements since the build (measured in the build box). O(1): callers that track a
+    /// bound avoid the O(N) pass of [`NeighborList::is_valid`].
+    pub fn is_valid_with(&self, p: &Packing, dmax: Real) -> bool {
+        let Some(rc) = self.ref_cell else {
+            return false;
+        };
+        let twice = 2.0 * dmax;
+        if !(twice <= self.skin) || self.ref_frac.len() != p.n() {
             return false;
         }
         let sigma = p.cell.min_stretch_from(&rc);
         sigma >= 1.0 || sigma * (self.d_max + self.skin - twice) >= self.d_max
+    }
+
+    /// Smallest singular value of the box deformation since the build (1 before any build).
+    pub fn min_stretch(&self, p: &Packing) -> Real {
+        self.ref_cell.map_or(1.0, |rc| p.cell.min_stretch_from(&rc))
+    }
+
+    /// Whether the list is still exact for `p` (see the module docs for the criterion).
+    pub fn is_valid(&self, p: &Packing) -> bool {
+        self.is_valid_with(p, self.max_displacement(p))
     }
 
     /// Rebuild if the list is no longer exact; returns whether it rebuilt.
@@ -201,10 +248,16 @@ mod tests {
     fn random_packing(n: usize, phi: Real, tilt: Real, seed: u64) -> Packing {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
         let radii = Packing::bidisperse_radii(n);
-        let area: Real = radii.iter().map(|r| std::f64::consts::PI * r * r).sum::<Real>() / phi;
+        let area: Real = radii
+            .iter()
+            .map(|r| std::f64::consts::PI * r * r)
+            .sum::<Real>()
+            / phi;
         let l = area.sqrt();
         let cell = Cell::new(l * 0.97, tilt * l, l / 0.97).unwrap();
-        let frac = (0..n).map(|_| [rng.random::<Real>() * 3.0 - 1.0, rng.random::<Real>()]).collect();
+        let frac = (0..n)
+            .map(|_| [rng.random::<Real>() * 3.0 - 1.0, rng.random::<Real>()])
+            .collect();
         Packing::new(cell, frac, radii, 0.0).unwrap()
     }
 
@@ -266,7 +319,10 @@ mod tests {
         assert!(!nl.is_valid(&p), "a move of 0.2 > skin/2 invalidates it");
         nl.build(&p).unwrap();
         p.cell = p.cell.sheared(0.01);
-        assert!(nl.is_valid(&p), "1% shear shrinks distances by 0.5%: within the skin");
+        assert!(
+            nl.is_valid(&p),
+            "1% shear shrinks distances by 0.5%: within the skin"
+        );
         p.cell = p.cell.sheared(0.2);
         assert!(!nl.is_valid(&p), "21% shear does not");
     }

@@ -5,5 +5,9 @@
 //! response. Observers (energies, stresses, contacts) come from `jamkit-core`.
 
 pub mod create;
+pub mod error;
 pub mod fire;
 pub mod response;
+
+pub use error::SimError;
+pub use fire::{minimize, minimize_until, BoxMode, FireParams, Outcome, Residuals, Termination};
