@@ -56,11 +56,15 @@
 use std::time::Instant;
 
 use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, CholeskySymbolicParams, SymmetricOrdering};
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, CholeskySymbolicParams, SymmetricOrdering,
+};
 use faer::sparse::{SparseColMat, Triplet};
 use faer::{Conj, Mat, Par, Side};
 use jamkit_core::hessian::{dof_map, hessian_entries, HessianEntries, N_STRAIN, STRAIN_AB};
-use jamkit_core::{contacts, rattler_analysis, CoreError, NeighborList, Packing, PairPotential, Real};
+use jamkit_core::{
+    contacts, rattler_analysis, CoreError, NeighborList, Packing, PairPotential, Real,
+};
 use serde::Serialize;
 use thiserror::Error;
 
@@ -103,7 +107,12 @@ pub struct ResponseParams {
 
 impl Default for ResponseParams {
     fn default() -> Self {
-        Self { gap_cutoff: 0.5, par: Par::Seq, max_residual: 1e-8, rigidity_tolerance: 1e-13 }
+        Self {
+            gap_cutoff: 0.5,
+            par: Par::Seq,
+            max_residual: 1e-8,
+            rigidity_tolerance: 1e-13,
+        }
     }
 }
 
@@ -235,7 +244,8 @@ impl Response {
 
     /// Whether the first make is certainly among the listed gaps (γ*_mk below the bound).
     pub fn make_complete(&self) -> bool {
-        self.first_make.is_some_and(|m| m.strain < self.make_search_bound)
+        self.first_make
+            .is_some_and(|m| m.strain < self.make_search_bound)
     }
 
     /// Number of non-rattlers N'.
@@ -284,7 +294,8 @@ impl ParticleSolver {
         let t_sym = t.elapsed().as_secs_f64();
         let t = Instant::now();
         let mut values = vec![0.0; symbolic.len_val()];
-        let mut buf = MemBuffer::new(symbolic.factorize_numeric_llt_scratch::<Real>(par, Default::default()));
+        let mut buf =
+            MemBuffer::new(symbolic.factorize_numeric_llt_scratch::<Real>(par, Default::default()));
         symbolic
             .factorize_numeric_llt(
                 &mut values,
@@ -301,7 +312,16 @@ impl ParticleSolver {
                 ))
             })?;
         let t_num = t.elapsed().as_secs_f64();
-        Ok((Self { symbolic, values, n_dof, par }, t_sym, t_num))
+        Ok((
+            Self {
+                symbolic,
+                values,
+                n_dof,
+                par,
+            },
+            t_sym,
+            t_num,
+        ))
     }
 
     /// Solve for the columns of `rhs` (n_dof × k) in place: each column is projected to zero
@@ -369,7 +389,8 @@ fn sym3_eigenvalues(m: &[[Real; 3]; 3]) -> [Real; 3] {
     let p2 = (m[0][0] - q).powi(2) + (m[1][1] - q).powi(2) + (m[2][2] - q).powi(2) + 2.0 * p1;
     let p = (p2 / 6.0).sqrt();
     let b = |i: usize, j: usize| (m[i][j] - if i == j { q } else { 0.0 }) / p;
-    let det = b(0, 0) * (b(1, 1) * b(2, 2) - b(1, 2) * b(2, 1)) - b(0, 1) * (b(1, 0) * b(2, 2) - b(1, 2) * b(2, 0))
+    let det = b(0, 0) * (b(1, 1) * b(2, 2) - b(1, 2) * b(2, 1))
+        - b(0, 1) * (b(1, 0) * b(2, 2) - b(1, 2) * b(2, 0))
         + b(0, 2) * (b(1, 0) * b(2, 1) - b(1, 1) * b(2, 0));
     let phi = (det / 2.0).clamp(-1.0, 1.0).acos() / 3.0;
     let e1 = q + 2.0 * p * phi.cos();
@@ -439,7 +460,11 @@ pub fn linear_response<P: PairPotential>(
 
     let t = Instant::now();
     let ent = hessian_entries(p, &nl, pot, Some(&active));
-    if ent.contacts.iter().any(|b| !(b.g.is_finite() && b.ddu.is_finite())) {
+    if ent
+        .contacts
+        .iter()
+        .any(|b| !(b.g.is_finite() && b.ddu.is_finite()))
+    {
         return Err(ResponseError::NonFinite("Hessian entries"));
     }
     let (dof, nd) = dof_map(&active);
@@ -494,7 +519,9 @@ pub fn linear_response<P: PairPotential>(
         }
     }
     let nonaffine: [Vec<[Real; 2]>; N_STRAIN] = std::array::from_fn(|s| {
-        (0..p.n()).map(|i| dof[i].map_or([0.0; 2], |r| [v[(r, s)], v[(r + 1, s)]])).collect()
+        (0..p.n())
+            .map(|i| dof[i].map_or([0.0; 2], |r| [v[(r, s)], v[(r + 1, s)]]))
+            .collect()
     });
     // network stress and the stress route
     let mut w = [0.0; 3];
@@ -538,15 +565,18 @@ pub fn linear_response<P: PairPotential>(
     let stable = sym3_positive_definite(&elastic);
 
     // simple-shear predictions
-    let shear_velocity: Vec<[Real; 2]> =
-        (0..p.n()).map(|i| [p.pos(i)[1] + nonaffine[SHEAR][i][0], nonaffine[SHEAR][i][1]]).collect();
+    let shear_velocity: Vec<[Real; 2]> = (0..p.n())
+        .map(|i| [p.pos(i)[1] + nonaffine[SHEAR][i][0], nonaffine[SHEAR][i][1]])
+        .collect();
     let mut pairs = Vec::with_capacity(nl.pairs().len());
     let (mut first_break, mut first_make): (Option<Event>, Option<Event>) = (None, None);
     let vs = &nonaffine[SHEAR];
     for q in nl.pairs() {
         let (i, j) = (q.i as usize, q.j as usize);
         let (si, sj) = (p.frac[i], p.frac[j]);
-        let r = p.cell.to_cart([si[0] - sj[0] + q.shift[0], si[1] - sj[1] + q.shift[1]]);
+        let r = p
+            .cell
+            .to_cart([si[0] - sj[0] + q.shift[0], si[1] - sj[1] + q.shift[1]]);
         let rr = (r[0] * r[0] + r[1] * r[1]).sqrt();
         let gap = rr - q.d;
         if gap >= gap_cutoff {
@@ -559,12 +589,28 @@ pub fn linear_response<P: PairPotential>(
         let rattler = ra.rattler[i] || ra.rattler[j];
         let contact = gap < 0.0;
         if let (Some(gm), false) = (strain, rattler) {
-            let slot = if contact { &mut first_break } else { &mut first_make };
+            let slot = if contact {
+                &mut first_break
+            } else {
+                &mut first_make
+            };
             if slot.is_none_or(|e| gm < e.strain) {
-                *slot = Some(Event { strain: gm, pair: [q.i, q.j] });
+                *slot = Some(Event {
+                    strain: gm,
+                    pair: [q.i, q.j],
+                });
             }
         }
-        pairs.push(PairPrediction { i: q.i, j: q.j, contact, rattler, gap, u_par, u_perp, strain });
+        pairs.push(PairPrediction {
+            i: q.i,
+            j: q.j,
+            contact,
+            rattler,
+            gap,
+            u_par,
+            u_perp,
+            strain,
+        });
     }
     let v_max = vs.iter().map(|x| x[0].hypot(x[1])).fold(0.0, Real::max);
     let make_search_bound = gap_cutoff / (d_max + gap_cutoff + 2.0 * v_max);
@@ -611,7 +657,12 @@ pub fn linear_response<P: PairPotential>(
 /// Inverse iteration on the projected H_yy⁺ (8 steps from a fixed pseudo-random start):
 /// returns (an upper bound on the lowest non-zero eigenvalue, the Gershgorin bound on the
 /// largest). A spurious near-zero mode dominates H⁺ by orders of magnitude and shows at once.
-fn rigidity_estimate(ent: &HessianEntries, dof: &[Option<usize>], nd: usize, solver: &ParticleSolver) -> (Real, Real) {
+fn rigidity_estimate(
+    ent: &HessianEntries,
+    dof: &[Option<usize>],
+    nd: usize,
+    solver: &ParticleSolver,
+) -> (Real, Real) {
     let mut row_abs = vec![0.0; nd];
     for b in &ent.contacts {
         let (Some(ri), Some(rj)) = (dof[b.i as usize], dof[b.j as usize]) else {
@@ -626,7 +677,9 @@ fn rigidity_estimate(ent: &HessianEntries, dof: &[Option<usize>], nd: usize, sol
     let lmax = row_abs.iter().cloned().fold(0.0, Real::max);
     // a deterministic, non-symmetric start vector (splitmix-style hash of the row)
     let mut x = Mat::<Real>::from_fn(nd, 1, |r, _| {
-        let mut z = (r as u64).wrapping_add(0x9E37_79B9_7F4A_7C15).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        let mut z = (r as u64)
+            .wrapping_add(0x9E37_79B9_7F4A_7C15)
+            .wrapping_mul(0xBF58_476D_1CE4_E5B9);
         z ^= z >> 31;
         (z % 1_000_003) as Real / 1_000_003.0 - 0.5
     });
@@ -642,4 +695,78 @@ fn rigidity_estimate(ent: &HessianEntries, dof: &[Option<usize>], nd: usize, sol
         lambda = 1.0 / n1;
     }
     (lambda, lmax)
+}
+
+/// Dense eigen-decomposition of the Hessian of a small packing (rattlers removed).
+#[derive(Clone, Debug)]
+pub struct Modes {
+    /// Particle index of each pair of rows of the eigenvectors (the non-rattlers, ascending).
+    pub particles: Vec<u32>,
+    /// Eigenvalues of the particle Hessian H_yy, ascending (k).
+    pub values: Vec<Real>,
+    /// Its orthonormal eigenvectors as columns; rows (x, y) of each non-rattler in turn.
+    pub vectors: Mat<Real>,
+    /// Number of eigenvalues of H_yy with |λ| ≤ [`ZERO_MODE_TOLERANCE`]·λ_max.
+    pub zero_modes: usize,
+    /// Eigenvalues of the extended enthalpy Hessian with the strain rows and columns scaled
+    /// by 1/L (box coordinates L·ε, units of length, so all entries are in k), ascending.
+    pub extended_values: Vec<Real>,
+    /// Zero modes of the extended Hessian (2 for a stable ε_all^+ packing).
+    pub extended_zero_modes: usize,
+}
+
+/// Relative size below which an eigenvalue counts as a zero mode.
+pub const ZERO_MODE_TOLERANCE: Real = 1e-10;
+
+/// Dense eigenmodes of the Hessian of `p` without its rattlers. Refuses systems with more than
+/// `max_dof` particle coordinates (dense EVD costs O(dof³); a few thousand is fine).
+pub fn dense_modes<P: PairPotential>(
+    p: &Packing,
+    pot: &P,
+    max_dof: usize,
+) -> Result<Modes, ResponseError> {
+    p.validate()?;
+    let d_max = 2.0 * p.max_radius();
+    let half = 0.5 * p.cell.lxx.min(p.cell.lyy);
+    let mut nl = NeighborList::new((0.999 * (half - d_max)).clamp(0.0, 0.3));
+    nl.build(p)?;
+    let ra = rattler_analysis(p.n(), &contacts(p, &nl));
+    let active: Vec<bool> = ra.rattler.iter().map(|&r| !r).collect();
+    let (dof, nd) = dof_map(&active);
+    if nd < 4 {
+        return Err(ResponseError::NoNetwork(nd / 2));
+    }
+    if nd > max_dof {
+        return Err(ResponseError::Solver(format!(
+            "{nd} coordinates exceed the dense limit {max_dof}"
+        )));
+    }
+    let ent = hessian_entries(p, &nl, pot, Some(&active));
+    let m = nd + N_STRAIN;
+    let h = ent.dense(&dof, nd);
+    let inv_l = 1.0 / p.cell.l();
+    let scale = |r: usize| if r < nd { 1.0 } else { inv_l };
+    let ext = Mat::<Real>::from_fn(m, m, |r, c| h[r * m + c] * scale(r) * scale(c));
+    let hyy = ext.submatrix(0, 0, nd, nd).to_owned();
+    let evd = hyy
+        .self_adjoint_eigen(Side::Lower)
+        .map_err(|e| ResponseError::Solver(format!("dense eigen-decomposition: {e:?}")))?;
+    let values: Vec<Real> = (0..nd).map(|k| evd.S()[k]).collect();
+    let extended_values = ext
+        .self_adjoint_eigenvalues(Side::Lower)
+        .map_err(|e| ResponseError::Solver(format!("dense eigenvalues: {e:?}")))?;
+    let count = |v: &[Real]| {
+        let lmax = v.iter().fold(0.0 as Real, |a, x| a.max(x.abs()));
+        v.iter()
+            .filter(|x| x.abs() <= ZERO_MODE_TOLERANCE * lmax)
+            .count()
+    };
+    Ok(Modes {
+        particles: (0..p.n() as u32).filter(|&i| active[i as usize]).collect(),
+        zero_modes: count(&values),
+        extended_zero_modes: count(&extended_values),
+        values,
+        vectors: evd.U().to_owned(),
+        extended_values,
+    })
 }
