@@ -770,3 +770,198 @@ pub fn dense_modes<P: PairPotential>(
         extended_values,
     })
 }
+
+/// One benchmark run of [`linear_response`]: phase times and memory.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct BenchmarkReport {
+    /// Number of particles.
+    pub n: usize,
+    /// Non-rattlers.
+    pub n_nonrattlers: usize,
+    /// Contacts between non-rattlers.
+    pub contacts: usize,
+    /// Pairs with a prediction (contacts and gaps).
+    pub pairs: usize,
+    /// Phase times (s).
+    pub timings: Timings,
+    /// Wall-clock time of the whole call (s).
+    pub wall: f64,
+    /// Peak resident memory of the process before the call (VmHWM, MiB; `None` off Linux).
+    pub peak_rss_before_mib: Option<f64>,
+    /// Peak resident memory after the call (VmHWM, MiB).
+    pub peak_rss_after_mib: Option<f64>,
+    /// G (k), as a sanity value.
+    pub g: Real,
+    /// Largest solve residual.
+    pub residual: Real,
+}
+
+/// Peak resident set size of this process (VmHWM of /proc/self/status) in MiB.
+pub fn peak_rss_mib() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
+}
+
+/// Fixed-box Newton relaxation of the network: y ← y + H_yy⁺·f over the non-rattlers
+/// (`active`), `steps` times, with the contact set of each step's state. Quadratic convergence
+/// from a state near a minimum (e.g. after a small affine deformation of a relaxed packing);
+/// rattlers keep their fractional coordinates. Returns the largest net force on a non-rattler
+/// from the network contacts after the last step (k·R_s).
+pub fn relax_network_newton<P: PairPotential>(
+    p: &mut Packing,
+    pot: &P,
+    active: &[bool],
+    steps: usize,
+) -> Result<Real, ResponseError> {
+    let d_max = 2.0 * p.max_radius();
+    let half = 0.5 * p.cell.lxx.min(p.cell.lyy);
+    let mut nl = NeighborList::new((0.999 * (half - d_max)).clamp(0.0, 0.3));
+    let (dof, nd) = dof_map(active);
+    if nd < 4 {
+        return Err(ResponseError::NoNetwork(nd / 2));
+    }
+    let mut fmax = 0.0;
+    for step in 0..=steps {
+        nl.update(p)?;
+        let ent = hessian_entries(p, &nl, pot, Some(active));
+        let mut f = Mat::<Real>::zeros(nd, 1);
+        for b in &ent.contacts {
+            if let (Some(ri), Some(rj)) = (dof[b.i as usize], dof[b.j as usize]) {
+                for a in 0..2 {
+                    f[(ri + a, 0)] -= b.g * b.r[a];
+                    f[(rj + a, 0)] += b.g * b.r[a];
+                }
+            }
+        }
+        fmax = (0..nd / 2)
+            .map(|k| f[(2 * k, 0)].hypot(f[(2 * k + 1, 0)]))
+            .fold(0.0, Real::max);
+        if !fmax.is_finite() {
+            return Err(ResponseError::NonFinite("network forces"));
+        }
+        if step == steps || fmax == 0.0 {
+            break;
+        }
+        let (solver, _, _) = ParticleSolver::new(&ent, &dof, nd, Par::Seq)?;
+        solver.solve_in_place(&mut f);
+        for i in 0..p.n() {
+            if let Some(r) = dof[i] {
+                let x = p.pos(i);
+                p.frac[i] = p.cell.to_frac([x[0] + f[(r, 0)], x[1] + f[(r + 1, 0)]]);
+            }
+        }
+    }
+    Ok(fmax)
+}
+
+/// A jammed benchmark packing at fixed box: N bidisperse disks at random positions at
+/// φ = 0.86 (above jamming, φ_J ≈ 0.84; P₀ = 0), relaxed by a plain FIRE (Bitzek et al. 2006
+/// defaults) until the largest force is below 1e-7 of the mean contact force, then polished
+/// by three Newton steps on the network. Takes about a minute at N = 65536 (not timed).
+pub fn benchmark_packing(n: usize, seed: u64) -> Result<Packing, ResponseError> {
+    use rand::{RngExt, SeedableRng};
+    let pot = jamkit_core::Harmonic::default();
+    let mut rng =
+        rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed ^ (n as u64).rotate_left(32));
+    let radii = Packing::bidisperse_radii(n);
+    let disk_area: Real = radii.iter().map(|r| std::f64::consts::PI * r * r).sum();
+    let cell = jamkit_core::Cell::square((disk_area / 0.86).sqrt())?;
+    let frac = (0..n)
+        .map(|_| [rng.random::<Real>(), rng.random::<Real>()])
+        .collect();
+    let mut p = Packing::new(cell, frac, radii, 0.0)?;
+    let mut nl = NeighborList::new(0.3);
+    let mut e = jamkit_core::Evaluation::default();
+    let mut vel = vec![[0.0 as Real; 2]; n];
+    let (mut dt, mut alpha, mut n_pos): (Real, Real, usize) = (0.05, 0.1, 0);
+    let c = p.cell;
+    for _ in 0..2_000_000 {
+        nl.update(&p)?;
+        jamkit_core::evaluate_into(&p, &nl, &pot, &mut e);
+        let fmax = e
+            .forces
+            .iter()
+            .map(|f| f[0].hypot(f[1]))
+            .fold(0.0, Real::max);
+        if e.contacts == 0 || fmax < 1e-7 * e.force_sum / e.contacts as Real {
+            break;
+        }
+        let power: Real = vel
+            .iter()
+            .zip(&e.forces)
+            .map(|(v, f)| v[0] * f[0] + v[1] * f[1])
+            .sum();
+        if power > 0.0 {
+            n_pos += 1;
+            if n_pos > 5 {
+                dt = (dt * 1.1).min(0.5);
+                alpha *= 0.99;
+            }
+        } else {
+            n_pos = 0;
+            dt *= 0.5;
+            alpha = 0.1;
+            vel.iter_mut().for_each(|v| *v = [0.0; 2]);
+        }
+        // semi-implicit Euler v' = v + dt·F, then FIRE mixing v'' = (1−α)v' + α|v'|F̂
+        let (mut f2, mut v2) = (0.0, 0.0);
+        for (v, f) in vel.iter_mut().zip(&e.forces) {
+            *v = [v[0] + dt * f[0], v[1] + dt * f[1]];
+            f2 += f[0] * f[0] + f[1] * f[1];
+            v2 += v[0] * v[0] + v[1] * v[1];
+        }
+        let mix = if f2 > 0.0 {
+            alpha * (v2 / f2).sqrt()
+        } else {
+            0.0
+        };
+        for ((v, f), s) in vel.iter_mut().zip(&e.forces).zip(p.frac.iter_mut()) {
+            *v = [
+                (1.0 - alpha) * v[0] + mix * f[0],
+                (1.0 - alpha) * v[1] + mix * f[1],
+            ];
+            let ds = c.to_frac([dt * v[0], dt * v[1]]);
+            s[0] += ds[0];
+            s[1] += ds[1];
+        }
+    }
+    nl.build(&p)?;
+    let active: Vec<bool> = rattler_analysis(n, &contacts(&p, &nl))
+        .rattler
+        .iter()
+        .map(|&r| !r)
+        .collect();
+    relax_network_newton(&mut p, &pot, &active, 3)?;
+    p.wrap();
+    Ok(p)
+}
+
+/// Time the full response (network, assembly, factorisation, three deformations, per-pair
+/// predictions) of `p` with the harmonic potential and `par`.
+pub fn benchmark(p: &Packing, par: Par) -> Result<BenchmarkReport, ResponseError> {
+    let before = peak_rss_mib();
+    let t = Instant::now();
+    let r = linear_response(
+        p,
+        &jamkit_core::Harmonic::default(),
+        &ResponseParams {
+            par,
+            ..Default::default()
+        },
+    )?;
+    let wall = t.elapsed().as_secs_f64();
+    Ok(BenchmarkReport {
+        n: p.n(),
+        n_nonrattlers: r.n_nonrattlers(),
+        contacts: r.network_contacts,
+        pairs: r.pairs.len(),
+        timings: r.timings,
+        wall,
+        peak_rss_before_mib: before,
+        peak_rss_after_mib: peak_rss_mib(),
+        g: r.g,
+        residual: r.residual,
+    })
+}

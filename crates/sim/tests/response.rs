@@ -3,13 +3,11 @@
 use std::collections::HashMap;
 use std::path::PathBuf;
 
-use faer::{Mat, Par};
-use jamkit_core::hessian::{dof_map, hessian_entries};
-use jamkit_core::{
-    contacts, evaluate, rattler_analysis, Cell, Harmonic, NeighborList, Packing, Real,
-};
+use faer::Par;
+use jamkit_core::hessian::hessian_entries;
+use jamkit_core::{contacts, rattler_analysis, Cell, Harmonic, NeighborList, Packing, Real};
 use jamkit_sim::response::{
-    dense_modes, first_root, linear_response, ParticleSolver, ResponseError, ResponseParams,
+    dense_modes, first_root, linear_response, relax_network_newton, ResponseError, ResponseParams,
 };
 
 fn data_dir() -> PathBuf {
@@ -169,40 +167,6 @@ fn moduli_match_reference_and_routes_agree() {
     assert!((r.g - 0.1088011).abs() < 1e-7, "G = {}", r.g);
 }
 
-/// Fixed-box Newton relaxation of the non-rattlers with the Hessian of the same code:
-/// y ← y + H⁺ f, `steps` times. Returns the final largest force.
-fn newton(p: &mut Packing, active: &[bool], steps: usize) -> Real {
-    let pot = Harmonic::default();
-    let mut nl = NeighborList::new(0.3);
-    nl.build(p).unwrap();
-    let (dof, nd) = dof_map(active);
-    let mut fmax = 0.0;
-    for _ in 0..=steps {
-        let ent = hessian_entries(p, &nl, &pot, Some(active));
-        let mut f = Mat::<Real>::zeros(nd, 1);
-        for b in &ent.contacts {
-            let (ri, rj) = (dof[b.i as usize].unwrap(), dof[b.j as usize].unwrap());
-            for a in 0..2 {
-                f[(ri + a, 0)] -= b.g * b.r[a];
-                f[(rj + a, 0)] += b.g * b.r[a];
-            }
-        }
-        fmax = (0..nd).map(|r| f[(r, 0)].abs()).fold(0.0, Real::max);
-        if fmax == 0.0 {
-            break;
-        }
-        let (solver, _, _) = ParticleSolver::new(&ent, &dof, nd, Par::Seq).unwrap();
-        solver.solve_in_place(&mut f);
-        for i in 0..p.n() {
-            if let Some(r) = dof[i] {
-                let x = p.pos(i);
-                p.frac[i] = p.cell.to_frac([x[0] + f[(r, 0)], x[1] + f[(r + 1, 0)]]);
-            }
-        }
-    }
-    fmax
-}
-
 fn network(p: &Packing) -> Vec<bool> {
     let mut nl = NeighborList::new(0.3);
     nl.build(p).unwrap();
@@ -236,11 +200,11 @@ fn modulus_and_displacements_match_newton_relaxation() {
         let r = linear_response(&p, &Harmonic::default(), &params()).unwrap();
         let active = network(&p);
         let mut base = p.clone();
-        newton(&mut base, &active, 3);
+        relax_network_newton(&mut base, &Harmonic::default(), &active, 3).unwrap();
         let sheared = |gamma: Real| {
             let mut q = base.clone();
             q.set_cell_affine(q.cell.sheared(gamma));
-            newton(&mut q, &active, 3);
+            relax_network_newton(&mut q, &Harmonic::default(), &active, 3).unwrap();
             q
         };
         // stress slope: central difference at γ = ±1e-7 (the quadratic term cancels)
@@ -377,4 +341,22 @@ fn bad_input_gives_errors() {
     let mut p = read_reference("N16~P1e-3~0001.txt");
     p.frac[3][0] = Real::NAN;
     assert!(linear_response(&p, &Harmonic::default(), &params()).is_err());
+}
+
+/// Benchmark (not timed in CI): `cargo test --profile ci -p jamkit-sim --test response --
+/// --ignored --nocapture benchmark_response`. Prints phase times and peak RSS for N = 1024 and
+/// N = 65536 on one core (`Par::Seq`).
+#[test]
+#[ignore]
+fn benchmark_response() {
+    for n in [1024, 65536] {
+        let t = std::time::Instant::now();
+        let p = jamkit_sim::response::benchmark_packing(n, 1).unwrap();
+        eprintln!(
+            "N = {n}: benchmark packing made in {:.1} s",
+            t.elapsed().as_secs_f64()
+        );
+        let b = jamkit_sim::response::benchmark(&p, Par::Seq).unwrap();
+        eprintln!("{}", serde_json::to_string_pretty(&b).unwrap());
+    }
 }
