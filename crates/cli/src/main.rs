@@ -3,6 +3,8 @@
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
+mod bench;
+mod convert;
 mod create;
 mod info;
 
@@ -20,6 +22,10 @@ enum Command {
     Create(create::Args),
     /// Print a packing's properties.
     Info(info::Args),
+    /// Time the engines on fixed cases.
+    Bench(bench::Args),
+    /// Convert a packing between the jamkit and the reference format.
+    Convert(convert::Args),
 }
 
 fn main() -> ExitCode {
@@ -27,6 +33,8 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Create(a) => create::run(a),
         Command::Info(a) => info::run(a),
+        Command::Bench(a) => bench::run(a),
+        Command::Convert(a) => convert::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
