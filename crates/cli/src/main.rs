@@ -7,6 +7,7 @@ mod bench;
 mod convert;
 mod create;
 mod info;
+mod response;
 
 /// jamkit: a toolkit for jammed soft-disk packings.
 #[derive(Parser)]
@@ -26,6 +27,8 @@ enum Command {
     Bench(bench::Args),
     /// Convert a packing between the jamkit and the reference format.
     Convert(convert::Args),
+    /// Linear response: moduli, stability and predicted contact changes under shear.
+    Response(response::Args),
 }
 
 fn main() -> ExitCode {
@@ -35,6 +38,7 @@ fn main() -> ExitCode {
         Command::Info(a) => info::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Convert(a) => convert::run(a),
+        Command::Response(a) => response::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

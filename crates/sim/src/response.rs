@@ -856,6 +856,154 @@ pub fn relax_network_newton<P: PairPotential>(
     Ok(fmax)
 }
 
+/// A predicted contact change followed along the nonlinear, relaxed shear path.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct RefinedEvent {
+    /// The pair [i, j].
+    pub pair: [u32; 2],
+    /// Strain γ at which the pair's gap r − d vanishes on the relaxed path.
+    pub strain: Real,
+    /// The linear-response strain the search started from.
+    pub linear_strain: Real,
+    /// Newton iterations on γ.
+    pub iterations: usize,
+    /// |r − d| of the pair in the last relaxed state before the event (R_s).
+    pub gap: Real,
+    /// Largest net force on a non-rattler in that state (k·R_s).
+    pub residual_force: Real,
+    /// Whether the contacts just below `strain` (at γ·(1 − 1e-6)) are those of the unsheared
+    /// packing, i.e. no other change came first.
+    pub first: bool,
+}
+
+/// The relaxed state at shear γ: the box sheared by γ, particles started on their linear
+/// trajectories x_i + γ·u_i, then Newton-relaxed at fixed box (rattlers move affinely).
+fn relaxed_at<P: PairPotential>(
+    p: &Packing,
+    pot: &P,
+    r: &Response,
+    gamma: Real,
+) -> Result<(Packing, Real), ResponseError> {
+    let mut q = p.clone();
+    q.cell = p.cell.sheared(gamma);
+    for i in 0..p.n() {
+        if !r.rattler[i] {
+            let (x, u) = (p.pos(i), r.shear_velocity[i]);
+            q.frac[i] = q.cell.to_frac([x[0] + gamma * u[0], x[1] + gamma * u[1]]);
+        }
+    }
+    let active: Vec<bool> = r.rattler.iter().map(|&x| !x).collect();
+    let f = relax_network_newton(&mut q, pot, &active, 6)?;
+    Ok((q, f))
+}
+
+/// The contacts (i, j) of `p` between particles with `active` set, sorted.
+fn contact_set(p: &Packing, active: &[bool]) -> Result<Vec<(u32, u32)>, ResponseError> {
+    let mut nl = NeighborList::new(0.0);
+    nl.build(p)?;
+    let mut c: Vec<(u32, u32)> = contacts(p, &nl)
+        .iter()
+        .filter(|c| active[c.i as usize] && active[c.j as usize])
+        .map(|c| (c.i, c.j))
+        .collect();
+    c.sort_unstable();
+    Ok(c)
+}
+
+/// Follow a predicted event of `p` (from [`linear_response`] with the same `params`, passed as
+/// `r0`) along the relaxed path. The pair's gap g(γ) = |r_ij| − d_ij in the Newton-relaxed
+/// state at strain γ (network of `p`, rattlers affine) is driven to zero by Newton's method
+/// with g'(γ) = u∥ from the linear response of that state, safeguarded by bisection: an
+/// iterate past the event (the gap changed sign, or the network went floppy when the contact
+/// opened) bounds the root from above, and the next step restarts from the last state before
+/// it. Stops when the step is below 1e-10·γ or after `max_iter` relaxations. This corrects the
+/// linear prediction for the curvature of the path; other events are not searched for, but
+/// `first` reports whether the network just below the strain is still the initial one.
+pub fn refine_event<P: PairPotential>(
+    p: &Packing,
+    pot: &P,
+    params: &ResponseParams,
+    r0: &Response,
+    event: Event,
+    max_iter: usize,
+) -> Result<RefinedEvent, ResponseError> {
+    let [i, j] = event.pair.map(|k| k as usize);
+    if i >= p.n() || j >= p.n() || i == j {
+        return Err(ResponseError::NotRigid(format!("invalid pair {i}-{j}")));
+    }
+    let (pi, pj) = (i.min(j) as u32, i.max(j) as u32);
+    let d = p.radii[i] + p.radii[j];
+    let gap_of = |q: &Packing| {
+        let (si, sj) = (q.frac[i], q.frac[j]);
+        let r = q.cell.min_image([si[0] - sj[0], si[1] - sj[1]]);
+        r[0].hypot(r[1]) - d
+    };
+    let u_par_of = |r: &Response| {
+        r.pairs
+            .iter()
+            .find(|x| x.i == pi && x.j == pj)
+            .map(|x| x.u_par)
+            .filter(|&u| u != 0.0)
+    };
+    let side = gap_of(p).signum();
+    let u0 =
+        u_par_of(r0).ok_or_else(|| ResponseError::NotRigid(format!("pair {i}-{j} not listed")))?;
+    // the last state before the event: (strain, gap, dg/dγ, largest force)
+    let mut lo = (0.0, gap_of(p), u0, 0.0);
+    // the first state past it: (strain, gap if the relaxation succeeded)
+    let mut hi: (Real, Option<Real>) = (Real::INFINITY, None);
+    let mut gamma = event.strain;
+    let mut iterations = 0;
+    loop {
+        iterations += 1;
+        match relaxed_at(p, pot, r0, gamma) {
+            Ok((q, f)) => {
+                let g = gap_of(&q);
+                let u = linear_response(&q, pot, params)
+                    .ok()
+                    .and_then(|r| u_par_of(&r));
+                match u {
+                    Some(u) if g * side > 0.0 => lo = (gamma, g, u, f),
+                    _ => hi = (gamma, Some(g).filter(|g| g * side <= 0.0)),
+                }
+            }
+            Err(_) => hi = (gamma, None),
+        }
+        // Newton from the last state before the event; else the secant to the first state past
+        // it; else bisection (or doubling while no bound is known)
+        let inside = |x: Real| x > lo.0 && x < hi.0;
+        let newton = lo.0 - lo.1 / lo.2;
+        let next = if inside(newton) {
+            newton
+        } else if let Some(gh) =
+            hi.1.filter(|gh| inside(lo.0 - lo.1 * (hi.0 - lo.0) / (gh - lo.1)))
+        {
+            lo.0 - lo.1 * (hi.0 - lo.0) / (gh - lo.1)
+        } else if hi.0.is_finite() {
+            0.5 * (lo.0 + hi.0)
+        } else {
+            2.0 * lo.0.max(event.strain)
+        };
+        let converged = next - lo.0 <= 1e-10 * next || (hi.0.is_finite() && hi.0 - lo.0 <= 1e-10 * hi.0);
+        gamma = next;
+        if converged || iterations >= max_iter {
+            break;
+        }
+    }
+    let active: Vec<bool> = r0.rattler.iter().map(|&x| !x).collect();
+    let (before, _) = relaxed_at(p, pot, r0, gamma * (1.0 - 1e-6))?;
+    let first = contact_set(&before, &active)? == contact_set(p, &active)?;
+    Ok(RefinedEvent {
+        pair: event.pair,
+        strain: gamma,
+        linear_strain: event.strain,
+        iterations,
+        gap: lo.1.abs(),
+        residual_force: lo.3,
+        first,
+    })
+}
+
 /// A jammed benchmark packing at fixed box: N bidisperse disks at random positions at
 /// φ = 0.86 (above jamming, φ_J ≈ 0.84; P₀ = 0), relaxed by a plain FIRE (Bitzek et al. 2006
 /// defaults) until the largest force is below 1e-7 of the mean contact force, then polished

@@ -7,43 +7,19 @@ use faer::Par;
 use jamkit_core::hessian::hessian_entries;
 use jamkit_core::{contacts, rattler_analysis, Cell, Harmonic, NeighborList, Packing, Real};
 use jamkit_sim::response::{
-    dense_modes, first_root, linear_response, relax_network_newton, ResponseError, ResponseParams,
+    dense_modes, first_root, linear_response, refine_event, relax_network_newton, ResponseError,
+    ResponseParams,
 };
 
 fn data_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/reference")
 }
 
-/// Minimal reader of the reference code's packing format (test-only).
+/// A reference packing, read with jamkit-io.
 fn read_reference(name: &str) -> Packing {
-    let text = std::fs::read_to_string(data_dir().join("packings").join(name)).unwrap();
-    let mut lines = text.lines().filter(|l| !l.starts_with('#'));
-    let header = lines.find(|l| l.trim_start().starts_with("N =")).unwrap();
-    let braces = |key: &str| -> [Real; 2] {
-        let s = &header[header.find(key).unwrap() + key.len()..];
-        let s = &s[s.find('{').unwrap() + 1..s.find('}').unwrap()];
-        let v: Vec<Real> = s.split(',').map(|x| x.trim().parse().unwrap()).collect();
-        [v[0], v[1]]
-    };
-    let p0: Real = header[header.find("P0=").unwrap() + 3..]
-        .trim()
-        .trim_end_matches(',')
-        .trim()
-        .parse()
-        .unwrap();
-    let (l1, l2) = (braces("L1="), braces("L2="));
-    assert_eq!(l1[1], 0.0);
-    let cell = Cell::new(l1[0], l2[0], l2[1]).unwrap();
-    let mut frac = Vec::new();
-    let mut radii = Vec::new();
-    for l in lines {
-        let v: Vec<Real> = l.split(',').filter_map(|x| x.trim().parse().ok()).collect();
-        if v.len() == 3 {
-            frac.push(cell.to_frac([v[0], v[1]]));
-            radii.push(v[2]);
-        }
-    }
-    Packing::new(cell, frac, radii, p0).unwrap()
+    jamkit_io::read_reference(data_dir().join("packings").join(name))
+        .unwrap()
+        .packing
 }
 
 /// reference.csv as maps from column name to value (test-only).
@@ -262,7 +238,8 @@ fn modulus_and_displacements_match_newton_relaxation() {
 /// of about 5% for N = 16), measured and bounded here.
 #[test]
 fn first_break_matches_reference_single_breaks() {
-    let (mut total, mut pair_right, mut within_1pc, mut within_6pc) = (0, 0, 0, 0);
+    let (mut total, mut pair_right, mut within_1pc, mut within_6pc, mut refined_1pc) =
+        (0, 0, 0, 0, 0);
     for row in reference_rows() {
         if !(row["cc1_made"] == "0" && row["cc1_broken"] == "1") {
             continue;
@@ -288,11 +265,25 @@ fn first_break_matches_reference_single_breaks() {
             fb.strain / sim,
             r.first_make.map(|m| m.strain),
         );
+        // followed along the relaxed path, the same pair's strain matches the simulation
+        let refined = refine_event(&p, &Harmonic::default(), &params(), &r, fb, 20).unwrap();
+        eprintln!(
+            "    refined on the relaxed path: γ = {:.6e} (ratio {:.6}, {} iterations, first {})",
+            refined.strain,
+            refined.strain / sim,
+            refined.iterations,
+            refined.first
+        );
+        refined_1pc +=
+            (pair_ok && refined.first && (refined.strain / sim - 1.0).abs() < 0.01) as usize;
         pair_right += pair_ok as usize;
         within_1pc += (pair_ok && dev < 0.01) as usize;
         within_6pc += (pair_ok && dev < 0.06) as usize;
     }
-    eprintln!("{total} single breaks: pair right {pair_right}, strain within 1% {within_1pc}, within 6% {within_6pc}");
+    eprintln!(
+        "{total} single breaks: pair right {pair_right}, linear strain within 1% {within_1pc}, within 6% {within_6pc}; \
+         refined within 1% {refined_1pc}"
+    );
     assert!(total >= 10);
     assert!(
         pair_right * 10 >= total * 9,
@@ -303,6 +294,10 @@ fn first_break_matches_reference_single_breaks() {
         "{within_1pc} of {total} strains within 1%"
     );
     assert_eq!(within_6pc, total, "every strain within 6%");
+    assert!(
+        refined_1pc * 10 >= total * 9,
+        "{refined_1pc} of {total} refined strains within 1%"
+    );
 }
 
 #[test]
