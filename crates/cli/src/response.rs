@@ -11,6 +11,8 @@
 //!   `g` (k, per unit geometric strain γ), `bulk_modulus`, `stable`, `first_break` and
 //!   `first_make` as `{strain, strain_dalpha, pair}` (γ, the reference code's Δα = (1+δ)γ,
 //!   0-based `[i, j]`) or `null`;
+//! * `--refine`: also follows the first predicted change along the relaxed shear path
+//!   (`first_change_refined` in JSON, an extra line in text);
 //! * `--pairs PATH`: the per-pair table (every contact and gap up to the cutoff: gap, u∥, u⊥,
 //!   predicted strain) as CSV, with the file and block of each row.
 //!
@@ -22,7 +24,9 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context};
 use jamkit_core::{Harmonic, Packing, Real};
-use jamkit_sim::response::{dense_modes, linear_response, Event, Response, ResponseParams};
+use jamkit_sim::response::{
+    dense_modes, linear_response, refine_event, Event, RefinedEvent, Response, ResponseParams,
+};
 use serde::Serialize;
 
 /// Arguments of `jamkit response`.
@@ -46,6 +50,10 @@ pub struct Args {
     /// Also compute dense eigenmodes (at most 4096 coordinates) and count zero modes.
     #[arg(long)]
     modes: bool,
+    /// Also follow the first predicted change along the relaxed (nonlinear) shear path to
+    /// the strain where the pair's gap vanishes (a few fixed-box Newton relaxations).
+    #[arg(long)]
+    refine: bool,
 }
 
 /// A predicted event in both strain conventions.
@@ -92,6 +100,7 @@ struct Summary {
     residual: Real,
     lambda_min: Real,
     modes: Option<ModesOut>,
+    first_change_refined: Option<RefinedEvent>,
     seconds: f64,
 }
 
@@ -101,6 +110,7 @@ fn summarise(
     p: &Packing,
     r: &Response,
     modes: Option<ModesOut>,
+    refined: Option<RefinedEvent>,
 ) -> Summary {
     let one_plus_delta = 1.0 + p.cell.delta();
     let ev = |e: Option<Event>| {
@@ -136,6 +146,7 @@ fn summarise(
         residual: r.residual,
         lambda_min: r.lambda_min,
         modes,
+        first_change_refined: refined,
         seconds: r.timings.total(),
     }
 }
@@ -272,7 +283,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             } else {
                 None
             };
-            let s = summarise(&name, block, p, &r, modes);
+            let refined = match (args.refine, r.first_change()) {
+                (true, Some(ev)) => {
+                    match refine_event(p, &Harmonic::default(), &params, &r, ev, 40) {
+                        Ok(x) => Some(x),
+                        Err(e) => {
+                            eprintln!("warning: {name}[{block}]: refinement failed: {e}");
+                            None
+                        }
+                    }
+                }
+                _ => None,
+            };
+            let s = summarise(&name, block, p, &r, modes, refined);
             if let Some(w) = pairs_out.as_mut() {
                 for q in &r.pairs {
                     writeln!(
@@ -312,6 +335,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     fmt_event(&s.first_break),
                     fmt_event(&s.first_make)
                 )?;
+                if let Some(x) = &s.first_change_refined {
+                    writeln!(
+                        out,
+                        "  refined: pair {}-{} at γ = {:.9e} on the relaxed path ({} relaxations, first: {})",
+                        x.pair[0], x.pair[1], x.strain, x.iterations, x.first
+                    )?;
+                }
                 if let Some(m) = &s.modes {
                     writeln!(
                         out,

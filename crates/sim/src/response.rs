@@ -950,10 +950,12 @@ pub fn refine_event<P: PairPotential>(
         u_par_of(r0).ok_or_else(|| ResponseError::NotRigid(format!("pair {i}-{j} not listed")))?;
     // the last state before the event: (strain, gap, dg/dγ, largest force)
     let mut lo = (0.0, gap_of(p), u0, 0.0);
-    // the first state past it: (strain, gap if the relaxation succeeded)
-    let mut hi: (Real, Option<Real>) = (Real::INFINITY, None);
+    // the first state past it: (strain, (gap, dg/dγ) if the relaxation and response succeeded)
+    let mut hi: (Real, Option<(Real, Real)>) = (Real::INFINITY, None);
     let mut gamma = event.strain;
     let mut iterations = 0;
+    let mut last_side = 0;
+    let mut bisect = false;
     loop {
         iterations += 1;
         match relaxed_at(p, pot, r0, gamma) {
@@ -964,27 +966,31 @@ pub fn refine_event<P: PairPotential>(
                     .and_then(|r| u_par_of(&r));
                 match u {
                     Some(u) if g * side > 0.0 => lo = (gamma, g, u, f),
-                    _ => hi = (gamma, Some(g).filter(|g| g * side <= 0.0)),
+                    _ => hi = (gamma, u.filter(|_| g * side <= 0.0).map(|u| (g, u))),
                 }
             }
             Err(_) => hi = (gamma, None),
         }
-        // Newton from the last state before the event; else the secant to the first state past
-        // it; else bisection (or doubling while no bound is known)
+        // two steps in a row on the same side: bisect once (guards against stagnation)
+        let this_side = if lo.0 == gamma { -1 } else { 1 };
+        bisect = !bisect && this_side == last_side;
+        last_side = this_side;
+        // Newton from the last state before the event, or from the first state past it;
+        // else bisection (or doubling while no upper bound is known)
         let inside = |x: Real| x > lo.0 && x < hi.0;
-        let newton = lo.0 - lo.1 / lo.2;
-        let next = if inside(newton) {
-            newton
-        } else if let Some(gh) =
-            hi.1.filter(|gh| inside(lo.0 - lo.1 * (hi.0 - lo.0) / (gh - lo.1)))
-        {
-            lo.0 - lo.1 * (hi.0 - lo.0) / (gh - lo.1)
+        let from_lo = lo.0 - lo.1 / lo.2;
+        let from_hi = hi.1.map_or(Real::NAN, |(g, u)| hi.0 - g / u);
+        let next = if !bisect && inside(from_lo) {
+            from_lo
+        } else if !bisect && inside(from_hi) {
+            from_hi
         } else if hi.0.is_finite() {
             0.5 * (lo.0 + hi.0)
         } else {
             2.0 * lo.0.max(event.strain)
         };
-        let converged = next - lo.0 <= 1e-10 * next || (hi.0.is_finite() && hi.0 - lo.0 <= 1e-10 * hi.0);
+        let converged =
+            next - lo.0 <= 1e-10 * next || (hi.0.is_finite() && hi.0 - lo.0 <= 1e-10 * hi.0);
         gamma = next;
         if converged || iterations >= max_iter {
             break;
