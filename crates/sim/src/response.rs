@@ -52,6 +52,17 @@
 //! Gaps are listed up to [`ResponseParams::gap_cutoff`]; no unlisted pair can close before
 //! γ_bound = c/(d_max + c + 2·max|v|) (c the cutoff), reported as
 //! [`Response::make_search_bound`].
+//!
+//! Linear trajectories ignore the curvature of the relaxed path; for small, stiff packings
+//! this shifts the predicted strain by a few per cent (the pair is almost always right).
+//! [`refine_event`] follows a predicted event along the Newton-relaxed path to the strain where
+//! the pair's gap vanishes.
+//!
+//! # Other tools
+//!
+//! [`dense_modes`] (eigenmodes and zero-mode counts for small N), [`relax_network_newton`]
+//! (fixed-box Newton relaxation of the network), [`benchmark_packing`] and [`benchmark`]
+//! (phase times and peak memory; see the ignored test `benchmark_response`).
 
 use std::time::Instant;
 
@@ -788,7 +799,11 @@ pub struct BenchmarkReport {
     pub wall: f64,
     /// Peak resident memory of the process before the call (VmHWM, MiB; `None` off Linux).
     pub peak_rss_before_mib: Option<f64>,
-    /// Peak resident memory after the call (VmHWM, MiB).
+    /// Resident memory when the call started (VmRSS, MiB).
+    pub rss_start_mib: Option<f64>,
+    /// Peak resident memory during the call (VmHWM after the call, MiB): the peak counter is
+    /// reset to the current RSS first where Linux allows it (`/proc/self/clear_refs`), so this
+    /// is the response's own peak plus what the process held when it started.
     pub peak_rss_after_mib: Option<f64>,
     /// G (k), as a sanity value.
     pub g: Real,
@@ -798,8 +813,13 @@ pub struct BenchmarkReport {
 
 /// Peak resident set size of this process (VmHWM of /proc/self/status) in MiB.
 pub fn peak_rss_mib() -> Option<f64> {
+    proc_status_mib("VmHWM:")
+}
+
+/// A memory figure of /proc/self/status in MiB.
+fn proc_status_mib(key: &str) -> Option<f64> {
     let s = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let line = s.lines().find(|l| l.starts_with(key))?;
     let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kb / 1024.0)
 }
@@ -1012,8 +1032,8 @@ pub fn refine_event<P: PairPotential>(
 
 /// A jammed benchmark packing at fixed box: N bidisperse disks at random positions at
 /// φ = 0.86 (above jamming, φ_J ≈ 0.84; P₀ = 0), relaxed by a plain FIRE (Bitzek et al. 2006
-/// defaults) until the largest force is below 1e-7 of the mean contact force, then polished
-/// by three Newton steps on the network. Takes about a minute at N = 65536 (not timed).
+/// defaults) until the largest force is below 1e-5 of the mean contact force, then polished
+/// by four Newton steps on the network. Takes about 3.5 minutes at N = 65536 (not timed).
 pub fn benchmark_packing(n: usize, seed: u64) -> Result<Packing, ResponseError> {
     use rand::{RngExt, SeedableRng};
     let pot = jamkit_core::Harmonic::default();
@@ -1039,7 +1059,7 @@ pub fn benchmark_packing(n: usize, seed: u64) -> Result<Packing, ResponseError> 
             .iter()
             .map(|f| f[0].hypot(f[1]))
             .fold(0.0, Real::max);
-        if e.contacts == 0 || fmax < 1e-7 * e.force_sum / e.contacts as Real {
+        if e.contacts == 0 || fmax < 1e-5 * e.force_sum / e.contacts as Real {
             break;
         }
         let power: Real = vel
@@ -1087,7 +1107,7 @@ pub fn benchmark_packing(n: usize, seed: u64) -> Result<Packing, ResponseError> 
         .iter()
         .map(|&r| !r)
         .collect();
-    relax_network_newton(&mut p, &pot, &active, 3)?;
+    relax_network_newton(&mut p, &pot, &active, 4)?;
     p.wrap();
     Ok(p)
 }
@@ -1096,6 +1116,9 @@ pub fn benchmark_packing(n: usize, seed: u64) -> Result<Packing, ResponseError> 
 /// predictions) of `p` with the harmonic potential and `par`.
 pub fn benchmark(p: &Packing, par: Par) -> Result<BenchmarkReport, ResponseError> {
     let before = peak_rss_mib();
+    // "5" resets the peak RSS counter to the current RSS (Linux ≥ 4.0); harmless if refused
+    let _ = std::fs::write("/proc/self/clear_refs", "5");
+    let rss_start_mib = proc_status_mib("VmRSS:");
     let t = Instant::now();
     let r = linear_response(
         p,
@@ -1114,6 +1137,7 @@ pub fn benchmark(p: &Packing, par: Par) -> Result<BenchmarkReport, ResponseError
         timings: r.timings,
         wall,
         peak_rss_before_mib: before,
+        rss_start_mib,
         peak_rss_after_mib: peak_rss_mib(),
         g: r.g,
         residual: r.residual,

@@ -355,3 +355,33 @@ fn benchmark_response() {
         eprintln!("{}", serde_json::to_string_pretty(&b).unwrap());
     }
 }
+
+/// A packing made at fixed box (P₀ = 0, so P ≠ P₀): the (P − P₀) terms that relate the
+/// Schur complement to K and μ are exercised, and the two routes must still agree.
+#[test]
+fn routes_agree_away_from_the_target_pressure() {
+    let p = jamkit_sim::response::benchmark_packing(256, 7).unwrap();
+    let r = linear_response(&p, &Harmonic::default(), &params()).unwrap();
+    assert!(
+        r.pressure > 1e-3,
+        "a jammed packing above φ_J: P = {}",
+        r.pressure
+    );
+    let rel = |a: Real, b: Real| (a - b).abs() / b.abs();
+    assert!(rel(r.g, r.g_stress) < 1e-8, "G {} vs {}", r.g, r.g_stress);
+    assert!(
+        rel(r.bulk, r.bulk_stress) < 1e-8,
+        "K {} vs {}",
+        r.bulk,
+        r.bulk_stress
+    );
+    assert!(
+        rel(r.pure_shear, r.pure_shear_stress) < 1e-8,
+        "μ {} vs {}",
+        r.pure_shear,
+        r.pure_shear_stress
+    );
+    assert!(r.residual < 1e-10 && r.lambda_min > 0.0);
+    // no listed gap makes contact below the bound; the listed first make is exact if below it
+    assert!(r.make_search_bound > 0.0);
+}
