@@ -10,7 +10,8 @@
 //! * `--json`: JSON Lines, one object per packing (also for a single file), with at least
 //!   `g` (k, per unit geometric strain γ), `bulk_modulus`, `stable`, `first_break` and
 //!   `first_make` as `{strain, strain_dalpha, pair}` (γ, the reference code's Δα = (1+δ)γ,
-//!   0-based `[i, j]`) or `null`;
+//!   0-based `[i, j]`) or `null`; `pure_shear_modulus_reference_convention` = μ + P₀/4 is what
+//!   the reference analysis reports (it halves the pressure term of the box block);
 //! * `--refine`: also follows the first predicted change along the relaxed shear path
 //!   (`first_change_refined` in JSON, an extra line in text);
 //! * `--pairs PATH`: the per-pair table (every contact and gap up to the cutoff: gap, u∥, u⊥,
@@ -89,6 +90,7 @@ struct Summary {
     bulk_modulus_stress: Real,
     pure_shear_modulus: Real,
     pure_shear_modulus_stress: Real,
+    pure_shear_modulus_reference_convention: Real,
     elastic_constants: [[Real; 3]; 3],
     elastic_eigenvalues: [Real; 3],
     stable: bool,
@@ -135,6 +137,7 @@ fn summarise(
         bulk_modulus_stress: r.bulk_stress,
         pure_shear_modulus: r.pure_shear,
         pure_shear_modulus_stress: r.pure_shear_stress,
+        pure_shear_modulus_reference_convention: r.pure_shear + 0.25 * r.p0,
         elastic_constants: r.elastic,
         elastic_eigenvalues: r.elastic_eigenvalues,
         stable: r.stable,

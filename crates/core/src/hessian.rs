@@ -147,9 +147,10 @@ pub fn hessian_entries<P: PairPotential>(
         contacts.push(b);
     }
     strain[0][2] += p.p0 * cell.area();
-    for s1 in 0..N_STRAIN {
-        for s2 in 0..s1 {
-            strain[s1][s2] = strain[s2][s1];
+    let upper = strain;
+    for (s1, row) in strain.iter_mut().enumerate() {
+        for (s2, v) in row.iter_mut().enumerate().take(s1) {
+            *v = upper[s2][s1];
         }
     }
     HessianEntries {

@@ -866,10 +866,11 @@ pub fn relax_network_newton<P: PairPotential>(
         }
         let (solver, _, _) = ParticleSolver::new(&ent, &dof, nd, Par::Seq)?;
         solver.solve_in_place(&mut f);
-        for i in 0..p.n() {
-            if let Some(r) = dof[i] {
-                let x = p.pos(i);
-                p.frac[i] = p.cell.to_frac([x[0] + f[(r, 0)], x[1] + f[(r + 1, 0)]]);
+        let cell = p.cell;
+        for (s, d) in p.frac.iter_mut().zip(&dof) {
+            if let Some(r) = *d {
+                let x = cell.to_cart(*s);
+                *s = cell.to_frac([x[0] + f[(r, 0)], x[1] + f[(r + 1, 0)]]);
             }
         }
     }
