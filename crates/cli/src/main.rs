@@ -8,6 +8,8 @@ mod convert;
 mod create;
 mod info;
 mod response;
+mod shear;
+mod study;
 
 /// jamkit: a toolkit for jammed soft-disk packings.
 #[derive(Parser)]
@@ -23,12 +25,18 @@ enum Command {
     Create(create::Args),
     /// Print a packing's properties.
     Info(info::Args),
+    /// Run a study: ensembles over an (N, P0) grid, ending in its report.
+    Study(study::Args),
+    /// Write the report of a study directory from its stored records.
+    Report(study::ReportArgs),
     /// Time the engines on fixed cases.
     Bench(bench::Args),
     /// Convert a packing between the jamkit and the reference format.
     Convert(convert::Args),
     /// Linear response: moduli, stability and predicted contact changes under shear.
     Response(response::Args),
+    /// Shear a packing quasistatically: contact-change search or fixed strain steps.
+    Shear(shear::Args),
 }
 
 fn main() -> ExitCode {
@@ -37,8 +45,11 @@ fn main() -> ExitCode {
         Command::Create(a) => create::run(a),
         Command::Info(a) => info::run(a),
         Command::Bench(a) => bench::run(a),
+        Command::Study(a) => study::run(a),
+        Command::Report(a) => study::run_report(a),
         Command::Convert(a) => convert::run(a),
         Command::Response(a) => response::run(a),
+        Command::Shear(a) => shear::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -7,7 +7,9 @@
 pub mod create;
 pub mod error;
 pub mod fire;
+pub mod newton;
 pub mod response;
+pub mod shear;
 
 pub use error::SimError;
 pub use fire::{minimize, minimize_until, BoxMode, FireParams, Outcome, Residuals, Termination};
