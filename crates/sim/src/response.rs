@@ -85,6 +85,9 @@ pub enum ResponseError {
     /// The packing or its box is invalid.
     #[error(transparent)]
     Core(#[from] CoreError),
+    /// A simulation step (minimiser, packing creation) refused its input.
+    #[error(transparent)]
+    Sim(#[from] crate::SimError),
     /// Too few non-rattlers for a network.
     #[error("no load-bearing network: {0} non-rattlers")]
     NoNetwork(usize),
@@ -824,9 +827,11 @@ fn proc_status_mib(key: &str) -> Option<f64> {
     Some(kb / 1024.0)
 }
 
-/// Fixed-box Newton relaxation of the network: y ← y + H_yy⁺·f over the non-rattlers
-/// (`active`), `steps` times, with the contact set of each step's state. Quadratic convergence
-/// from a state near a minimum (e.g. after a small affine deformation of a relaxed packing);
+/// Fixed-box Newton relaxation of the network: y ← y + H_yy⁺·f over the non-rattlers,
+/// `steps` times. Each step takes the contacts of its state among the particles of `active`
+/// and repeats the rattler analysis on them, so a particle that loses its last stabilising
+/// contact drops out (it never joins). Quadratic convergence from a state near a minimum
+/// (e.g. after a small affine deformation of a relaxed packing); dropped particles and
 /// rattlers keep their fractional coordinates. Returns the largest net force on a non-rattler
 /// from the network contacts after the last step (k·R_s).
 pub fn relax_network_newton<P: PairPotential>(
@@ -838,14 +843,23 @@ pub fn relax_network_newton<P: PairPotential>(
     let d_max = 2.0 * p.max_radius();
     let half = 0.5 * p.cell.lxx.min(p.cell.lyy);
     let mut nl = NeighborList::new((0.999 * (half - d_max)).clamp(0.0, 0.3));
-    let (dof, nd) = dof_map(active);
-    if nd < 4 {
-        return Err(ResponseError::NoNetwork(nd / 2));
-    }
     let mut fmax = 0.0;
     for step in 0..=steps {
         nl.update(p)?;
-        let ent = hessian_entries(p, &nl, pot, Some(active));
+        let cs: Vec<_> = contacts(p, &nl)
+            .into_iter()
+            .filter(|c| active[c.i as usize] && active[c.j as usize])
+            .collect();
+        let now: Vec<bool> = rattler_analysis(p.n(), &cs)
+            .rattler
+            .iter()
+            .map(|&r| !r)
+            .collect();
+        let (dof, nd) = dof_map(&now);
+        if nd < 4 {
+            return Err(ResponseError::NoNetwork(nd / 2));
+        }
+        let ent = hessian_entries(p, &nl, pot, Some(&now));
         let mut f = Mat::<Real>::zeros(nd, 1);
         for b in &ent.contacts {
             if let (Some(ri), Some(rj)) = (dof[b.i as usize], dof[b.j as usize]) {
@@ -1032,75 +1046,27 @@ pub fn refine_event<P: PairPotential>(
 }
 
 /// A jammed benchmark packing at fixed box: N bidisperse disks at random positions at
-/// φ = 0.86 (above jamming, φ_J ≈ 0.84; P₀ = 0), relaxed by a plain FIRE (Bitzek et al. 2006
-/// defaults) until the largest force is below 1e-5 of the mean contact force, then polished
-/// by four Newton steps on the network. Takes about 3.5 minutes at N = 65536 (not timed).
+/// φ = 0.86 (above jamming, φ_J ≈ 0.84; P₀ = 0), relaxed by [`crate::fire`] at fixed box to a
+/// force residual of 1e-5 of the mean contact force, then polished by four Newton steps on the
+/// network. Takes a few minutes at N = 65536 (not timed).
 pub fn benchmark_packing(n: usize, seed: u64) -> Result<Packing, ResponseError> {
-    use rand::{RngExt, SeedableRng};
+    use rand::SeedableRng;
     let pot = jamkit_core::Harmonic::default();
-    let mut rng =
-        rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed ^ (n as u64).rotate_left(32));
-    let radii = Packing::bidisperse_radii(n);
-    let disk_area: Real = radii.iter().map(|r| std::f64::consts::PI * r * r).sum();
-    let cell = jamkit_core::Cell::square((disk_area / 0.86).sqrt())?;
-    let frac = (0..n)
-        .map(|_| [rng.random::<Real>(), rng.random::<Real>()])
-        .collect();
-    let mut p = Packing::new(cell, frac, radii, 0.0)?;
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(crate::create::member_seed(
+        seed, n, 0.0, 0,
+    ));
+    let mut p = crate::create::random_packing(n, 0.86, 0.0, &mut rng)?;
     let mut nl = NeighborList::new(0.3);
-    let mut e = jamkit_core::Evaluation::default();
-    let mut vel = vec![[0.0 as Real; 2]; n];
-    let (mut dt, mut alpha, mut n_pos): (Real, Real, usize) = (0.05, 0.1, 0);
-    let c = p.cell;
-    for _ in 0..2_000_000 {
-        nl.update(&p)?;
-        jamkit_core::evaluate_into(&p, &nl, &pot, &mut e);
-        let fmax = e
-            .forces
-            .iter()
-            .map(|f| f[0].hypot(f[1]))
-            .fold(0.0, Real::max);
-        if e.contacts == 0 || fmax < 1e-5 * e.force_sum / e.contacts as Real {
-            break;
-        }
-        let power: Real = vel
-            .iter()
-            .zip(&e.forces)
-            .map(|(v, f)| v[0] * f[0] + v[1] * f[1])
-            .sum();
-        if power > 0.0 {
-            n_pos += 1;
-            if n_pos > 5 {
-                dt = (dt * 1.1).min(0.5);
-                alpha *= 0.99;
-            }
-        } else {
-            n_pos = 0;
-            dt *= 0.5;
-            alpha = 0.1;
-            vel.iter_mut().for_each(|v| *v = [0.0; 2]);
-        }
-        // semi-implicit Euler v' = v + dt·F, then FIRE mixing v'' = (1−α)v' + α|v'|F̂
-        let (mut f2, mut v2) = (0.0, 0.0);
-        for (v, f) in vel.iter_mut().zip(&e.forces) {
-            *v = [v[0] + dt * f[0], v[1] + dt * f[1]];
-            f2 += f[0] * f[0] + f[1] * f[1];
-            v2 += v[0] * v[0] + v[1] * v[1];
-        }
-        let mix = if f2 > 0.0 {
-            alpha * (v2 / f2).sqrt()
-        } else {
-            0.0
-        };
-        for ((v, f), s) in vel.iter_mut().zip(&e.forces).zip(p.frac.iter_mut()) {
-            *v = [
-                (1.0 - alpha) * v[0] + mix * f[0],
-                (1.0 - alpha) * v[1] + mix * f[1],
-            ];
-            let ds = c.to_frac([dt * v[0], dt * v[1]]);
-            s[0] += ds[0];
-            s[1] += ds[1];
-        }
+    let fire = crate::FireParams {
+        force_tol: 1e-5,
+        ..Default::default()
+    };
+    let out = crate::minimize(&mut p, &mut nl, &pot, crate::BoxMode::Fixed, &fire)?;
+    if !out.converged() {
+        return Err(ResponseError::NotRigid(format!(
+            "benchmark packing: FIRE stopped ({})",
+            out.reason.as_str()
+        )));
     }
     nl.build(&p)?;
     let active: Vec<bool> = rattler_analysis(n, &contacts(&p, &nl))
