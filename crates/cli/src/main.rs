@@ -7,6 +7,7 @@ mod bench;
 mod convert;
 mod create;
 mod info;
+mod response;
 mod shear;
 mod study;
 
@@ -32,6 +33,8 @@ enum Command {
     Bench(bench::Args),
     /// Convert a packing between the jamkit and the reference format.
     Convert(convert::Args),
+    /// Linear response: moduli, stability and predicted contact changes under shear.
+    Response(response::Args),
     /// Shear a packing quasistatically: contact-change search or fixed strain steps.
     Shear(shear::Args),
 }
@@ -45,6 +48,7 @@ fn main() -> ExitCode {
         Command::Study(a) => study::run(a),
         Command::Report(a) => study::run_report(a),
         Command::Convert(a) => convert::run(a),
+        Command::Response(a) => response::run(a),
         Command::Shear(a) => shear::run(a),
     };
     match result {

@@ -8,6 +8,7 @@ pub mod create;
 pub mod error;
 pub mod fire;
 pub mod newton;
+pub mod response;
 pub mod shear;
 
 pub use error::SimError;
