@@ -11,13 +11,14 @@ use std::time::Instant;
 /// Arguments of `jamkit bench`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// Which group of cases: create, fire, shear, or all.
+    /// Which group of cases: create, fire, shear, response, or all.
     #[arg(long, default_value = "all")]
     only: String,
     /// Packings per creation case (the figure printed is the mean).
     #[arg(long, default_value_t = 3)]
     repeat: u64,
-    /// Also run the slow cases (N = 1024 at P = 1e-5, N = 256 at P = 1e-7).
+    /// Also run the slow cases (creation at N = 1024, P = 1e-5 and N = 256, P = 1e-7; shear at
+    /// N = 256, P = 1e-4 and N = 1024; response at N = 65536, whose packing takes minutes to make).
     #[arg(long)]
     full: bool,
 }
@@ -54,6 +55,9 @@ pub fn run(args: Args) -> Result<()> {
     }
     if all || args.only == "shear" {
         bench_shear(&args)?;
+    }
+    if all || args.only == "response" {
+        bench_response(&args)?;
     }
     Ok(())
 }
@@ -177,6 +181,36 @@ fn bench_shear(args: &Args) -> Result<()> {
             changes,
             secs / r,
             relax as f64 / r
+        );
+    }
+    Ok(())
+}
+
+/// The full linear response (network, assembly, factorisation, three deformations, per-pair
+/// predictions) on one core, with peak memory; the packing's preparation is not timed.
+fn bench_response(args: &Args) -> Result<()> {
+    println!(
+        "{:<8} {:>6} {:>10} {:>10} {:>10} {:>10} {:>10} {:>12}",
+        "case", "N", "seconds", "assembly", "factor", "solves", "predict", "peak MiB"
+    );
+    let mut sizes = vec![1024usize, 4096];
+    if args.full {
+        sizes.push(65536);
+    }
+    for n in sizes {
+        let p = jamkit_sim::response::benchmark_packing(n, 1)?;
+        let b = jamkit_sim::response::benchmark(&p, faer::Par::Seq)?;
+        let t = &b.timings;
+        println!(
+            "{:<8} {:>6} {:>10.4} {:>10.4} {:>10.4} {:>10.4} {:>10.4} {:>12.0}",
+            "response",
+            n,
+            b.wall,
+            t.network + t.assembly,
+            t.symbolic + t.numeric,
+            t.solve,
+            t.predictions,
+            b.peak_rss_after_mib.unwrap_or(f64::NAN)
         );
     }
     Ok(())

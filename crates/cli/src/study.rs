@@ -26,10 +26,11 @@ use crate::create::{self, summary_row};
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use jamkit_io::study::{
-    read_record, read_records, write_record, CreateRecord, EventRecord, MemberRecord, ShearRecord,
-    RECORD_VERSION,
+    read_record, read_records, write_record, CreateRecord, EventRecord, MemberRecord,
+    PredictionRecord, ResponseRecord, ShearRecord, RECORD_VERSION,
 };
 use jamkit_io::{read_jamkit, write_atomic};
+use jamkit_sim::response::{linear_response, ResponseParams};
 use jamkit_sim::shear::{find_changes, NoObserver, ShearParams};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -205,6 +206,9 @@ fn run_member(study: &Study, dir: &Path, n: usize, p0: f64, k: u64) -> Result<Me
     if study.changes > 0 {
         record.shear = Some(shear_member(&jp.packing, study.changes)?);
     }
+    if study.response {
+        record.response = Some(response_member(&jp.packing)?);
+    }
     Ok(record)
 }
 
@@ -237,6 +241,30 @@ fn shear_member(p: &jamkit_core::Packing, changes: usize) -> Result<ShearRecord>
             })
             .collect(),
         stop: run.stop.as_str().into(),
+        seconds: t.elapsed().as_secs_f64(),
+    })
+}
+
+/// The linear-response part of a member: moduli, stability and predicted first changes.
+fn response_member(p: &jamkit_core::Packing) -> Result<ResponseRecord> {
+    let t = Instant::now();
+    let r = linear_response(
+        p,
+        &jamkit_core::Harmonic::default(),
+        &ResponseParams::default(),
+    )?;
+    let pred = |e: Option<jamkit_sim::response::Event>| {
+        e.map(|e| PredictionRecord {
+            strain: e.strain,
+            pair: e.pair,
+        })
+    };
+    Ok(ResponseRecord {
+        g: r.g,
+        bulk_modulus: r.bulk,
+        stable: r.stable,
+        first_break: pred(r.first_break),
+        first_make: pred(r.first_make),
         seconds: t.elapsed().as_secs_f64(),
     })
 }
