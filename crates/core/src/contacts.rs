@@ -30,7 +30,7 @@ pub fn contacts(p: &Packing, nl: &NeighborList) -> Vec<Contact> {
     let mut out = Vec::new();
     for q in nl.pairs() {
         let (si, sj) = (p.frac[q.i as usize], p.frac[q.j as usize]);
-        let r = c.to_cart([si[0] - sj[0] + q.shift[0], si[1] - sj[1] + q.shift[1]]);
+        let r = c.to_cart([si[0] - sj[0] + q.shift()[0], si[1] - sj[1] + q.shift()[1]]);
         let r2 = r[0] * r[0] + r[1] * r[1];
         if r2 < q.d * q.d {
             out.push(Contact {
@@ -38,7 +38,7 @@ pub fn contacts(p: &Packing, nl: &NeighborList) -> Vec<Contact> {
                 j: q.j,
                 r,
                 overlap: q.d - r2.sqrt(),
-                shift: q.shift,
+                shift: q.shift(),
             });
         }
     }

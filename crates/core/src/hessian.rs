@@ -131,14 +131,14 @@ pub fn hessian_entries<P: PairPotential>(
             }
         }
         let (si, sj) = (p.frac[i], p.frac[j]);
-        let r = cell.to_cart([si[0] - sj[0] + q.shift[0], si[1] - sj[1] + q.shift[1]]);
+        let r = cell.to_cart([si[0] - sj[0] + q.shift()[0], si[1] - sj[1] + q.shift()[1]]);
         let r2 = r[0] * r[0] + r[1] * r[1];
         if r2 >= q.d * q.d {
             continue;
         }
         let rr = r2.sqrt();
         let (_, du, ddu) = pot.eval(rr, q.d);
-        let b = block(q.i, q.j, r, q.shift, rr, du, ddu);
+        let b = block(q.i, q.j, r, q.shift(), rr, du, ddu);
         for (s1, &(a, bb)) in STRAIN_AB.iter().enumerate() {
             for (s2, &(c, d)) in STRAIN_AB.iter().enumerate().skip(s1) {
                 strain[s1][s2] += b.k[a][c] * r[bb] * r[d];

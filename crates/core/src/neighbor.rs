@@ -16,17 +16,38 @@
 
 use crate::{Cell, CoreError, Packing, Real};
 
-/// A listed pair i < j with its periodic image shift and contact distance.
+/// A listed pair i < j with its periodic image shift and contact distance. Lists are sorted
+/// by (i, j), which [`crate::observables::evaluate_with`] relies on.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Pair {
     /// First particle.
     pub i: u32,
     /// Second particle (i < j).
     pub j: u32,
-    /// Image shift n (whole numbers), r_ij = h·(s_i − s_j + n).
-    pub shift: [Real; 2],
+    /// Image shift n, r_ij = h·(s_i − s_j + n): whole numbers, stored compactly (exact in
+    /// f32) to keep the list small; read it with [`Pair::shift`].
+    image: [f32; 2],
     /// Contact distance d_ij = R_i + R_j (R_s).
     pub d: Real,
+}
+
+impl Pair {
+    /// A pair; `shift` must hold whole numbers (as every image shift does).
+    pub fn new(i: u32, j: u32, shift: [Real; 2], d: Real) -> Self {
+        debug_assert!(shift.iter().all(|v| v.fract() == 0.0 && v.abs() < 1e7));
+        Self {
+            i,
+            j,
+            image: [shift[0] as f32, shift[1] as f32],
+            d,
+        }
+    }
+
+    /// The image shift n (whole numbers).
+    #[inline(always)]
+    pub fn shift(&self) -> [Real; 2] {
+        [self.image[0] as Real, self.image[1] as Real]
+    }
 }
 
 /// A Verlet list: pairs within d_ij + skin at build time.
@@ -137,12 +158,7 @@ impl NeighborList {
             } else {
                 (j, i, [-n[0], -n[1]])
             };
-            self.pairs.push(Pair {
-                i: a as u32,
-                j: b as u32,
-                shift,
-                d,
-            });
+            self.pairs.push(Pair::new(a as u32, b as u32, shift, d));
         }
     }
 

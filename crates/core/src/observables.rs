@@ -33,6 +33,22 @@ pub fn evaluate_into<P: PairPotential>(
     pot: &P,
     out: &mut Evaluation,
 ) {
+    evaluate_with(p, nl, pot, out, |_, _| {});
+}
+
+/// [`evaluate_into`] that also hands each particle's final net force to `finalize(i, f_i)`,
+/// once per particle in increasing i, while the pass is still running (so a caller's
+/// per-particle reductions need no second pass over the forces).
+///
+/// Why this is possible: the list is sorted by (i, j) with i < j, so once the pass has moved
+/// beyond first index i, no later pair touches any particle k ≤ i.
+pub fn evaluate_with<P: PairPotential, F: FnMut(usize, [Real; 2])>(
+    p: &Packing,
+    nl: &NeighborList,
+    pot: &P,
+    out: &mut Evaluation,
+    mut finalize: F,
+) {
     let n = p.n();
     out.forces.clear();
     out.forces.resize(n, [0.0; 2]);
@@ -41,9 +57,10 @@ pub fn evaluate_into<P: PairPotential>(
     let forces = &mut out.forces[..];
     let (mut e, mut wxx, mut wxy, mut wyy, mut fsum) = (0.0, 0.0, 0.0, 0.0, 0.0);
     let mut nc = 0usize;
-    // Pairs come sorted by i: the force on i is summed in registers and stored once per run
-    // of equal i, which keeps the loop free of a store-to-load chain through forces[i].
+    // The force on i is summed in registers and stored once per run of equal i, which keeps
+    // the loop free of a store-to-load chain through forces[i].
     let (mut cur, mut fix, mut fiy) = (usize::MAX, 0.0, 0.0);
+    let mut done = 0usize; // particles 0..done have been finalised
     for q in nl.pairs() {
         let (i, j) = (q.i as usize, q.j as usize);
         if i != cur {
@@ -51,12 +68,17 @@ pub fn evaluate_into<P: PairPotential>(
                 forces[cur][0] += fix;
                 forces[cur][1] += fiy;
             }
+            debug_assert!(cur == usize::MAX || i > cur, "pairs must be sorted by i");
+            while done < i {
+                finalize(done, forces[done]);
+                done += 1;
+            }
             (cur, fix, fiy) = (i, 0.0, 0.0);
         }
         let si = frac[i];
         let sj = frac[j];
-        let dsx = si[0] - sj[0] + q.shift[0];
-        let dsy = si[1] - sj[1] + q.shift[1];
+        let dsx = si[0] - sj[0] + q.shift()[0];
+        let dsy = si[1] - sj[1] + q.shift()[1];
         let rx = lxx * dsx + lyx * dsy;
         let ry = lyy * dsy;
         let r2 = rx * rx + ry * ry;
@@ -81,6 +103,10 @@ pub fn evaluate_into<P: PairPotential>(
     if cur != usize::MAX {
         forces[cur][0] += fix;
         forces[cur][1] += fiy;
+    }
+    while done < n {
+        finalize(done, forces[done]);
+        done += 1;
     }
     out.energy = e;
     out.virial = [wxx, wxy, wyy];
@@ -272,6 +298,29 @@ mod tests {
     #[test]
     fn derivatives_match_finite_differences_hertzian() {
         check_fd(&Hertzian::default(), 64, 42);
+    }
+
+    #[test]
+    fn finalize_sees_every_final_force_once_in_order() {
+        for n in [16, 200] {
+            let p = random_overlapping(n, 5);
+            let mut nl = NeighborList::new(0.3);
+            nl.build(&p).unwrap();
+            let reference = evaluate(&p, &nl, &Harmonic::default());
+            let mut seen = Vec::new();
+            let mut out = Evaluation::default();
+            evaluate_with(&p, &nl, &Harmonic::default(), &mut out, |i, f| {
+                seen.push((i, f))
+            });
+            assert_eq!(seen.len(), n);
+            for (k, (i, f)) in seen.iter().enumerate() {
+                assert_eq!(*i, k);
+                assert_eq!(
+                    *f, reference.forces[k],
+                    "particle {k}: force handed out before it was final"
+                );
+            }
+        }
     }
 
     #[test]

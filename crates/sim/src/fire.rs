@@ -22,7 +22,7 @@
 
 use crate::SimError;
 use jamkit_core::{
-    contacts, evaluate_into, observables::strain_gradient, rattler_analysis, Evaluation,
+    contacts, evaluate_with, observables::strain_gradient, rattler_analysis, Evaluation,
     NeighborList, Packing, PairPotential, Real,
 };
 
@@ -286,7 +286,16 @@ pub fn minimize_until<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>
             }
         };
     loop {
-        evaluate_into(p, nl, pot, &mut eval);
+        // the power and norms are reduced inside the force pass, as each force is final
+        let (mut power, mut f2, mut v2, mut fmax2) = (0.0, 0.0, 0.0, 0.0 as Real);
+        evaluate_with(p, nl, pot, &mut eval, |i, f| {
+            let v = vel[i];
+            power += v[0] * f[0] + v[1] * f[1];
+            let ff = f[0] * f[0] + f[1] * f[1];
+            f2 += ff;
+            fmax2 = fmax2.max(ff);
+            v2 += v[0] * v[0] + v[1] * v[1];
+        });
         evaluations += 1;
         let e = &eval;
         if !e.energy.is_finite() {
@@ -297,7 +306,6 @@ pub fn minimize_until<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>
         if e.contacts == 0 && !free {
             return Ok(finish(p, nl, e, Termination::NoContacts, iter, evaluations));
         }
-        // one pass for the power and norms (and the cheap convergence test)
         let l = p.cell.area().sqrt();
         let fbox = if free {
             let m = strain_gradient(p, e.virial);
@@ -305,14 +313,6 @@ pub fn minimize_until<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>
         } else {
             [0.0; 3]
         };
-        let (mut power, mut f2, mut v2, mut fmax2) = (0.0, 0.0, 0.0, 0.0 as Real);
-        for (v, f) in vel.iter().zip(&e.forces) {
-            power += v[0] * f[0] + v[1] * f[1];
-            let ff = f[0] * f[0] + f[1] * f[1];
-            f2 += ff;
-            fmax2 = fmax2.max(ff);
-            v2 += v[0] * v[0] + v[1] * v[1];
-        }
         for k in 0..3 {
             power += wbox[k] * fbox[k];
             f2 += fbox[k] * fbox[k];

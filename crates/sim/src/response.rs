@@ -590,7 +590,7 @@ pub fn linear_response<P: PairPotential>(
         let (si, sj) = (p.frac[i], p.frac[j]);
         let r = p
             .cell
-            .to_cart([si[0] - sj[0] + q.shift[0], si[1] - sj[1] + q.shift[1]]);
+            .to_cart([si[0] - sj[0] + q.shift()[0], si[1] - sj[1] + q.shift()[1]]);
         let rr = (r[0] * r[0] + r[1] * r[1]).sqrt();
         let gap = rr - q.d;
         if gap >= gap_cutoff {
