@@ -17,6 +17,7 @@
 use crate::info::load;
 use anyhow::{bail, Context};
 use jamkit_io::{write_jamkit, CsvAppender, JamkitPacking, Metadata};
+use jamkit_sim::response::{linear_response, ResponseParams};
 use jamkit_sim::shear::{
     find_changes, shear_steps, ChangeEvent, ProbeStart, Schedule, ShearObserver, ShearParams,
     StateSummary, StepRecord, StrainUnits,
@@ -74,6 +75,55 @@ pub struct Args {
     /// Print one JSON object with the results.
     #[arg(long)]
     pub json: bool,
+    /// Next to each change, the linear-response prediction made at the start of its search
+    /// (the unstrained packing, then the packing just after the previous change).
+    #[arg(long)]
+    pub predict: bool,
+}
+
+/// A linear-response prediction of the next contact change, from the state at `from_gamma`.
+#[derive(Serialize, Clone, Debug)]
+struct PredictionJson {
+    /// "break" or "make".
+    kind: &'static str,
+    /// The pair [i, j].
+    pair: [u32; 2],
+    /// Predicted strain of the change, γ (absolute: the search start plus the LR increment).
+    strain: f64,
+    /// The same as Δα.
+    strain_dalpha: f64,
+    /// Strain of the state the prediction was made from.
+    from_gamma: f64,
+}
+
+/// The earlier of the predicted first break and first make of the packing `p` (sheared by
+/// `from_gamma` from the original box, whose 1 + δ is `one_plus_delta`); an error message if
+/// the state has no linear response (e.g. it is not rigid).
+fn predict(
+    p: &jamkit_core::Packing,
+    from_gamma: f64,
+    one_plus_delta: f64,
+) -> Result<PredictionJson, String> {
+    let r = linear_response(
+        p,
+        &jamkit_core::Harmonic::default(),
+        &ResponseParams::default(),
+    )
+    .map_err(|e| e.to_string())?;
+    let candidates = [("break", r.first_break), ("make", r.first_make)];
+    let (kind, ev) = candidates
+        .into_iter()
+        .filter_map(|(k, e)| e.map(|e| (k, e)))
+        .min_by(|a, b| a.1.strain.total_cmp(&b.1.strain))
+        .ok_or_else(|| "no pair predicted to change".to_string())?;
+    let strain = from_gamma + ev.strain;
+    Ok(PredictionJson {
+        kind,
+        pair: ev.pair,
+        strain,
+        strain_dalpha: strain * one_plus_delta,
+        from_gamma,
+    })
 }
 
 /// One row of steps.csv.
@@ -150,6 +200,9 @@ struct EventJson {
     rigid: bool,
     before: Side,
     after: Side,
+    /// With `--predict`: the linear-response prediction of this change (null if none).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    predicted: Option<PredictionJson>,
 }
 
 impl From<&ChangeEvent> for EventJson {
@@ -170,6 +223,7 @@ impl From<&ChangeEvent> for EventJson {
             rigid: e.rigid,
             before: (&e.before).into(),
             after: (&e.after).into(),
+            predicted: None,
         }
     }
 }
@@ -265,6 +319,11 @@ struct Writer {
     dir: Option<PathBuf>,
     source: String,
     quiet: bool,
+    /// 1 + δ of the unstrained box (Δα = (1 + δ)·γ).
+    one_plus_delta: f64,
+    /// With `--predict`: the prediction for the next change, and those of the changes so far.
+    pending: Option<Result<PredictionJson, String>>,
+    predictions: Vec<Result<PredictionJson, String>>,
 }
 
 fn output(e: impl std::fmt::Display) -> SimError {
@@ -313,6 +372,19 @@ impl ShearObserver for Writer {
                 e.after.gamma,
                 e.after.dalpha
             );
+        }
+        if let Some(pred) = self.pending.take() {
+            if !self.quiet {
+                match &pred {
+                    Ok(p) => eprintln!(
+                        "  linear response predicted: {} {}-{} at γ = {:.12e}",
+                        p.kind, p.pair[0], p.pair[1], p.strain
+                    ),
+                    Err(m) => eprintln!("  linear response: no prediction ({m})"),
+                }
+            }
+            self.predictions.push(pred);
+            self.pending = Some(predict(after, e.after.gamma, self.one_plus_delta));
         }
         if let Some(t) = self.events.as_mut() {
             t.write(&EventRow::from(e)).map_err(output)?;
@@ -443,12 +515,16 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         None => (None, None),
     };
     let source = a.file.display().to_string();
+    let one_plus_delta = 1.0 + p.cell.delta();
     let mut writer = Writer {
         steps,
         events,
         dir: if search { a.out.clone() } else { None },
         source: source.clone(),
         quiet: a.json,
+        one_plus_delta,
+        pending: (a.predict && search).then(|| predict(&p, 0.0, one_plus_delta)),
+        predictions: Vec::new(),
     };
     if let (Some(x), Some(m)) = (a.to_strain, a.steps) {
         let run = shear_steps(&p, x, m, &params, &mut writer)
@@ -498,7 +574,16 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             stop: run.stop.as_str(),
             relaxations: run.relaxations,
             start: (&run.start).into(),
-            events: run.events.iter().map(EventJson::from).collect(),
+            events: run
+                .events
+                .iter()
+                .enumerate()
+                .map(|(k, e)| {
+                    let mut j = EventJson::from(e);
+                    j.predicted = writer.predictions.get(k).and_then(|p| p.clone().ok());
+                    j
+                })
+                .collect(),
         };
         println!("{}", serde_json::to_string(&out)?);
     } else {
@@ -525,6 +610,19 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 e.after.contacts,
                 e.modulus_after.map_or("n/a".into(), |g| format!("{g:.6e}")),
             );
+            match writer.predictions.get(e.index - 1) {
+                Some(Ok(p)) => println!(
+                    "  predicted (linear response from γ = {:.6e}): {:<5} {}-{} at γ {:.12e}  ({:+.3}%)",
+                    p.from_gamma,
+                    p.kind,
+                    p.pair[0],
+                    p.pair[1],
+                    p.strain,
+                    100.0 * (p.strain - e.after.gamma) / (e.after.gamma - p.from_gamma)
+                ),
+                Some(Err(m)) => println!("  predicted: none ({m})"),
+                None => {}
+            }
         }
         println!(
             "stop: {} after {} relaxations",

@@ -146,3 +146,61 @@ fn bad_input_is_a_clear_error() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `--predict`: each change comes with the linear-response prediction made at the start of
+/// its search; on this reference packing (N = 64, P = 1e-3) every one of the first four
+/// names the simulated pair, within 1% of the strain the search needed.
+#[test]
+fn predictions_next_to_simulated_changes() {
+    let file = packing("N64~P1e-3~0001.txt");
+    let out = jamkit(&[
+        "shear",
+        file.to_str().unwrap(),
+        "--changes",
+        "4",
+        "--predict",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let events = v["events"].as_array().unwrap();
+    assert_eq!(events.len(), 4);
+    for e in events {
+        let p = &e["predicted"];
+        let pair = &p["pair"];
+        let simulated: Vec<&serde_json::Value> = e["made"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .chain(e["broken"].as_array().unwrap())
+            .collect();
+        assert!(
+            simulated.contains(&pair),
+            "change {}: predicted {pair}, simulated {simulated:?}",
+            e["index"]
+        );
+        let (g, from, pred) = (
+            e["strain_after"].as_f64().unwrap(),
+            p["from_gamma"].as_f64().unwrap(),
+            p["strain"].as_f64().unwrap(),
+        );
+        let rel = (pred - g) / (g - from);
+        assert!(
+            rel.abs() < 0.01,
+            "change {}: predicted increment off by {rel}",
+            e["index"]
+        );
+        assert_eq!(
+            p["kind"],
+            if e["kind"] == "break" {
+                "break"
+            } else {
+                "make"
+            }
+        );
+    }
+}
