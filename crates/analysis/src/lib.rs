@@ -174,7 +174,7 @@ fn stats(n: usize, p0: f64, rs: &[&MemberRecord]) -> EnsembleStats {
 /// `digits` significant digits.
 fn num(x: f64, digits: usize) -> String {
     let a = x.abs();
-    if a != 0.0 && (a < 1e-3 || a >= 1e4) {
+    if a != 0.0 && !(1e-3..1e4).contains(&a) {
         format!("{:.*e}", digits.saturating_sub(1), x)
     } else {
         let mag = if a == 0.0 {

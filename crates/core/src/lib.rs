@@ -21,6 +21,9 @@
 //! assert!((e.energy - 0.5 * 0.1f64.powi(2)).abs() < 1e-12);
 //! ```
 
+// `!(x <= tol)` is deliberate throughout: it is true for NaN, which must count as failure.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod cell;
 pub mod contacts;
 pub mod error;

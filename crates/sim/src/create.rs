@@ -55,7 +55,7 @@ impl CreateParams {
 
     /// Check N, P0 and φ_init.
     pub fn validate(&self) -> Result<(), SimError> {
-        if self.n < 4 || self.n % 2 != 0 {
+        if self.n < 4 || !self.n.is_multiple_of(2) {
             return Err(SimError::InvalidParameter {
                 name: "N",
                 value: self.n.to_string(),

@@ -327,7 +327,7 @@ pub fn minimize_until<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>
         // a rattler's force (far from equilibrium, rattler detection means little)
         if stress_ok
             && (res.force < ftol
-                || (iter % 64 == 0
+                || (iter.is_multiple_of(64)
                     && res.force < 1e3 * ftol
                     && residuals(p, nl, e, mode, true).0.force < ftol))
         {

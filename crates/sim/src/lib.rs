@@ -4,6 +4,9 @@
 //! shear-stabilised packings, quasistatic shear with contact-change search, and linear
 //! response. Observers (energies, stresses, contacts) come from `jamkit-core`.
 
+// `!(x <= tol)` is deliberate throughout: it is true for NaN, which must count as failure.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod create;
 pub mod error;
 pub mod fire;
