@@ -56,6 +56,17 @@ fn created_packings_meet_criteria_on_grid() {
                 "N={n} P={p0}: φ = {}",
                 obs.phi
             );
+            // shear-stabilised: every box deformation costs energy (positive-definite elastic
+            // constants from linear response), and the simple-shear modulus is positive
+            let r =
+                jamkit_sim::response::linear_response(p, &Harmonic::default(), &Default::default())
+                    .unwrap();
+            assert!(
+                r.stable,
+                "N={n} P={p0}: not ε_all^+, eigenvalues {:?}",
+                r.elastic_eigenvalues
+            );
+            assert!(r.g > 0.0);
         }
     }
 }
