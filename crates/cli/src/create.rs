@@ -102,6 +102,8 @@ pub struct SummaryRow {
     pub res_tau: Real,
     /// Tolerance applied (max of 1e-12 and the round-off floor).
     pub tolerance: Real,
+    /// The round-off floor c·ε·L/f̄ at the end (relative, like the residuals).
+    pub floor: Real,
     /// Wall time of the creation (s).
     pub seconds: Real,
 }
@@ -124,6 +126,7 @@ fn record(c: &Created, seconds: Real) -> Vec<(String, String)> {
         ("res_shear".into(), format!("{:?}", r.shear_stress)),
         ("res_tau".into(), format!("{:?}", r.tau)),
         ("tolerance".into(), format!("{:?}", c.relax.tolerance)),
+        ("floor".into(), format!("{:?}", c.relax.floor)),
         ("seconds".into(), format!("{seconds:.6}")),
     ]
 }
@@ -177,6 +180,7 @@ pub fn summary_row(path: &Path, jp: &JamkitPacking) -> Result<SummaryRow> {
         res_shear: num("res_shear")?,
         res_tau: num("res_tau")?,
         tolerance: num("tolerance")?,
+        floor: num("floor")?,
         seconds: num("seconds")?,
     })
 }
