@@ -53,6 +53,9 @@ impl Pair {
 /// A Verlet list: pairs within d_ij + skin at build time.
 #[derive(Clone, Debug)]
 pub struct NeighborList {
+    /// The skin asked for.
+    requested_skin: Real,
+    /// The skin of the current build (the requested one, capped to fit the box).
     skin: Real,
     pairs: Vec<Pair>,
     ref_frac: Vec<[Real; 2]>,
@@ -71,6 +74,7 @@ impl NeighborList {
     /// holds about twice the contacts and rebuilds rarely.
     pub fn new(skin: Real) -> Self {
         Self {
+            requested_skin: skin,
             skin,
             pairs: Vec::new(),
             ref_frac: Vec::new(),
@@ -88,7 +92,8 @@ impl NeighborList {
         &self.pairs
     }
 
-    /// The skin (R_s).
+    /// The skin of the current build (R_s): the requested one, or less in a box too small for
+    /// it.
     pub fn skin(&self) -> Real {
         self.skin
     }
@@ -98,20 +103,23 @@ impl NeighborList {
         self.builds
     }
 
-    /// Build the list for `p`. Fails if the box is narrower than twice the list range
-    /// (a pair could then interact through two images).
+    /// Build the list for `p`. The list range d_max + skin must not exceed half the smaller
+    /// box edge (else a pair could interact through two images): in a box too small for the
+    /// requested skin, the skin of this build is reduced to fit; the build fails only if the
+    /// box is narrower than 2·d_max.
     pub fn build(&mut self, p: &Packing) -> Result<(), CoreError> {
         let n = p.n();
         let c = p.cell;
         let d_max = 2.0 * p.max_radius();
-        let range = d_max + self.skin;
         let half = 0.5 * c.lxx.min(c.lyy);
-        if range > half {
+        if !(d_max < half) {
             return Err(CoreError::BoxTooSmall {
-                range,
+                range: d_max,
                 half_width: half,
             });
         }
+        self.skin = self.requested_skin.min(half - d_max);
+        let range = d_max + self.skin;
         for s in &p.frac {
             if !(s[0].is_finite() && s[1].is_finite()) {
                 return Err(CoreError::NonFinite("particle positions"));
@@ -337,6 +345,24 @@ mod tests {
             );
             assert_eq!(nl.pairs().len(), brute(&p, 0.3).len());
         }
+    }
+
+    #[test]
+    fn skin_shrinks_to_fit_a_small_box_and_tiny_boxes_fail() {
+        let mut p = random_packing(16, 0.9, 0.0, 2);
+        p.cell = Cell::new(6.0, 0.0, 6.2).unwrap();
+        let mut nl = NeighborList::new(0.3);
+        nl.build(&p).unwrap();
+        assert!(
+            (nl.skin() - (3.0 - 2.8)).abs() < 1e-12,
+            "skin {}",
+            nl.skin()
+        );
+        let mut got: Vec<(u32, u32)> = nl.pairs().iter().map(|q| (q.i, q.j)).collect();
+        got.sort();
+        assert_eq!(got, brute(&p, nl.skin()));
+        p.cell = Cell::new(5.5, 0.0, 6.2).unwrap();
+        assert!(matches!(nl.build(&p), Err(CoreError::BoxTooSmall { .. })));
     }
 
     #[test]

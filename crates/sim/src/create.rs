@@ -13,7 +13,7 @@
 //! number of threads or the order in which members run.
 
 use crate::{fire, BoxMode, FireParams, Outcome, SimError};
-use jamkit_core::{Cell, Harmonic, NeighborList, Packing, Real};
+use jamkit_core::{Cell, Harmonic, NeighborList, Packing, Real, R_LARGE};
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
@@ -76,8 +76,25 @@ impl CreateParams {
                 why: "must lie in (0, 1)",
             });
         }
+        if half_box_lower_bound(self.n) <= 2.0 * R_LARGE {
+            return Err(SimError::InvalidParameter {
+                name: "N",
+                value: self.n.to_string(),
+                why: "too small: the periodic box would be narrower than twice the largest contact distance, so a pair could touch through two images (N >= 10 works at every pressure)",
+            });
+        }
         self.fire.validate()
     }
+}
+
+/// A lower bound on half the smaller box edge of any packing we make of N disks (R_s): the
+/// square box at φ = 1.1 (φ ≈ 1.0 at P0 = 0.1), less 5% for the box's aspect ratio.
+fn half_box_lower_bound(n: usize) -> Real {
+    let area: Real = Packing::bidisperse_radii(n)
+        .iter()
+        .map(|r| std::f64::consts::PI * r * r)
+        .sum();
+    0.95 * 0.5 * (area / 1.1).sqrt()
 }
 
 /// SplitMix64 finaliser: a bijective 64-bit mixer.

@@ -107,6 +107,7 @@ fn bad_parameters_are_errors() {
     for (n, p) in [
         (15usize, 1e-3),
         (2, 1e-3),
+        (8, 1e-1),
         (16, 0.0),
         (16, -1.0),
         (16, f64::NAN),
