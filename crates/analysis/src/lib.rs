@@ -86,6 +86,8 @@ pub struct EnsembleStats {
     pub predicted_pair_correct: usize,
     /// γ*_LR / γ*_sim for those.
     pub prediction_ratio: Estimate,
+    /// Members with a recorded problem (a stage without result).
+    pub with_problems: usize,
 }
 
 const KINDS: [&str; 4] = ["break", "make", "make_rattler", "mixed"];
@@ -167,6 +169,7 @@ fn stats(n: usize, p0: f64, rs: &[&MemberRecord]) -> EnsembleStats {
         predicted,
         predicted_pair_correct: correct,
         prediction_ratio: Estimate::of(&ratios),
+        with_problems: rs.iter().filter(|r| !r.problems.is_empty()).count(),
     }
 }
 
@@ -221,6 +224,22 @@ pub fn report_markdown(title: &str, records: &[MemberRecord]) -> String {
             est(&e.phi),
             est(&e.z),
             est(&e.excess_contacts)
+        );
+    }
+    let problems: Vec<String> = records
+        .iter()
+        .flat_map(|r| {
+            r.problems
+                .iter()
+                .map(move |m| format!("- N = {}, P0 = {:e}, member {}: {m}", r.n, r.p0, r.index))
+        })
+        .collect();
+    if !problems.is_empty() {
+        let _ = writeln!(
+            s,
+            "\n{} stage(s) without a result:\n\n{}",
+            problems.len(),
+            problems.join("\n")
         );
     }
     let _ = writeln!(s, "\n## Shear modulus\n");
@@ -330,6 +349,7 @@ mod tests {
                 first_make: None,
                 seconds: 0.0,
             }),
+            problems: Vec::new(),
         }
     }
 
@@ -367,5 +387,17 @@ mod tests {
         assert_eq!(e[1].first_kind_fractions[3], 1.0);
         let md = report_markdown("t", &rs);
         assert!(md.contains("| 16 | 1e-3 |"), "{md}");
+        assert!(!md.contains("without a result"));
+        let mut rs = rs;
+        rs[1].response = None;
+        rs[1].problems.push("linear response: not rigid".into());
+        let e = ensembles(&rs);
+        assert_eq!((e[0].with_problems, e[0].predicted), (1, 1));
+        let md = report_markdown("t", &rs);
+        assert!(
+            md.contains("1 stage(s) without a result")
+                && md.contains("member 1: linear response: not rigid"),
+            "{md}"
+        );
     }
 }

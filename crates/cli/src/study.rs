@@ -201,13 +201,17 @@ fn run_member(study: &Study, dir: &Path, n: usize, p0: f64, k: u64) -> Result<Me
         },
         shear: None,
         response: None,
+        problems: Vec::new(),
     };
     let mut record = record;
     if study.changes > 0 {
         record.shear = Some(shear_member(&jp.packing, study.changes)?);
     }
     if study.response {
-        record.response = Some(response_member(&jp.packing)?);
+        match response_member(&jp.packing) {
+            Ok(r) => record.response = Some(r),
+            Err(e) => record.problems.push(format!("linear response: {e:#}")),
+        }
     }
     Ok(record)
 }

@@ -124,6 +124,10 @@ pub struct MemberRecord {
     pub shear: Option<ShearRecord>,
     /// Linear response, if the study asks for it.
     pub response: Option<ResponseRecord>,
+    /// Stages that could not produce a result for this member, with the reason (e.g. a
+    /// packing without a rigid network has no linear response). The member still counts.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub problems: Vec<String>,
 }
 
 /// Write a record atomically (pretty JSON).
