@@ -9,9 +9,7 @@
 
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use jamkit_core::{
-    contacts, evaluate, rattler_analysis, Harmonic, NeighborList, Observables, Real,
-};
+use jamkit_core::Real;
 use jamkit_io::{read_jamkit, write_atomic, write_jamkit, CsvAppender, JamkitPacking, Metadata};
 use jamkit_sim::create::{create, CreateParams, Created};
 use rayon::prelude::*;
@@ -134,12 +132,14 @@ fn record(c: &Created, seconds: Real) -> Vec<(String, String)> {
 /// The summary row of a stored packing, from the packing itself and its creation record.
 pub fn summary_row(path: &Path, jp: &JamkitPacking) -> Result<SummaryRow> {
     let p = &jp.packing;
-    let mut nl = NeighborList::new(0.3);
-    nl.build(p)
-        .with_context(|| format!("{}: cannot build neighbour list", path.display()))?;
-    let e = evaluate(p, &nl, &Harmonic::default());
-    let obs = Observables::from_evaluation(p, &e);
-    let ra = rattler_analysis(p.n(), &contacts(p, &nl));
+    let loaded = crate::info::Loaded {
+        packing: p.clone(),
+        format: jamkit_io::Format::Jamkit,
+        block: None,
+        header_pressure: None,
+        meta: None,
+    };
+    let s = crate::info::summarise(path, &loaded)?;
     let extra = |k: &str| {
         jp.meta
             .extra
@@ -162,17 +162,17 @@ pub fn summary_row(path: &Path, jp: &JamkitPacking) -> Result<SummaryRow> {
         p0: p.p0,
         seed: jp.meta.seed.unwrap_or(0),
         index: jp.meta.index.unwrap_or(0),
-        pressure: obs.pressure,
-        phi: obs.phi,
-        z: ra.z(),
-        contacts: ra.contacts,
-        rattlers: ra.n_rattlers,
-        excess_contacts: ra.excess_contacts(),
-        sigma_xx: obs.stress[0],
-        sigma_yy: obs.stress[2],
-        sigma_xy: obs.stress[1],
-        energy: obs.energy,
-        enthalpy: obs.enthalpy,
+        pressure: s.pressure,
+        phi: s.phi,
+        z: s.z,
+        contacts: s.contacts,
+        rattlers: s.rattlers,
+        excess_contacts: s.excess_contacts,
+        sigma_xx: s.sigma_xx,
+        sigma_yy: s.sigma_yy,
+        sigma_xy: s.sigma_xy,
+        energy: s.energy,
+        enthalpy: s.enthalpy,
         iterations: num("iterations")? as u64,
         termination: extra("termination").unwrap_or("unknown").to_string(),
         res_force: num("res_force")?,
