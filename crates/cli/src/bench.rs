@@ -4,7 +4,7 @@
 
 use anyhow::Result;
 use jamkit_core::{Harmonic, NeighborList, Real};
-use jamkit_sim::create::{create, CreateParams};
+use jamkit_sim::create::{create, CreateParams, Protocol};
 use jamkit_sim::{minimize, BoxMode, FireParams};
 use std::time::Instant;
 
@@ -63,29 +63,43 @@ pub fn run(args: Args) -> Result<()> {
 }
 
 fn bench_create(args: &Args) -> Result<()> {
-    let mut cases: Vec<(usize, Real)> = vec![(64, 1e-3), (256, 1e-3), (256, 1e-5), (1024, 1e-3)];
+    let ladder = Protocol::Ladder { start: 1e-4 };
+    let mut cases: Vec<(usize, Real, Protocol)> = vec![
+        (64, 1e-3, Protocol::Direct),
+        (256, 1e-3, Protocol::Direct),
+        (256, 1e-5, Protocol::Direct),
+        (1024, 1e-3, Protocol::Direct),
+        (256, 1e-7, ladder),
+    ];
     if args.full {
-        cases.extend([(1024, 1e-5), (256, 1e-7)]);
+        cases.extend([
+            (1024, 1e-5, Protocol::Direct),
+            (256, 1e-7, Protocol::Direct),
+            (1024, 1e-7, ladder),
+        ]);
     }
     println!(
-        "{:<8} {:>6} {:>8} {:>10} {:>12} {:>12} {:>10}",
-        "case", "N", "P0", "seconds", "iterations", "ns/(N·it)", "converged"
+        "{:<8} {:>6} {:>8} {:>13} {:>10} {:>12} {:>12} {:>10}",
+        "case", "N", "P0", "protocol", "seconds", "iterations", "ns/(N·it)", "converged"
     );
-    for (n, p0) in cases {
+    for (n, p0, protocol) in cases {
         let (mut secs, mut iters, mut ok) = (0.0, 0usize, 0u64);
         for k in 0..args.repeat {
+            let mut params = CreateParams::new(n, p0, 1, k);
+            params.protocol = protocol;
             let t = Instant::now();
-            let c = create(&CreateParams::new(n, p0, 1, k))?;
+            let c = create(&params)?;
             secs += t.elapsed().as_secs_f64();
             iters += c.iterations();
             ok += c.relax.converged() as u64;
         }
         let r = args.repeat as f64;
         println!(
-            "{:<8} {:>6} {:>8.0e} {:>10.4} {:>12.0} {:>12.1} {:>7}/{}",
+            "{:<8} {:>6} {:>8.0e} {:>13} {:>10.4} {:>12.0} {:>12.1} {:>7}/{}",
             "create",
             n,
             p0,
+            protocol.name(),
             secs / r,
             iters as f64 / r,
             secs * 1e9 / (iters as f64 * n as f64),

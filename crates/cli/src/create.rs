@@ -11,7 +11,7 @@ use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use jamkit_core::Real;
 use jamkit_io::{read_jamkit, write_atomic, write_jamkit, CsvAppender, JamkitPacking, Metadata};
-use jamkit_sim::create::{create, CreateParams, Created};
+use jamkit_sim::create::{create, CreateParams, Created, Protocol};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::io::IsTerminal;
@@ -49,6 +49,27 @@ pub struct Args {
     /// No progress bar or final message.
     #[arg(long)]
     pub quiet: bool,
+    /// How the free-box stage reaches P0: `direct` (the paper's protocol) or `ladder`
+    /// (first at --ladder-start, then a decade at a time down to P0: much faster at low
+    /// pressure, but a different protocol that gives denser packings).
+    #[arg(long, default_value = "direct")]
+    pub protocol: String,
+    /// First pressure of the ladder protocol (k).
+    #[arg(long, default_value_t = 1e-4)]
+    pub ladder_start: f64,
+}
+
+impl Args {
+    /// The creation protocol the arguments ask for.
+    pub fn protocol(&self) -> Result<Protocol> {
+        match self.protocol.as_str() {
+            "direct" => Ok(Protocol::Direct),
+            "ladder" => Ok(Protocol::Ladder {
+                start: self.ladder_start,
+            }),
+            other => bail!("--protocol must be `direct` or `ladder` (got {other:?})"),
+        }
+    }
 }
 
 /// One row of `summary.csv`.
@@ -104,13 +125,15 @@ pub struct SummaryRow {
     pub floor: Real,
     /// Wall time of the creation (s).
     pub seconds: Real,
+    /// Creation protocol (`direct`, or `ladder(START)`).
+    pub protocol: String,
 }
 
 fn file_name(n: usize, p0: Real, seed: u64, index: u64) -> String {
     format!("N{n}-P{p0:e}-s{seed}-{index:05}.jamkit")
 }
 
-fn record(c: &Created, seconds: Real) -> Vec<(String, String)> {
+fn record(c: &Created, protocol: &Protocol, seconds: Real) -> Vec<(String, String)> {
     let r = &c.relax.residuals;
     vec![
         ("iterations".into(), c.iterations().to_string()),
@@ -125,6 +148,7 @@ fn record(c: &Created, seconds: Real) -> Vec<(String, String)> {
         ("res_tau".into(), format!("{:?}", r.tau)),
         ("tolerance".into(), format!("{:?}", c.relax.tolerance)),
         ("floor".into(), format!("{:?}", c.relax.floor)),
+        ("protocol".into(), protocol.name()),
         ("seconds".into(), format!("{seconds:.6}")),
     ]
 }
@@ -182,6 +206,7 @@ pub fn summary_row(path: &Path, jp: &JamkitPacking) -> Result<SummaryRow> {
         tolerance: num("tolerance")?,
         floor: num("floor")?,
         seconds: num("seconds")?,
+        protocol: extra("protocol").unwrap_or("direct").to_string(),
     })
 }
 
@@ -198,9 +223,9 @@ pub struct Report {
 }
 
 fn validate(args: &Args) -> Result<()> {
-    CreateParams::new(args.n, args.pressure, args.seed, 0)
-        .validate()
-        .context("bad --n or --pressure")?;
+    let mut params = CreateParams::new(args.n, args.pressure, args.seed, 0);
+    params.protocol = args.protocol()?;
+    params.validate().context("bad --n or --pressure")?;
     if args.count == 0 {
         bail!("--count must be at least 1");
     }
@@ -217,6 +242,7 @@ fn validate(args: &Args) -> Result<()> {
 pub fn make_one(args: &Args, k: u64) -> Result<SummaryRow> {
     let mut params = CreateParams::new(args.n, args.pressure, args.seed, k);
     params.fire.max_iter = args.max_iter;
+    params.protocol = args.protocol()?;
     let t = Instant::now();
     let c = create(&params)?;
     let secs = t.elapsed().as_secs_f64();
@@ -229,7 +255,7 @@ pub fn make_one(args: &Args, k: u64) -> Result<SummaryRow> {
             seed: Some(args.seed),
             index: Some(k),
             created_by: Some(format!("jamkit {} create", env!("CARGO_PKG_VERSION"))),
-            extra: record(&c, secs),
+            extra: record(&c, &params.protocol, secs),
         },
     };
     write_jamkit(&path, &jp)?;

@@ -12,6 +12,8 @@
 //! count = 8                # packings per (N, P0)
 //! changes = 3              # contact changes to find per packing (0: no shear)
 //! response = true          # linear-response predictions per packing
+//! protocol = "direct"      # creation: "direct" (the paper's) or "ladder" (faster at low P)
+//! ladder_start = 1e-4      # first pressure of the ladder
 //! ```
 //!
 //! Without a file the built-in default below runs. Layout of the output directory:
@@ -59,6 +61,20 @@ pub struct Study {
     /// Linear response per packing.
     #[serde(default)]
     pub response: bool,
+    /// Creation protocol: `direct` (the paper's, default) or `ladder` (see `jamkit create`).
+    #[serde(default = "direct")]
+    pub protocol: String,
+    /// First pressure of the ladder protocol (k).
+    #[serde(default = "ladder_start")]
+    pub ladder_start: f64,
+}
+
+fn direct() -> String {
+    "direct".into()
+}
+
+fn ladder_start() -> f64 {
+    1e-4
 }
 
 fn one() -> u64 {
@@ -76,6 +92,8 @@ impl Default for Study {
             count: 6,
             changes: 3,
             response: true,
+            protocol: direct(),
+            ladder_start: ladder_start(),
         }
     }
 }
@@ -98,6 +116,18 @@ impl Study {
         }
         if self.count == 0 {
             bail!("`count` must be at least 1");
+        }
+        if !["direct", "ladder"].contains(&self.protocol.as_str()) {
+            bail!(
+                "`protocol` must be \"direct\" or \"ladder\" (got {:?})",
+                self.protocol
+            );
+        }
+        if !(self.ladder_start.is_finite() && self.ladder_start > 0.0) {
+            bail!(
+                "`ladder_start` = {} must be positive and finite",
+                self.ladder_start
+            );
         }
         Ok(())
     }
@@ -176,6 +206,8 @@ fn run_member(study: &Study, dir: &Path, n: usize, p0: f64, k: u64) -> Result<Me
             threads: Some(1),
             max_iter: 5_000_000,
             quiet: true,
+            protocol: study.protocol.clone(),
+            ladder_start: study.ladder_start,
         };
         create::make_one(&args, k)?;
     }

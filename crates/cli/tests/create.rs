@@ -91,6 +91,30 @@ fn creates_writes_and_resumes() {
         "same seed and index, same packing"
     );
     assert_eq!(summary_rows(&dir).len(), 4);
+    // the ladder protocol is recorded with each packing
+    let lad = dir.join("ladder");
+    let out = jamkit(&[
+        "create",
+        "--n",
+        "16",
+        "--pressure",
+        "1e-6",
+        "--count",
+        "1",
+        "--out",
+        lad.to_str().unwrap(),
+        "--protocol",
+        "ladder",
+        "--quiet",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rows = summary_rows(&lad);
+    assert_eq!(rows[0].last().unwrap(), "ladder(1e-4)");
+    assert_eq!(rows[0][17], "converged");
     // the packing files are readable by `info`
     let out = jamkit(&[
         "info",

@@ -34,8 +34,36 @@ pub struct CreateParams {
     pub resolve_overlap: Real,
     /// Verlet skin (R_s).
     pub skin: Real,
-    /// FIRE settings of the final, free-box stage.
+    /// FIRE settings of the free-box stages.
     pub fire: FireParams,
+    /// How the free-box stage reaches P0.
+    pub protocol: Protocol,
+}
+
+/// How the free-box stage reaches the target pressure P0.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Protocol {
+    /// The paper's protocol: minimise H = U + P0·A from the resolved random state.
+    Direct,
+    /// Minimise at `start` first (when it exceeds P0), then at pressures a decade apart down
+    /// to P0, each from the previous packing. Much faster at low pressure (about 25× at
+    /// N = 256, P0 = 1e-7 from 1e-4), but a different protocol: the decompressed packings are
+    /// denser (φ about 0.006 higher at N = 256, P0 = 1e-7), so ensembles meant to compare with
+    /// the paper use [`Protocol::Direct`].
+    Ladder {
+        /// The first pressure (k).
+        start: Real,
+    },
+}
+
+impl Protocol {
+    /// A short name for records: `direct` or `ladder(START)`.
+    pub fn name(&self) -> String {
+        match self {
+            Protocol::Direct => "direct".into(),
+            Protocol::Ladder { start } => format!("ladder({start:e})"),
+        }
+    }
 }
 
 impl CreateParams {
@@ -50,6 +78,7 @@ impl CreateParams {
             resolve_overlap: 0.05,
             skin: 0.3,
             fire: FireParams::default(),
+            protocol: Protocol::Direct,
         }
     }
 
@@ -68,6 +97,15 @@ impl CreateParams {
                 value: self.p0.to_string(),
                 why: "must be positive and finite",
             });
+        }
+        if let Protocol::Ladder { start } = self.protocol {
+            if !(start.is_finite() && start > 0.0) {
+                return Err(SimError::InvalidParameter {
+                    name: "ladder start pressure",
+                    value: start.to_string(),
+                    why: "must be positive and finite",
+                });
+            }
         }
         if !(self.phi_init > 0.0 && self.phi_init < 1.0) {
             return Err(SimError::InvalidParameter {
@@ -137,14 +175,18 @@ pub struct Created {
     pub packing: Packing,
     /// Outcome of the fixed-box overlap resolution.
     pub resolve: Outcome,
-    /// Outcome of the free-box enthalpy minimisation.
+    /// Outcomes of the ladder's stages above P0 ([`Protocol::Ladder`]; empty otherwise).
+    pub ladder: Vec<Outcome>,
+    /// Outcome of the free-box enthalpy minimisation at P0.
     pub relax: Outcome,
 }
 
 impl Created {
-    /// Total FIRE iterations of both stages.
+    /// Total FIRE iterations of all stages.
     pub fn iterations(&self) -> usize {
-        self.resolve.iterations + self.relax.iterations
+        self.resolve.iterations
+            + self.ladder.iter().map(|o| o.iterations).sum::<usize>()
+            + self.relax.iterations
     }
 }
 
@@ -173,11 +215,26 @@ pub fn create(params: &CreateParams) -> Result<Created, SimError> {
         &resolve_params,
         |_, e| e.contacts == 0 || e.force_sum / (e.contacts as Real) < limit,
     )?;
+    let mut ladder = Vec::new();
+    if let Protocol::Ladder { start } = params.protocol {
+        let mut pressure = start;
+        while pressure > params.p0 * (1.0 + 1e-9) {
+            p.p0 = pressure;
+            let out = fire::minimize(&mut p, &mut nl, &pot, BoxMode::Free, &params.fire)?;
+            ladder.push(out);
+            if !out.converged() {
+                break;
+            }
+            pressure = (pressure / 10.0).max(params.p0);
+        }
+        p.p0 = params.p0;
+    }
     let relax = fire::minimize(&mut p, &mut nl, &pot, BoxMode::Free, &params.fire)?;
     p.wrap();
     Ok(Created {
         packing: p,
         resolve,
+        ladder,
         relax,
     })
 }

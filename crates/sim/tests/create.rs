@@ -156,3 +156,32 @@ fn reminimising_reference_packings_leaves_them_in_place() {
         );
     }
 }
+
+#[test]
+fn ladder_protocol_reaches_the_target_pressure() {
+    use jamkit_sim::create::Protocol;
+    for (n, p0) in [(64usize, 1e-6), (32, 1e-7)] {
+        let mut params = CreateParams::new(n, p0, 5, 1);
+        params.protocol = Protocol::Ladder { start: 1e-4 };
+        let c = create(&params).unwrap();
+        assert!(c.relax.converged(), "{:?}", c.relax);
+        // 1e-4 → 1e-5 (→ 1e-6) above P0, then P0 itself
+        assert!(c.ladder.len() >= 2 && c.ladder.iter().all(|o| o.converged()));
+        assert_eq!(c.packing.p0, p0);
+        let p = &c.packing;
+        let mut nl = NeighborList::new(0.3);
+        nl.build(p).unwrap();
+        let e = evaluate(p, &nl, &Harmonic::default());
+        let obs = Observables::from_evaluation(p, &e);
+        assert!((obs.pressure - p0).abs() / p0 < c.relax.tolerance * 1.01);
+        let ra = rattler_analysis(n, &contacts(p, &nl));
+        assert!(ra.excess_contacts() >= 0);
+        let r = jamkit_sim::response::linear_response(p, &Harmonic::default(), &Default::default())
+            .unwrap();
+        assert!(r.stable);
+        // same initial state as the direct protocol (same member seed), different path
+        let direct = create(&CreateParams::new(n, p0, 5, 1)).unwrap();
+        assert_eq!(direct.resolve.iterations, c.resolve.iterations);
+        assert_ne!(direct.packing.frac, c.packing.frac);
+    }
+}
