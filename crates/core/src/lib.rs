@@ -38,7 +38,9 @@ pub use contacts::{contacts, rattler_analysis, Contact, RattlerAnalysis};
 pub use error::CoreError;
 pub use hessian::{dof_map, hessian_entries, ContactBlock, HessianEntries, N_STRAIN};
 pub use neighbor::{NeighborList, Pair};
-pub use observables::{evaluate, evaluate_into, evaluate_with, Evaluation, Observables};
+pub use observables::{
+    evaluate, evaluate_forces_with, evaluate_into, evaluate_with, Evaluation, Observables,
+};
 pub use packing::Packing;
 pub use potential::{Harmonic, Hertzian, PairPotential};
 

@@ -47,6 +47,30 @@ pub fn evaluate_with<P: PairPotential, F: FnMut(usize, [Real; 2])>(
     nl: &NeighborList,
     pot: &P,
     out: &mut Evaluation,
+    finalize: F,
+) {
+    pass::<true, P, F>(p, nl, pot, out, finalize);
+}
+
+/// [`evaluate_with`] without energy and virial (left at zero): forces, contact count and
+/// Σ|u'| only, for minimisation at fixed box, where nothing else is read.
+pub fn evaluate_forces_with<P: PairPotential, F: FnMut(usize, [Real; 2])>(
+    p: &Packing,
+    nl: &NeighborList,
+    pot: &P,
+    out: &mut Evaluation,
+    finalize: F,
+) {
+    pass::<false, P, F>(p, nl, pot, out, finalize);
+}
+
+/// The pass behind both: `FULL` adds energy and virial.
+#[inline(always)]
+fn pass<const FULL: bool, P: PairPotential, F: FnMut(usize, [Real; 2])>(
+    p: &Packing,
+    nl: &NeighborList,
+    pot: &P,
+    out: &mut Evaluation,
     mut finalize: F,
 ) {
     let n = p.n();
@@ -88,10 +112,12 @@ pub fn evaluate_with<P: PairPotential, F: FnMut(usize, [Real; 2])>(
         let r = r2.sqrt();
         let (u, du, _) = pot.eval(r, q.d);
         let g = du / r;
-        e += u;
-        wxx += g * rx * rx;
-        wxy += g * rx * ry;
-        wyy += g * ry * ry;
+        if FULL {
+            e += u;
+            wxx += g * rx * rx;
+            wxy += g * rx * ry;
+            wyy += g * ry * ry;
+        }
         fsum -= du;
         nc += 1;
         let (fx, fy) = (-g * rx, -g * ry);
@@ -321,6 +347,24 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn forces_only_pass_matches_the_full_one() {
+        let p = random_overlapping(200, 8);
+        let mut nl = NeighborList::new(0.3);
+        nl.build(&p).unwrap();
+        let full = evaluate(&p, &nl, &Harmonic::default());
+        let mut out = Evaluation::default();
+        let mut seen = 0;
+        evaluate_forces_with(&p, &nl, &Harmonic::default(), &mut out, |_, _| seen += 1);
+        assert_eq!(seen, 200);
+        assert_eq!(out.forces, full.forces);
+        assert_eq!(
+            (out.contacts, out.force_sum),
+            (full.contacts, full.force_sum)
+        );
+        assert_eq!((out.energy, out.virial), (0.0, [0.0; 3]));
     }
 
     #[test]

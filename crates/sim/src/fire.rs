@@ -22,8 +22,8 @@
 
 use crate::SimError;
 use jamkit_core::{
-    contacts, evaluate_with, observables::strain_gradient, rattler_analysis, Evaluation,
-    NeighborList, Packing, PairPotential, Real,
+    contacts, evaluate_forces_with, evaluate_with, observables::strain_gradient, rattler_analysis,
+    Evaluation, NeighborList, Packing, PairPotential, Real,
 };
 
 /// Whether the box relaxes with the particles.
@@ -288,17 +288,23 @@ pub fn minimize_until<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>
     loop {
         // the power and norms are reduced inside the force pass, as each force is final
         let (mut power, mut f2, mut v2, mut fmax2) = (0.0, 0.0, 0.0, 0.0 as Real);
-        evaluate_with(p, nl, pot, &mut eval, |i, f| {
+        let reduce = |i: usize, f: [Real; 2]| {
             let v = vel[i];
             power += v[0] * f[0] + v[1] * f[1];
             let ff = f[0] * f[0] + f[1] * f[1];
             f2 += ff;
             fmax2 = fmax2.max(ff);
             v2 += v[0] * v[0] + v[1] * v[1];
-        });
+        };
+        // at fixed box neither energy nor virial is read
+        if free {
+            evaluate_with(p, nl, pot, &mut eval, reduce);
+        } else {
+            evaluate_forces_with(p, nl, pot, &mut eval, reduce);
+        }
         evaluations += 1;
         let e = &eval;
-        if !e.energy.is_finite() {
+        if !(e.energy.is_finite() && f2.is_finite()) {
             return Ok(finish(p, nl, e, Termination::NonFinite, iter, evaluations));
         }
         // At fixed box an overlap-free state is an exact minimum; with a free box P0 keeps
