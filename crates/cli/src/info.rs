@@ -146,13 +146,7 @@ pub(crate) fn summarise(file: &Path, l: &Loaded) -> anyhow::Result<Summary> {
     let e = evaluate(p, &nl, &Harmonic::default());
     let obs = Observables::from_evaluation(p, &e);
     let ra = rattler_analysis(p.n(), &contacts(p, &nl));
-    let max_force_nonrattler = e
-        .forces
-        .iter()
-        .zip(&ra.rattler)
-        .filter(|(_, &r)| !r)
-        .map(|(f, _)| f[0].hypot(f[1]))
-        .fold(0.0, f64::max);
+    let max_force_nonrattler = ra.max_forces(&e.forces).0;
     let c = p.cell;
     Ok(Summary {
         file: file.display().to_string(),

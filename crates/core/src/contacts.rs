@@ -74,6 +74,21 @@ impl RattlerAnalysis {
         }
     }
 
+    /// Largest net force magnitude on a non-rattler and on a rattler (k·R_s), from a force
+    /// per particle; 0 where there is none.
+    pub fn max_forces(&self, forces: &[[Real; 2]]) -> (Real, Real) {
+        let (mut network, mut rattlers) = (0.0 as Real, 0.0 as Real);
+        for (f, &r) in forces.iter().zip(&self.rattler) {
+            let f2 = f[0] * f[0] + f[1] * f[1];
+            if r {
+                rattlers = rattlers.max(f2);
+            } else {
+                network = network.max(f2);
+            }
+        }
+        (network.sqrt(), rattlers.sqrt())
+    }
+
     /// Excess contacts N_c − (2N' + 1) over the isostatic count of a packing whose box
     /// degrees of freedom are free (two translations removed, three box modes added).
     pub fn excess_contacts(&self) -> i64 {
@@ -209,6 +224,18 @@ mod tests {
         }
         let ra = rattler_analysis(next as usize, &cs);
         assert!(ra.rattler[0], "centre outside the triangle rattles");
+    }
+
+    #[test]
+    fn max_forces_split_network_and_rattlers() {
+        let ra = RattlerAnalysis {
+            rattler: vec![false, true, false],
+            n_rattlers: 1,
+            contacts: 0,
+            network: vec![],
+        };
+        let f = [[3.0, 4.0], [0.0, 7.0], [1.0, 0.0]];
+        assert_eq!(ra.max_forces(&f), (5.0, 7.0));
     }
 
     #[test]

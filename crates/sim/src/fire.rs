@@ -23,7 +23,7 @@
 use crate::SimError;
 use jamkit_core::{
     contacts, evaluate_forces_with, evaluate_with, observables::strain_gradient, rattler_analysis,
-    Evaluation, NeighborList, Packing, PairPotential, Real,
+    Evaluation, NeighborList, Packing, PairPotential, RattlerAnalysis, Real,
 };
 
 /// Whether the box relaxes with the particles.
@@ -206,8 +206,40 @@ impl Outcome {
     }
 }
 
-/// Residuals of the current evaluation; `exact` restricts the force maximum to non-rattlers
-/// (costs a contact analysis), otherwise it is over all particles. Also returns the floor.
+/// Largest net force on a rattler, relative to the mean contact force, that still counts as
+/// relaxed. Rattlers carry no load, so the design guide's criterion ignores them; but the
+/// geometric rattler rule assumes force balance, and in a state far from it (after an affine
+/// step, or early in a minimisation) it can declare much of the network "rattlers" and hide
+/// large forces. A loose bound on rattler forces rules such states out.
+pub(crate) const RATTLER_FORCE_TOL: Real = 1e-6;
+
+/// The force residual of the design guide and its round-off floor (both relative to the mean
+/// contact force, the floor including `floor_factor`): the largest net force on a non-rattler
+/// — or the largest of all when a rattler's force exceeds [`RATTLER_FORCE_TOL`] or there is
+/// no network. Shared by FIRE and the Newton relaxation.
+pub(crate) fn force_residual(
+    p: &Packing,
+    ra: &RattlerAnalysis,
+    e: &Evaluation,
+    floor_factor: Real,
+) -> (Real, Real) {
+    if e.contacts == 0 {
+        return (Real::INFINITY, Real::INFINITY);
+    }
+    let fmean = e.force_sum / e.contacts as Real;
+    let (network, rattlers) = ra.max_forces(&e.forces);
+    let (network, rattlers) = (network / fmean, rattlers / fmean);
+    let res = if ra.contacts == 0 || rattlers > RATTLER_FORCE_TOL {
+        network.max(rattlers)
+    } else {
+        network
+    };
+    (res, floor_factor * round_off_floor(p, fmean))
+}
+
+/// Residuals of the current evaluation; `exact` judges forces by [`force_residual`] (costs a
+/// contact analysis), otherwise by the largest force of all, an upper bound. Also returns the
+/// round-off floor (before the factor c).
 fn residuals(
     p: &Packing,
     nl: &NeighborList,
@@ -215,23 +247,17 @@ fn residuals(
     mode: BoxMode,
     exact: bool,
 ) -> (Residuals, Real) {
-    let max_f2 = if exact {
-        // without a rigid network (every particle rattles) nothing is exempt
+    let fmax2 = e
+        .forces
+        .iter()
+        .map(|f| f[0] * f[0] + f[1] * f[1])
+        .fold(0.0, Real::max);
+    let (mut r, floor) = cheap_residuals(p, e, mode, fmax2);
+    if exact && e.contacts > 0 {
         let ra = rattler_analysis(p.n(), &contacts(p, nl));
-        let exempt = |k: usize| ra.n_nonrattlers() > 0 && ra.rattler[k];
-        e.forces
-            .iter()
-            .enumerate()
-            .filter(|(k, _)| !exempt(*k))
-            .map(|(_, f)| f[0] * f[0] + f[1] * f[1])
-            .fold(0.0, Real::max)
-    } else {
-        e.forces
-            .iter()
-            .map(|f| f[0] * f[0] + f[1] * f[1])
-            .fold(0.0, Real::max)
-    };
-    cheap_residuals(p, e, mode, max_f2)
+        r.force = force_residual(p, &ra, e, 1.0).0;
+    }
+    (r, floor)
 }
 
 /// Minimise `p` in place with FIRE. `nl` is rebuilt whenever needed. Returns the outcome;
@@ -328,9 +354,9 @@ pub fn minimize_until<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>
         let ftol = params.force_tol.max(params.floor_factor * floor);
         let stol = params.stress_tol.max(params.floor_factor * floor);
         let stress_ok = res.pressure < stol && res.shear_stress < stol && res.tau < stol;
-        // the all-particle force maximum bounds the non-rattler one; the exact test (with a
-        // rattler analysis) runs now and then near convergence, for a state held up only by
-        // a rattler's force (far from equilibrium, rattler detection means little)
+        // the all-particle force maximum bounds the non-rattler one; the exact test (a
+        // contact analysis, so only now and then and near convergence) accepts a state held
+        // up only by a rattler's small force
         if stress_ok
             && (res.force < ftol
                 || (iter.is_multiple_of(64)
@@ -472,7 +498,7 @@ fn stress_residuals(p: &Packing, e: &Evaluation, mode: BoxMode, r: &mut Residual
 
 /// The relative round-off floor ε·L/δ̄ (before the factor c): positions carry an absolute
 /// error ε·L, and overlaps δ̄ = f̄/k with the mean contact force f̄ and unit stiffness.
-fn round_off_floor(p: &Packing, fmean: Real) -> Real {
+pub(crate) fn round_off_floor(p: &Packing, fmean: Real) -> Real {
     if fmean > 0.0 {
         Real::EPSILON * p.cell.lxx.max(p.cell.lyy) / fmean
     } else {

@@ -122,45 +122,6 @@ pub struct Newton {
     initial: Vec<[Real; 2]>,
 }
 
-/// Largest net force on a rattler relative to the mean contact force that still counts as
-/// relaxed. Rattlers carry no load, so the design guide's criterion ignores them; but the
-/// geometric rattler rule assumes force balance, and in a state far from it (just after an
-/// affine step) it can declare most of the network "rattlers" and hide large forces. A
-/// loose bound on rattler forces rules such states out.
-const RATTLER_FORCE_TOL: Real = 1e-6;
-
-/// Residual and round-off floor of an evaluation, as in [`crate::fire`]: the largest net
-/// force on a non-rattler relative to the mean contact force — or, when a rattler's force
-/// exceeds [`RATTLER_FORCE_TOL`] (or the network is empty), the largest force of all.
-fn force_residual(
-    p: &Packing,
-    ra: &RattlerAnalysis,
-    e: &Evaluation,
-    floor_factor: Real,
-) -> (Real, Real) {
-    if e.contacts == 0 {
-        return (Real::INFINITY, Real::INFINITY);
-    }
-    let fmean = e.force_sum / e.contacts as Real;
-    let (mut network, mut rattlers) = (0.0 as Real, 0.0 as Real);
-    for (f, &r) in e.forces.iter().zip(&ra.rattler) {
-        let f2 = f[0] * f[0] + f[1] * f[1];
-        if r {
-            rattlers = rattlers.max(f2);
-        } else {
-            network = network.max(f2);
-        }
-    }
-    let (network, rattlers) = (network.sqrt() / fmean, rattlers.sqrt() / fmean);
-    let res = if ra.contacts == 0 || rattlers > RATTLER_FORCE_TOL {
-        network.max(rattlers)
-    } else {
-        network
-    };
-    let floor = floor_factor * Real::EPSILON * p.cell.lxx.max(p.cell.lyy) / fmean;
-    (res, floor)
-}
-
 #[inline]
 fn dot(a: &[[Real; 2]], b: &[[Real; 2]]) -> Real {
     a.iter()
@@ -251,7 +212,7 @@ impl Newton {
             }
             let cs = contacts(p, nl);
             let ra = rattler_analysis(n, &cs);
-            let (res, floor) = force_residual(p, &ra, &self.eval, params.floor_factor);
+            let (res, floor) = crate::fire::force_residual(p, &ra, &self.eval, params.floor_factor);
             let tol = params.force_tol.max(floor);
             if res < tol {
                 pin_centroid(p, &self.initial, &ra);

@@ -18,13 +18,7 @@ fn created_packings_meet_criteria_on_grid() {
             let tol = c.relax.tolerance;
             // re-evaluated from scratch (fresh list, wrapped positions), not the minimiser's numbers
             let fmean = e.force_sum / e.contacts as f64;
-            let fmax = e
-                .forces
-                .iter()
-                .zip(&ra.rattler)
-                .filter(|(_, &r)| !r)
-                .map(|(f, _)| f[0].hypot(f[1]))
-                .fold(0.0, f64::max);
+            let fmax = ra.max_forces(&e.forces).0;
             assert!(
                 fmax / fmean < tol * 1.01,
                 "N={n} P={p0}: force {} tol {tol}",
