@@ -8,13 +8,11 @@
 //! exists, so a killed run loses at most the packings in flight.
 
 use anyhow::{bail, Context, Result};
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use jamkit_core::Real;
 use jamkit_io::{read_jamkit, write_atomic, write_jamkit, CsvAppender, JamkitPacking, Metadata};
 use jamkit_sim::create::{create, CreateParams, Created, Protocol};
 use rayon::prelude::*;
 use serde::Serialize;
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::Instant;
@@ -280,40 +278,39 @@ pub fn run_ensemble(args: &Args) -> Result<Report> {
     let skipped = (indices.len() - todo.len()) as u64;
     let summary = args.out.join("summary.csv");
     let table = Mutex::new(CsvAppender::open(&summary)?);
-    let bar = ProgressBar::new(todo.len() as u64);
-    if args.quiet || !std::io::stderr().is_terminal() {
-        bar.set_draw_target(ProgressDrawTarget::hidden());
-    }
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:40}] {pos}/{len} packings, ETA {eta}",
-        )
-        .expect("valid template"),
-    );
-    let work = |k: u64| -> Result<()> {
+    let bar = crate::progress_bar(todo.len() as u64, args.quiet, "packings");
+    let work = |k: u64| -> Result<(u64, SummaryRow)> {
         let row = make_one(args, k)?;
         table
             .lock()
             .map_err(|_| anyhow::anyhow!("summary writer poisoned"))?
             .write(&row)?;
         bar.inc(1);
-        Ok(())
+        Ok((k, row))
     };
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads.unwrap_or(0))
         .build()?;
-    let results: Vec<Result<()>> = pool.install(|| todo.par_iter().map(|&k| work(k)).collect());
+    let results: Vec<Result<(u64, SummaryRow)>> =
+        pool.install(|| todo.par_iter().map(|&k| work(k)).collect());
     bar.finish_and_clear();
+    let mut made = std::collections::HashMap::new();
     for r in results {
-        r?;
+        let (k, row) = r?;
+        made.insert(k, row);
     }
     drop(table);
-    // the final summary, from the files themselves, in index order
+    // the final summary in index order: this run's rows, and those of earlier runs from their
+    // files
     let mut rows = Vec::with_capacity(indices.len());
     for &k in &indices {
-        let path = path_of(k);
-        let jp = read_jamkit(&path)?;
-        rows.push(summary_row(&path, &jp)?);
+        match made.remove(&k) {
+            Some(row) => rows.push(row),
+            None => {
+                let path = path_of(k);
+                rows.push(summary_row(&path, &read_jamkit(&path)?)?);
+            }
+        }
     }
     write_summary(&summary, &rows)?;
     Ok(Report {

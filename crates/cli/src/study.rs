@@ -26,7 +26,6 @@
 
 use crate::create::{self, summary_row};
 use anyhow::{bail, Context, Result};
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use jamkit_io::study::{
     read_record, read_records, write_record, CreateRecord, EventRecord, MemberRecord,
     PredictionRecord, ResponseRecord, ShearRecord, RECORD_VERSION,
@@ -36,7 +35,6 @@ use jamkit_sim::response::{linear_response, ResponseParams};
 use jamkit_sim::shear::{find_changes, NoObserver, ShearParams};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -367,14 +365,7 @@ pub fn run(args: Args) -> Result<()> {
         .copied()
         .filter(|m| read_record(record_path(m)).is_err())
         .collect();
-    let bar = ProgressBar::new(todo.len() as u64);
-    if args.quiet || !std::io::stderr().is_terminal() {
-        bar.set_draw_target(ProgressDrawTarget::hidden());
-    }
-    bar.set_style(
-        ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} members, ETA {eta}")
-            .expect("valid template"),
-    );
+    let bar = crate::progress_bar(todo.len() as u64, args.quiet, "members");
     let t = Instant::now();
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads.unwrap_or(0))
