@@ -1,20 +1,9 @@
 //! `jamkit create` run as a user would: output files, summary, resume, bad input.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
+use common::*;
 
-fn jamkit(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_jamkit"))
-        .args(args)
-        .output()
-        .expect("run jamkit")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
+use std::path::Path;
 
 fn summary_rows(dir: &Path) -> Vec<Vec<String>> {
     let text = std::fs::read_to_string(dir.join("summary.csv")).unwrap();
@@ -26,7 +15,7 @@ fn summary_rows(dir: &Path) -> Vec<Vec<String>> {
 
 #[test]
 fn creates_writes_and_resumes() {
-    let dir = scratch("create-resume");
+    let dir = fresh_dir("create-resume");
     let d = dir.to_str().unwrap();
     let out = jamkit(&[
         "create",
@@ -128,7 +117,7 @@ fn creates_writes_and_resumes() {
 
 #[test]
 fn bad_arguments_are_clear_errors() {
-    let dir = scratch("create-bad");
+    let dir = fresh_dir("create-bad");
     let d = dir.to_str().unwrap();
     for (args, needle) in [
         (vec!["--n", "15", "--pressure", "1e-3"], "N = 15"),

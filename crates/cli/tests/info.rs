@@ -1,20 +1,11 @@
 //! `jamkit info` and `jamkit convert` run as a user would: the built binary on the reference
 //! data, checked against tests/data/reference/reference.csv.
 
+mod common;
+use common::*;
+
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn data_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/reference")
-}
-
-fn jamkit(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_jamkit"))
-        .args(args)
-        .output()
-        .expect("run jamkit")
-}
+use std::path::Path;
 
 fn info_json(path: &Path) -> serde_json::Value {
     let out = jamkit(&["info", "--json", path.to_str().unwrap()]);
@@ -115,14 +106,11 @@ fn info_json_matches_the_reference_table() {
     }
 }
 
-fn scratch(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("jamkit-cli-{}-{name}", std::process::id()))
-}
-
 #[test]
 fn convert_round_trip_keeps_the_physics() {
     let src = data_dir().join("packings/N64~P1e-3~0002.txt");
-    let (jk, rf) = (scratch("a.jamkit"), scratch("a.ref.txt"));
+    let dir = fresh_dir("info-convert");
+    let (jk, rf) = (dir.join("a.jamkit"), dir.join("a.ref.txt"));
     let out = jamkit(&[
         "convert",
         src.to_str().unwrap(),
@@ -182,7 +170,7 @@ fn multi_block_files_need_a_block() {
 
 #[test]
 fn bad_input_fails_with_a_located_message() {
-    let f = scratch("bad.txt");
+    let f = fresh_dir("info-bad").join("bad.txt");
     std::fs::write(
         &f,
         "jamkit-packing 1\nn = 2\np0 = 0.001\nlxx = 10\nlyx = 0\nlyy = 10\n0.1 0.1 1.0\n0.5 0.5\n",

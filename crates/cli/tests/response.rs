@@ -1,35 +1,18 @@
 //! `jamkit response` run as a user would: text, JSON Lines, CSV tables, bad input.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn jamkit(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_jamkit"))
-        .args(args)
-        .output()
-        .expect("run jamkit")
-}
-
-fn reference(name: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../tests/data/reference/packings")
-        .join(name)
-        .to_str()
-        .unwrap()
-        .to_string()
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+mod common;
+use common::*;
 
 #[test]
 fn json_lines_per_packing() {
-    let a = reference("N16~P1e-3~0001.txt");
-    let b = reference("N64~P1e-3~0002.txt");
+    let a = reference_packing("N16~P1e-3~0001.txt")
+        .to_str()
+        .unwrap()
+        .to_string();
+    let b = reference_packing("N64~P1e-3~0002.txt")
+        .to_str()
+        .unwrap()
+        .to_string();
     let out = jamkit(&["response", "--json", &a, &b]);
     assert!(
         out.status.success(),
@@ -56,9 +39,12 @@ fn json_lines_per_packing() {
 
 #[test]
 fn text_csv_and_pair_table() {
-    let dir = scratch("response-tables");
+    let dir = fresh_dir("response-tables");
     let pairs = dir.join("pairs.csv");
-    let a = reference("N16~P1e-3~0001.txt");
+    let a = reference_packing("N16~P1e-3~0001.txt")
+        .to_str()
+        .unwrap()
+        .to_string();
     let out = jamkit(&["response", "--csv", "--pairs", pairs.to_str().unwrap(), &a]);
     assert!(
         out.status.success(),
@@ -93,10 +79,13 @@ fn text_csv_and_pair_table() {
 
 #[test]
 fn bad_input_is_reported_not_panicked() {
-    let dir = scratch("response-bad");
+    let dir = fresh_dir("response-bad");
     let junk = dir.join("junk.txt");
     std::fs::write(&junk, "this is not a packing\n").unwrap();
-    let good = reference("N16~P1e-3~0001.txt");
+    let good = reference_packing("N16~P1e-3~0001.txt")
+        .to_str()
+        .unwrap()
+        .to_string();
     let out = jamkit(&[
         "response",
         "--json",

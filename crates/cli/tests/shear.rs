@@ -1,31 +1,12 @@
 //! `jamkit shear` run as a user would: JSON and table outputs, fixed stepping, bad input.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn packing(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../tests/data/reference/packings")
-        .join(name)
-}
-
-fn jamkit(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_jamkit"))
-        .args(args)
-        .output()
-        .expect("run jamkit")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("jamkit-shear-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
+mod common;
+use common::*;
 
 #[test]
 fn search_json_and_tables() {
-    let file = packing("N16~P1e-3~0001.txt");
-    let out_dir = scratch("search");
+    let file = reference_packing("N16~P1e-3~0001.txt");
+    let out_dir = fresh_dir("shear-search");
     let out = jamkit(&[
         "shear",
         file.to_str().unwrap(),
@@ -92,7 +73,7 @@ fn search_json_and_tables() {
 
 #[test]
 fn fixed_steps_json() {
-    let file = packing("N16~P1e-1~0002.txt");
+    let file = reference_packing("N16~P1e-1~0002.txt");
     let out = jamkit(&[
         "shear",
         file.to_str().unwrap(),
@@ -119,7 +100,7 @@ fn fixed_steps_json() {
 
 #[test]
 fn bad_input_is_a_clear_error() {
-    let dir = scratch("bad");
+    let dir = fresh_dir("shear-bad");
     std::fs::create_dir_all(&dir).unwrap();
     let bad = dir.join("bad.txt");
     std::fs::write(&bad, "N = 2, L = 3\n{\n1 , 2\n}\n").unwrap();
@@ -128,13 +109,13 @@ fn bad_input_is_a_clear_error() {
         vec!["shear", dir.join("missing.txt").to_str().unwrap()],
         vec![
             "shear",
-            packing("N16~P1e-3~0001.txt").to_str().unwrap(),
+            reference_packing("N16~P1e-3~0001.txt").to_str().unwrap(),
             "--units",
             "furlongs",
         ],
         vec![
             "shear",
-            packing("N16~P1e-3~0001.txt").to_str().unwrap(),
+            reference_packing("N16~P1e-3~0001.txt").to_str().unwrap(),
             "--later-factor",
             "0.5",
         ],
@@ -152,7 +133,7 @@ fn bad_input_is_a_clear_error() {
 /// names the simulated pair, within 1% of the strain the search needed.
 #[test]
 fn predictions_next_to_simulated_changes() {
-    let file = packing("N64~P1e-3~0001.txt");
+    let file = reference_packing("N64~P1e-3~0001.txt");
     let out = jamkit(&[
         "shear",
         file.to_str().unwrap(),

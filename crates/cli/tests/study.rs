@@ -1,28 +1,13 @@
 //! `jamkit study` and `jamkit report` as a user runs them: array tasks, resume, report.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn jamkit(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_jamkit"))
-        .args(args)
-        .env_remove("SLURM_ARRAY_TASK_ID")
-        .output()
-        .expect("run jamkit")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+mod common;
+use common::*;
 
 const STUDY: &str = "name = \"tiny\"\nseed = 3\nn = [16]\npressure = [1e-2, 1e-3]\ncount = 2\nchanges = 2\nresponse = false\n";
 
 #[test]
 fn array_tasks_then_report() {
-    let dir = scratch("study-tasks");
+    let dir = fresh_dir("study-tasks");
     let spec = dir.join("tiny.toml");
     std::fs::write(&spec, STUDY).unwrap();
     let out = dir.join("out");
@@ -76,7 +61,7 @@ fn array_tasks_then_report() {
 
 #[test]
 fn bad_study_files_name_the_problem() {
-    let dir = scratch("study-bad");
+    let dir = fresh_dir("study-bad");
     for (text, needle) in [
         (
             "name = \"x\"\nn = [15]\npressure = [1e-3]\ncount = 1\n",
