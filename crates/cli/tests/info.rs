@@ -103,6 +103,18 @@ fn info_json_matches_the_reference_table() {
             "{file}: rattlers"
         );
         assert_eq!(v["format"], "reference");
+        // the reference packings are force-balanced: the printed residual force is far below
+        // the mean contact force, which is about P·A/(N_c·d) by the virial
+        let fmean = f("mean_contact_force");
+        let virial = 2.0 * r("P") * r("L").powi(2) / (f("contacts_all") * 2.4);
+        assert!(
+            fmean > 0.5 * virial && fmean < 2.0 * virial,
+            "{file}: mean contact force {fmean}"
+        );
+        assert!(
+            f("max_force_nonrattler") < 1e-8 * fmean,
+            "{file}: residual force"
+        );
     }
 }
 
