@@ -17,10 +17,22 @@ use jamkit_core::{Cell, Harmonic, NeighborList, Packing, Real, R_LARGE};
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
+/// Smallest target pressure P0 accepted (k). Below it f64 cannot resolve the overlaps: the
+/// round-off floor of the force criterion, about ε·L/P0, passes 1e-5 relative at N = 256, and
+/// at 1e-300 the pressure itself underflows.
+pub const P0_MIN: Real = 1e-9;
+/// Largest target pressure P0 accepted (k): the paper's highest, where φ ≈ 1.0. Harmonic
+/// disks at higher pressure overlap so much that the model (and the small-box check on N,
+/// which assumes φ ≤ 1.1) no longer holds.
+pub const P0_MAX: Real = 0.1;
+/// Largest N accepted (memory and time grow with N; far above the paper's 1024).
+pub const N_MAX: usize = 1_000_000;
+
 /// Parameters of one packing's creation.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CreateParams {
-    /// Number of disks N (even, ≥ 4).
+    /// Number of disks N (even, 10 ≤ N ≤ [`N_MAX`] in practice: [`CreateParams::validate`]
+    /// refuses boxes too small for the nearest-image convention).
     pub n: usize,
     /// Target pressure P0 (units k).
     pub p0: Real,
@@ -91,11 +103,25 @@ impl CreateParams {
                 why: "must be even and at least 4 (half small, half large disks)",
             });
         }
+        if self.n > N_MAX {
+            return Err(SimError::InvalidParameter {
+                name: "N",
+                value: self.n.to_string(),
+                why: "too large: at most N_MAX = 1000000",
+            });
+        }
         if !(self.p0.is_finite() && self.p0 > 0.0) {
             return Err(SimError::InvalidParameter {
                 name: "pressure",
                 value: self.p0.to_string(),
                 why: "must be positive and finite",
+            });
+        }
+        if !(P0_MIN..=P0_MAX).contains(&self.p0) {
+            return Err(SimError::InvalidParameter {
+                name: "pressure",
+                value: format!("{:e}", self.p0),
+                why: "outside the model's range [1e-9, 0.1] k: below, f64 cannot resolve the overlaps; above, harmonic disks overlap beyond the model (phi > 1)",
             });
         }
         if let Protocol::Ladder { start } = self.protocol {
