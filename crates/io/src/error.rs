@@ -38,6 +38,16 @@ pub enum IoError {
         /// What is wrong.
         message: String,
     },
+    /// The file is not UTF-8 text (a binary file, or another encoding).
+    #[error("{file}:{line}: not UTF-8 text (first invalid byte at byte offset {offset}); packing files are plain UTF-8 text")]
+    Encoding {
+        /// The file.
+        file: String,
+        /// 1-based line of the first invalid byte.
+        line: usize,
+        /// Byte offset of the first invalid byte.
+        offset: usize,
+    },
     /// The data parsed but do not form a valid packing (for example a non-positive box edge).
     #[error("{file}: {cause}")]
     Invalid {

@@ -35,7 +35,7 @@ pub use reference::{
     read_reference_all, write_reference, write_reference_all, ReferenceBlocks, ReferencePacking,
 };
 pub use table::CsvAppender;
-pub use text::write_atomic;
+pub use text::{remove_stale_temps, write_atomic};
 
 use std::path::Path;
 
@@ -50,10 +50,11 @@ pub enum Format {
 
 impl Format {
     /// Guess the format of a text: ours if the first line that is neither blank nor a
-    /// comment starts with the magic word `jamkit-packing`, the reference format otherwise
+    /// comment starts with the magic word `jamkit-packing` (after a UTF-8 byte-order mark, if
+    /// any), the reference format otherwise
     /// (its parser then reports what is wrong).
     pub fn detect(text: &str) -> Self {
-        let first = text
+        let first = text::strip_bom(text)
             .lines()
             .map(str::trim)
             .find(|l| !l.is_empty() && !l.starts_with('#'));

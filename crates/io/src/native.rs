@@ -31,7 +31,7 @@
 //! `1e-7`), which any IEEE-754 reader, including Python's `float`, maps back to the same
 //! bits; a write-read cycle is bit-exact. Writing is atomic (temporary file + rename).
 
-use crate::text::{count, display_name, number, read_text, write_atomic};
+use crate::text::{count, display_name, number, read_text, strip_bom, write_atomic};
 use crate::IoError;
 use jamkit_core::{Cell, Packing};
 use std::fmt::Write as _;
@@ -74,6 +74,7 @@ fn valid_key(k: &str) -> bool {
 
 /// Parse the jamkit format; `file` names the source in error messages.
 pub fn parse_jamkit(text: &str, file: &str) -> Result<JamkitPacking, IoError> {
+    let text = strip_bom(text);
     let bad = |line: usize, m: String| IoError::parse(file, line, m);
     let mut lines = text
         .lines()

@@ -67,7 +67,7 @@ impl<'a> ReferenceBlocks<'a> {
     /// Blocks of `text`; `file` names the source in error messages.
     pub fn new(text: &'a str, file: &str) -> Self {
         Self {
-            lines: text.lines().enumerate(),
+            lines: crate::text::strip_bom(text).lines().enumerate(),
             file: file.to_owned(),
             last_line: 0,
             failed: false,
