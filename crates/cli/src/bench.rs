@@ -8,14 +8,29 @@ use jamkit_sim::create::{create, CreateParams, Protocol};
 use jamkit_sim::{minimize, BoxMode, FireParams};
 use std::time::Instant;
 
+/// A group of benchmark cases.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Group {
+    /// Every group below.
+    All,
+    /// Packing creation (both FIRE stages).
+    Create,
+    /// One fixed-box FIRE iteration per particle.
+    Fire,
+    /// The contact-change search.
+    Shear,
+    /// The full linear response.
+    Response,
+}
+
 /// Arguments of `jamkit bench`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// Which group of cases: create, fire, shear, response, or all.
-    #[arg(long, default_value = "all")]
-    only: String,
-    /// Packings per creation case (the figure printed is the mean).
-    #[arg(long, default_value_t = 3)]
+    /// Which group of cases.
+    #[arg(long, value_enum, default_value_t = Group::All)]
+    only: Group,
+    /// Packings per creation and shear case (the figure printed is the mean; 1 to 1000).
+    #[arg(long, default_value_t = 3, allow_negative_numbers = true, value_parser = crate::values::repeat)]
     repeat: u64,
     /// Also run the slow cases (creation at N = 1024, P = 1e-5 and N = 256, P = 1e-7; shear at
     /// N = 256, P = 1e-4 and N = 1024; response at N = 65536, whose packing takes minutes to make).
@@ -36,27 +51,18 @@ fn thread_cpu_seconds() -> Option<f64> {
 
 /// Run the benchmarks.
 pub fn run(args: Args) -> Result<()> {
-    let all = args.only == "all";
-    if !all && !["create", "fire"].contains(&args.only.as_str()) {
-        anyhow::bail!(
-            "--only must be one of all, create, fire (got {:?})",
-            args.only
-        );
-    }
-    if args.repeat == 0 {
-        anyhow::bail!("--repeat must be at least 1");
-    }
+    let wants = |g: Group| args.only == Group::All || args.only == g;
     println!("jamkit bench (release build, single thread per case)");
-    if all || args.only == "create" {
+    if wants(Group::Create) {
         bench_create(&args)?;
     }
-    if all || args.only == "fire" {
+    if wants(Group::Fire) {
         bench_fire()?;
     }
-    if all || args.only == "shear" {
+    if wants(Group::Shear) {
         bench_shear(&args)?;
     }
-    if all || args.only == "response" {
+    if wants(Group::Response) {
         bench_response(&args)?;
     }
     Ok(())

@@ -29,7 +29,7 @@ pub struct Args {
     #[arg(long)]
     pub to: Target,
     /// Block of a multi-block reference input (0-based).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = crate::values::block)]
     pub block: Option<usize>,
 }
 

@@ -4,8 +4,13 @@
 //! `OUT/N{N}-P{P0}-s{seed}-{index:05}.jamkit` in jamkit's own format, with its creation
 //! record (iterations, termination, residuals, seconds) in the file's header. A row per
 //! packing is appended to `OUT/summary.csv` as it finishes; at the end the summary is
-//! rewritten from the packing files, in index order. A rerun skips every packing whose file
-//! exists, so a killed run loses at most the packings in flight.
+//! rewritten with a row for every packing file `create` wrote to OUT, whichever ensemble it
+//! belongs to (several may share one folder), sorted by (N, P0, seed, index). A rerun skips
+//! every packing whose file exists, so a killed run loses at most the packings in flight, and
+//! removes the hidden temporary files a killed run of this program left behind.
+//!
+//! A run in which some packing did not converge still writes everything, then ends with an
+//! error (exit code 3) naming those packings.
 
 use anyhow::{bail, Context, Result};
 use jamkit_core::Real;
@@ -20,29 +25,31 @@ use std::time::Instant;
 /// Arguments of `jamkit create`.
 #[derive(clap::Args, Clone)]
 pub struct Args {
-    /// Number of disks N (even, at least 4; half small R = 1, half large R = 1.4).
-    #[arg(long)]
+    /// Number of disks N (even, from 10 to 1000000; half small R = 1, half large R = 1.4).
+    #[arg(long, allow_negative_numbers = true, value_parser = crate::values::disks)]
     pub n: usize,
-    /// Target pressure P0 (units of k; the paper uses 1e-7 … 1e-1).
-    #[arg(long, allow_negative_numbers = true)]
+    /// Target pressure P0 (units of k; from 1e-9 to 0.1, the model's range; the paper uses
+    /// 1e-7 … 1e-1).
+    #[arg(long, allow_negative_numbers = true, value_parser = crate::values::pressure)]
     pub pressure: f64,
-    /// Number of packings.
-    #[arg(long, default_value_t = 1)]
+    /// Number of packings (1 to 1000000).
+    #[arg(long, default_value_t = 1, allow_negative_numbers = true, value_parser = crate::values::count)]
     pub count: u64,
     /// Master seed; member k uses a seed derived from (seed, N, P0, k).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, allow_negative_numbers = true, value_parser = crate::values::seed)]
     pub seed: u64,
-    /// Index of the first packing (array jobs split an ensemble by index ranges).
-    #[arg(long, default_value_t = 0)]
+    /// Index of the first packing (array jobs split an ensemble by index ranges); the last
+    /// index, first + count − 1, must not exceed 999999999.
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true, value_parser = crate::values::index)]
     pub first_index: u64,
-    /// Output directory (created if missing).
+    /// Output directory (created if missing; several ensembles may share it).
     #[arg(long, default_value = "jamkit-out")]
     pub out: PathBuf,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
+    /// Worker threads (default: all cores; at most 4096).
+    #[arg(long, allow_negative_numbers = true, value_parser = crate::values::threads)]
     pub threads: Option<usize>,
-    /// FIRE iteration budget of the final stage.
-    #[arg(long, default_value_t = 5_000_000)]
+    /// FIRE iteration budget of the final stage (1 to 1e9).
+    #[arg(long, default_value_t = 5_000_000, allow_negative_numbers = true, value_parser = crate::values::max_iter)]
     pub max_iter: usize,
     /// No progress bar or final message.
     #[arg(long)]
@@ -50,10 +57,10 @@ pub struct Args {
     /// How the free-box stage reaches P0: `direct` (the paper's protocol) or `ladder`
     /// (first at --ladder-start, then a decade at a time down to P0: much faster at low
     /// pressure, but a different protocol that gives denser packings).
-    #[arg(long, default_value = "direct")]
+    #[arg(long, default_value = "direct", value_parser = ["direct", "ladder"])]
     pub protocol: String,
-    /// First pressure of the ladder protocol (k).
-    #[arg(long, default_value_t = 1e-4)]
+    /// First pressure of the ladder protocol (k; positive).
+    #[arg(long, default_value_t = 1e-4, allow_negative_numbers = true, value_parser = crate::values::positive)]
     pub ladder_start: f64,
 }
 
@@ -227,6 +234,15 @@ fn validate(args: &Args) -> Result<()> {
     if args.count == 0 {
         bail!("--count must be at least 1");
     }
+    let last = args.first_index.checked_add(args.count - 1);
+    if last.is_none_or(|l| l > crate::values::INDEX_MAX) {
+        bail!(
+            "--first-index {} with --count {} runs past the largest index {}",
+            args.first_index,
+            args.count,
+            crate::values::INDEX_MAX
+        );
+    }
     if args.threads == Some(0) {
         bail!("--threads must be at least 1");
     }
@@ -265,6 +281,11 @@ pub fn run_ensemble(args: &Args) -> Result<Report> {
     validate(args)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create output directory {}", args.out.display()))?;
+    for stale in jamkit_io::remove_stale_temps(&args.out)? {
+        if !args.quiet {
+            eprintln!("removed {} (left by a killed run)", stale.display());
+        }
+    }
     let indices: Vec<u64> = (args.first_index..args.first_index + args.count).collect();
     let path_of = |k: u64| {
         args.out
@@ -300,8 +321,8 @@ pub fn run_ensemble(args: &Args) -> Result<Report> {
         made.insert(k, row);
     }
     drop(table);
-    // the final summary in index order: this run's rows, and those of earlier runs from their
-    // files
+    // the final summary: this run's rows, and those of every other packing file in the
+    // folder (earlier runs, other ensembles, concurrent array tasks) from their files
     let mut rows = Vec::with_capacity(indices.len());
     for &k in &indices {
         match made.remove(&k) {
@@ -312,13 +333,74 @@ pub fn run_ensemble(args: &Args) -> Result<Report> {
             }
         }
     }
-    write_summary(&summary, &rows)?;
+    let ours: std::collections::HashSet<String> = rows.iter().map(|r| r.file.clone()).collect();
+    let mut all = rows.clone();
+    for path in created_files(&args.out)? {
+        let name = path
+            .file_name()
+            .map(|f| f.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        if ours.contains(&name) {
+            continue;
+        }
+        match read_jamkit(&path)
+            .map_err(anyhow::Error::from)
+            .and_then(|jp| summary_row(&path, &jp))
+        {
+            Ok(row) => all.push(row),
+            Err(e) => eprintln!("warning: {} left out of the summary: {e:#}", path.display()),
+        }
+    }
+    all.sort_by(|a, b| {
+        a.n.cmp(&b.n)
+            .then(a.p0.total_cmp(&b.p0))
+            .then(a.seed.cmp(&b.seed))
+            .then(a.index.cmp(&b.index))
+            .then(a.file.cmp(&b.file))
+    });
+    write_summary(&summary, &all)?;
     Ok(Report {
         made: todo.len() as u64,
         skipped,
         rows,
         summary,
     })
+}
+
+/// The packing files `create` writes in `dir` (`N{N}-P{P0}-s{seed}-{index}.jamkit`), in no
+/// particular order.
+fn created_files(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    let entries =
+        std::fs::read_dir(dir).with_context(|| format!("cannot list {}", dir.display()))?;
+    for entry in entries {
+        let entry = entry.with_context(|| format!("cannot list {}", dir.display()))?;
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        if is_created_name(&name) {
+            out.push(entry.path());
+        }
+    }
+    Ok(out)
+}
+
+/// Whether a file name has the form `create` gives its packings.
+fn is_created_name(name: &str) -> bool {
+    let Some(stem) = name.strip_suffix(".jamkit") else {
+        return false;
+    };
+    let Some(rest) = stem.strip_prefix('N') else {
+        return false;
+    };
+    let parts: Vec<&str> = rest.split('-').collect();
+    // N16-P1e-2-s5-00001 splits as ["16", "P1e", "2", "s5", "00001"]
+    parts.len() >= 4
+        && parts[0].parse::<usize>().is_ok()
+        && parts[1].starts_with('P')
+        && parts[parts.len() - 2]
+            .strip_prefix('s')
+            .is_some_and(|s| s.parse::<u64>().is_ok())
+        && parts[parts.len() - 1].parse::<u64>().is_ok()
 }
 
 /// Rewrite a summary table atomically.
@@ -338,24 +420,39 @@ fn write_summary(path: &Path, rows: &[SummaryRow]) -> Result<()> {
 pub fn run(args: Args) -> Result<()> {
     let t = Instant::now();
     let report = run_ensemble(&args)?;
+    let bad: Vec<&SummaryRow> = report
+        .rows
+        .iter()
+        .filter(|r| r.termination != "converged")
+        .collect();
     if !args.quiet {
-        let bad = report
-            .rows
-            .iter()
-            .filter(|r| r.termination != "converged")
-            .count();
         eprintln!(
-            "{} packing(s) made, {} already present, in {:.2} s; summary: {}{}",
+            "{} packing(s) made, {} already present, in {:.2} s; summary: {}",
             report.made,
             report.skipped,
             t.elapsed().as_secs_f64(),
             report.summary.display(),
-            if bad > 0 {
-                format!(" ({bad} NOT converged: see the termination column)")
-            } else {
-                String::new()
-            }
         );
+    }
+    if !bad.is_empty() {
+        let list: Vec<String> = bad
+            .iter()
+            .take(20)
+            .map(|r| format!("{} ({})", r.file, r.termination))
+            .collect();
+        let more = if bad.len() > list.len() {
+            format!(", and {} more", bad.len() - list.len())
+        } else {
+            String::new()
+        };
+        return Err(crate::NotConverged(format!(
+            "{} of {} packing(s) did NOT converge: {}{more} (they are written; see the termination column of {})",
+            bad.len(),
+            report.rows.len(),
+            list.join(", "),
+            report.summary.display()
+        ))
+        .into());
     }
     Ok(())
 }

@@ -26,7 +26,7 @@ pub struct Args {
     pub json: bool,
     /// Block to show of a reference file holding several (0-based; shear runs store one per
     /// strain step). Required for such files.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = crate::values::block)]
     pub block: Option<usize>,
 }
 
@@ -129,6 +129,26 @@ const MIN_PHI: f64 = 1e-3;
 
 /// A neighbour list for `p` (skin 0.3 R_s), with a readable error for unusable boxes.
 pub(crate) fn neighbours(file: &Path, p: &Packing) -> anyhow::Result<NeighborList> {
+    let c = p.cell;
+    if c.lyx.abs() > MAX_TILT * c.lyy {
+        bail!(
+            "{}: box tilt Lyx = {:e} is beyond {MAX_TILT}·Lyy (Lyy = {:e}); not a box this tool evaluates or shears",
+            file.display(),
+            c.lyx,
+            c.lyy
+        );
+    }
+    if let Some(i) = p
+        .frac
+        .iter()
+        .position(|s| s[0].abs() > MAX_FRAC || s[1].abs() > MAX_FRAC)
+    {
+        bail!(
+            "{}: particle {i} (0-based) lies {:e} box lengths away; positions beyond {MAX_FRAC:e} boxes lose their precision (wrap them into the box)",
+            file.display(),
+            p.frac[i][0].abs().max(p.frac[i][1].abs())
+        );
+    }
     let phi = p.phi();
     if phi < MIN_PHI {
         bail!("{}: packing fraction φ = {phi:e} is below {MIN_PHI}; not a packing this tool evaluates", file.display());
@@ -136,8 +156,36 @@ pub(crate) fn neighbours(file: &Path, p: &Packing) -> anyhow::Result<NeighborLis
     let mut nl = NeighborList::new(0.3);
     nl.build(p)
         .with_context(|| format!("{}: cannot evaluate the packing", file.display()))?;
+    // two disks at one position have no contact normal: forces, stress and pressure would
+    // be NaN
+    for pair in nl.pairs() {
+        let (si, sj) = (p.frac[pair.i as usize], p.frac[pair.j as usize]);
+        let n = pair.shift();
+        let r = p.cell.to_cart([si[0] - sj[0] + n[0], si[1] - sj[1] + n[1]]);
+        let dist = r[0].hypot(r[1]);
+        if dist.is_nan() || dist <= MIN_DISTANCE {
+            bail!(
+                "{}: particles {} and {} (0-based) lie at the same position (distance {dist:e} R_s); remove one",
+                file.display(),
+                pair.i,
+                pair.j
+            );
+        }
+    }
     Ok(nl)
 }
+
+/// The largest tilt |Lyx/Lyy| evaluated (a box sheared by a strain of 100; the tools shear
+/// to strains of order 1).
+const MAX_TILT: f64 = 100.0;
+
+/// The largest |fractional coordinate| evaluated: image shifts are stored compactly (exact to
+/// about 1e7 boxes), and far-away coordinates lose the precision of positions in the box.
+const MAX_FRAC: f64 = 1e6;
+
+/// Centres closer than this (R_s) count as one position: a contact normal computed from such
+/// a separation carries no precision. Overlaps in jammed packings are at most a few 0.1 R_s.
+const MIN_DISTANCE: f64 = 1e-9;
 
 /// Recompute the properties of a loaded packing.
 pub(crate) fn summarise(file: &Path, l: &Loaded) -> anyhow::Result<Summary> {

@@ -1,4 +1,8 @@
 //! The `jamkit` command-line tool: create, inspect, shear and analyse jammed packings.
+//!
+//! Exit codes: 0 when everything asked for was done and every relaxation converged; 2 for
+//! bad input (arguments, files) or a failure that stopped the run; 3 when the run finished
+//! and wrote its results but some member did not converge (the message says which).
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -10,6 +14,22 @@ mod info;
 mod response;
 mod shear;
 mod study;
+mod values;
+
+/// A run that finished and wrote its results, some of which did not converge (exit code 3).
+#[derive(Debug)]
+pub(crate) struct NotConverged(pub String);
+
+impl std::fmt::Display for NotConverged {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for NotConverged {}
+
+/// Exit code of a run whose results are written but not all converged.
+const EXIT_NOT_CONVERGED: u8 = 3;
 
 /// jamkit: a toolkit for jammed soft-disk packings.
 #[derive(Parser)]
@@ -67,6 +87,10 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        Err(e) if e.downcast_ref::<NotConverged>().is_some() => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(EXIT_NOT_CONVERGED)
+        }
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::from(2)

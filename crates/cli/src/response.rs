@@ -46,7 +46,7 @@ pub struct Args {
     #[arg(long, value_name = "PATH")]
     pairs: Option<PathBuf>,
     /// Gaps up to this distance (R_s) are candidates for making contact.
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true, value_parser = crate::values::non_negative)]
     gap_cutoff: Real,
     /// Also compute dense eigenmodes (at most 4096 coordinates) and count zero modes.
     #[arg(long)]
@@ -157,12 +157,18 @@ fn summarise(
 /// The packings of one file with their block numbers.
 fn read_packings(path: &PathBuf) -> anyhow::Result<Vec<Packing>> {
     let file = jamkit_io::read_packing_file(path)?;
-    Ok(match file {
+    let packings: Vec<Packing> = match file {
         jamkit_io::PackingFile::Jamkit(j) => vec![j.packing],
         jamkit_io::PackingFile::Reference(blocks) => {
             blocks.into_iter().map(|b| b.packing).collect()
         }
-    })
+    };
+    // the checks every command applies before evaluating a packing (box size, coincident
+    // particles)
+    for p in &packings {
+        crate::info::neighbours(path, p)?;
+    }
+    Ok(packings)
 }
 
 fn fmt_event(e: &Option<EventOut>) -> String {

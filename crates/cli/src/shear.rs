@@ -9,8 +9,15 @@
 //!
 //! With `--out DIR` results are written as they are produced: `DIR/steps.csv` (every relaxed
 //! step), `DIR/events.csv` (every change) and `DIR/change_KKK.jamkit` (the relaxed packing
-//! just after change K, in jamkit's own format). Rows are flushed one by one, so a killed run
-//! keeps what it had; existing files are never overwritten. `--json` prints one JSON object
+//! just after change K, in jamkit's own format, written before its row in events.csv). Rows
+//! are flushed one by one, so a killed run keeps what it had. `DIR/shear-run.json` records the
+//! input file's fingerprint and every parameter; rerunning the same command with the same
+//! `--out` resumes: the run is recomputed (it is deterministic), every row already stored is
+//! checked against the recomputation instead of being written again, the rows that are missing
+//! are appended, and hidden temporary files of the killed run are removed, so the directory
+//! ends exactly as after an uninterrupted run. A different input or parameter is refused.
+//! A run that stops because a relaxation did not converge prints its results, then exits with
+//! code 3. `--json` prints one JSON object
 //! at the end (keys `events`, `g0`, …). Strains: γ (geometric) and Δα = (1 + δ)·γ (the
 //! reference code's); stresses and moduli in units k, energies k·R_s².
 
@@ -20,7 +27,7 @@ use jamkit_io::{write_jamkit, CsvAppender, JamkitPacking, Metadata};
 use jamkit_sim::response::{linear_response, ResponseParams};
 use jamkit_sim::shear::{
     find_changes, shear_steps, ChangeEvent, ProbeStart, Schedule, ShearObserver, ShearParams,
-    StateSummary, StepRecord, StrainUnits,
+    StateSummary, StepRecord, StopReason, StrainUnits,
 };
 use jamkit_sim::SimError;
 use serde::Serialize;
@@ -32,42 +39,42 @@ pub struct Args {
     /// Packing file, in the jamkit format or the reference code's format.
     pub file: PathBuf,
     /// Block of a multi-block reference file (0-based).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = crate::values::block)]
     pub block: Option<usize>,
-    /// Number of successive contact changes to find.
-    #[arg(long, default_value_t = 3)]
+    /// Number of successive contact changes to find (0 to 100000).
+    #[arg(long, default_value_t = 3, allow_negative_numbers = true, value_parser = crate::values::changes)]
     pub changes: usize,
-    /// Fixed-strain stepping up to this strain (in --units) instead of the search.
-    #[arg(long, requires = "steps")]
+    /// Fixed-strain stepping up to this strain (in --units; positive, at most 10) instead of
+    /// the search.
+    #[arg(long, requires = "steps", allow_negative_numbers = true, value_parser = crate::values::strain)]
     pub to_strain: Option<f64>,
-    /// Number of fixed strain steps (with --to-strain).
-    #[arg(long, requires = "to_strain")]
+    /// Number of fixed strain steps (with --to-strain; 1 to 1000000).
+    #[arg(long, requires = "to_strain", allow_negative_numbers = true, value_parser = crate::values::steps)]
     pub steps: Option<usize>,
-    /// Strain variable of the schedule and of --to-strain: dalpha (the reference code's
-    /// Δα, default) or gamma.
-    #[arg(long, default_value = "dalpha")]
-    pub units: String,
-    /// First strain of the first search.
-    #[arg(long, default_value = "1e-8")]
+    /// Strain variable of the schedule and of --to-strain.
+    #[arg(long, value_enum, default_value_t = Units::Dalpha)]
+    pub units: Units,
+    /// First strain of the first search (positive, at most 10).
+    #[arg(long, default_value = "1e-8", allow_negative_numbers = true, value_parser = crate::values::strain)]
     pub first_strain: f64,
-    /// Step factor of the first search.
-    #[arg(long, default_value_t = 10.0)]
+    /// Step factor of the first search (above 1, at most 1000).
+    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true, value_parser = crate::values::factor)]
     pub first_factor: f64,
-    /// Step factor of later searches [default: 10^(1/16)].
-    #[arg(long)]
+    /// Step factor of later searches (above 1, at most 1000) [default: 10^(1/16)].
+    #[arg(long, allow_negative_numbers = true, value_parser = crate::values::factor)]
     pub later_factor: Option<f64>,
-    /// Bisection stops when x_hi/x_lo ≤ 1 + this.
-    #[arg(long, default_value = "1e-6")]
+    /// Bisection stops when x_hi/x_lo ≤ 1 + this (in (0, 1]).
+    #[arg(long, default_value = "1e-6", allow_negative_numbers = true, value_parser = crate::values::tolerance)]
     pub bracket_tol: f64,
-    /// Largest strain tried.
-    #[arg(long, default_value_t = 1.0)]
+    /// Largest strain tried (positive, at most 10).
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true, value_parser = crate::values::strain)]
     pub max_strain: f64,
     /// Where bisection probes start: low (the bracket's lower end, default) or last (the
     /// last probe, as the reference code).
     #[arg(long, default_value = "low")]
     pub probe_start: String,
-    /// Force tolerance: largest non-rattler net force / mean contact force.
-    #[arg(long, default_value = "1e-12")]
+    /// Force tolerance: largest non-rattler net force / mean contact force (in (0, 1]).
+    #[arg(long, default_value = "1e-12", allow_negative_numbers = true, value_parser = crate::values::tolerance)]
     pub force_tol: f64,
     /// Directory for steps.csv, events.csv and the post-change packings.
     #[arg(long)]
@@ -79,6 +86,16 @@ pub struct Args {
     /// (the unstrained packing, then the packing just after the previous change).
     #[arg(long)]
     pub predict: bool,
+}
+
+/// The strain variable of `--units`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Units {
+    /// The reference code's Δα = (1 + δ)·γ.
+    Dalpha,
+    /// The geometric strain γ.
+    Gamma,
 }
 
 /// A linear-response prediction of the next contact change, from the state at `from_gamma`.
@@ -314,8 +331,8 @@ impl From<&ChangeEvent> for EventRow {
 
 /// Writes steps, events and post-change packings as they arrive; reports events on stderr.
 struct Writer {
-    steps: Option<CsvAppender>,
-    events: Option<CsvAppender>,
+    steps: Option<ResumableTable>,
+    events: Option<ResumableTable>,
     dir: Option<PathBuf>,
     source: String,
     quiet: bool,
@@ -386,37 +403,201 @@ impl ShearObserver for Writer {
             self.predictions.push(pred);
             self.pending = Some(predict(after, e.after.gamma, self.one_plus_delta));
         }
+        // the change's packing first, then its row: a row never names a missing file
+        let stored = self.events.as_ref().is_some_and(|t| t.is_stored_next());
+        if let Some(dir) = &self.dir {
+            let path = dir.join(format!("change_{:03}.jamkit", e.index));
+            if !(stored && path.exists()) {
+                let meta = Metadata {
+                    created_by: Some(format!("jamkit {} shear", env!("CARGO_PKG_VERSION"))),
+                    extra: vec![
+                        ("source".into(), self.source.clone()),
+                        ("change".into(), e.index.to_string()),
+                        ("kind".into(), e.change.kind.as_str().into()),
+                        ("gamma".into(), format!("{:?}", e.after.gamma)),
+                        ("dalpha".into(), format!("{:?}", e.after.dalpha)),
+                    ],
+                    ..Default::default()
+                };
+                let file = JamkitPacking {
+                    packing: after.clone(),
+                    meta,
+                };
+                write_jamkit(path, &file).map_err(output)?;
+            }
+        }
         if let Some(t) = self.events.as_mut() {
             t.write(&EventRow::from(e)).map_err(output)?;
-        }
-        if let Some(dir) = &self.dir {
-            let meta = Metadata {
-                created_by: Some(format!("jamkit {} shear", env!("CARGO_PKG_VERSION"))),
-                extra: vec![
-                    ("source".into(), self.source.clone()),
-                    ("change".into(), e.index.to_string()),
-                    ("kind".into(), e.change.kind.as_str().into()),
-                    ("gamma".into(), format!("{:?}", e.after.gamma)),
-                    ("dalpha".into(), format!("{:?}", e.after.dalpha)),
-                ],
-                ..Default::default()
-            };
-            let file = JamkitPacking {
-                packing: after.clone(),
-                meta,
-            };
-            write_jamkit(dir.join(format!("change_{:03}.jamkit", e.index)), &file)
-                .map_err(output)?;
         }
         Ok(())
     }
 }
 
+/// A CSV table of a resumable run: rows already in the file are compared with the
+/// recomputed ones instead of being written again; the rest are appended.
+struct ResumableTable {
+    path: PathBuf,
+    /// Data lines already in the file (header excluded).
+    stored: Vec<String>,
+    /// Rows produced so far by this run.
+    next: usize,
+    appender: CsvAppender,
+}
+
+impl ResumableTable {
+    /// Open `path`, dropping an incomplete last line a killed run may have left.
+    fn open(path: PathBuf) -> anyhow::Result<Self> {
+        let mut stored = Vec::new();
+        if path.exists() {
+            let bytes =
+                std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
+            let complete = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |k| k + 1);
+            if complete < bytes.len() {
+                std::fs::OpenOptions::new()
+                    .write(true)
+                    .open(&path)
+                    .and_then(|f| f.set_len(complete as u64))
+                    .with_context(|| format!("cannot truncate {}", path.display()))?;
+            }
+            let text = std::str::from_utf8(&bytes[..complete])
+                .with_context(|| format!("{}: not UTF-8 text", path.display()))?;
+            stored = text
+                .lines()
+                .skip(1)
+                .map(|l| l.trim_end_matches('\r').to_owned())
+                .collect();
+        }
+        let appender = CsvAppender::open(&path)?;
+        Ok(Self {
+            path,
+            stored,
+            next: 0,
+            appender,
+        })
+    }
+
+    /// Whether the next row is one already stored.
+    fn is_stored_next(&self) -> bool {
+        self.next < self.stored.len()
+    }
+
+    /// Check a stored row or append a new one.
+    fn write<T: Serialize>(&mut self, row: &T) -> anyhow::Result<()> {
+        if let Some(old) = self.stored.get(self.next) {
+            let line = csv_line(row)?;
+            if line != *old {
+                bail!(
+                    "{} row {} differs from its recomputation (`{old}` stored, `{line}` now): the directory holds another run; choose another --out",
+                    self.path.display(),
+                    self.next + 1
+                );
+            }
+        } else {
+            self.appender.write(row)?;
+        }
+        self.next += 1;
+        Ok(())
+    }
+
+    /// Refuse a file holding more rows than the run produced.
+    fn finish(&self) -> anyhow::Result<()> {
+        if self.next < self.stored.len() {
+            bail!(
+                "{} holds {} rows but the run produced {}: the directory holds another run",
+                self.path.display(),
+                self.stored.len(),
+                self.next
+            );
+        }
+        Ok(())
+    }
+}
+
+/// One CSV data line (no header, no line end).
+fn csv_line<T: Serialize>(row: &T) -> anyhow::Result<String> {
+    let mut w = csv::WriterBuilder::new()
+        .has_headers(false)
+        .from_writer(Vec::new());
+    w.serialize(row)?;
+    let bytes = w
+        .into_inner()
+        .map_err(|e| anyhow::anyhow!("csv buffer: {e}"))?;
+    Ok(String::from_utf8(bytes)?
+        .trim_end_matches(['\r', '\n'])
+        .to_owned())
+}
+
+/// What `DIR/shear-run.json` records: everything that determines the run's results.
+#[derive(Serialize, serde::Deserialize, PartialEq, Debug)]
+struct Manifest {
+    jamkit: String,
+    /// FNV-1a hash of the input packing's box, P0, coordinates and radii (their bits).
+    fingerprint: String,
+    n: usize,
+    block: Option<usize>,
+    changes: usize,
+    to_strain: Option<f64>,
+    steps: Option<usize>,
+    units: Units,
+    first_strain: f64,
+    first_factor: f64,
+    later_factor: Option<f64>,
+    bracket_tol: f64,
+    max_strain: f64,
+    probe_start: String,
+    force_tol: f64,
+}
+
+/// The manifest file's contents: the input's name (not compared) and the manifest.
+#[derive(Serialize, serde::Deserialize)]
+struct ManifestFile {
+    source: String,
+    run: Manifest,
+}
+
+fn fingerprint(p: &jamkit_core::Packing) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |x: f64| {
+        for b in x.to_bits().to_le_bytes() {
+            h ^= b as u64;
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+    };
+    for x in [p.cell.lxx, p.cell.lyx, p.cell.lyy, p.p0] {
+        eat(x);
+    }
+    for (s, r) in p.frac.iter().zip(&p.radii) {
+        eat(s[0]);
+        eat(s[1]);
+        eat(*r);
+    }
+    format!("{h:016x}")
+}
+
+fn manifest(a: &Args, p: &jamkit_core::Packing) -> Manifest {
+    Manifest {
+        jamkit: env!("CARGO_PKG_VERSION").into(),
+        fingerprint: fingerprint(p),
+        n: p.n(),
+        block: a.block,
+        changes: a.changes,
+        to_strain: a.to_strain,
+        steps: a.steps,
+        units: a.units,
+        first_strain: a.first_strain,
+        first_factor: a.first_factor,
+        later_factor: a.later_factor,
+        bracket_tol: a.bracket_tol,
+        max_strain: a.max_strain,
+        probe_start: a.probe_start.clone(),
+        force_tol: a.force_tol,
+    }
+}
+
 fn parse_params(a: &Args) -> anyhow::Result<ShearParams> {
-    let units = match a.units.as_str() {
-        "dalpha" => StrainUnits::DAlpha,
-        "gamma" => StrainUnits::Gamma,
-        u => bail!("--units must be dalpha or gamma (got {u:?})"),
+    let units = match a.units {
+        Units::Dalpha => StrainUnits::DAlpha,
+        Units::Gamma => StrainUnits::Gamma,
     };
     let probe_start = match a.probe_start.as_str() {
         "low" => ProbeStart::BracketLow,
@@ -444,28 +625,74 @@ fn parse_params(a: &Args) -> anyhow::Result<ShearParams> {
     Ok(params)
 }
 
-/// Create the output directory and open the tables, refusing to overwrite earlier results.
-fn open_outputs(dir: &Path, search: bool) -> anyhow::Result<(CsvAppender, Option<CsvAppender>)> {
+/// Create (or resume) the output directory: check or write its manifest, remove stale
+/// temporary files, open the tables.
+fn open_outputs(
+    dir: &Path,
+    search: bool,
+    source: &str,
+    run: Manifest,
+    quiet: bool,
+) -> anyhow::Result<(ResumableTable, Option<ResumableTable>)> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let mut names = vec!["steps.csv"];
-    if search {
-        names.push("events.csv");
-    }
-    for name in &names {
-        let path = dir.join(name);
-        if path.exists() {
-            bail!(
-                "{} exists; choose another --out directory (earlier results are never overwritten)",
-                path.display()
-            );
+    for stale in jamkit_io::remove_stale_temps(dir)? {
+        if !quiet {
+            eprintln!("removed {} (left by a killed run)", stale.display());
         }
     }
-    let steps = CsvAppender::open(dir.join("steps.csv"))?;
+    let manifest_path = dir.join("shear-run.json");
+    if manifest_path.exists() {
+        let text = std::fs::read_to_string(&manifest_path)
+            .with_context(|| format!("cannot read {}", manifest_path.display()))?;
+        let stored: ManifestFile = serde_json::from_str(&text).with_context(|| {
+            format!(
+                "{}: not a shear run's manifest; choose another --out directory",
+                manifest_path.display()
+            )
+        })?;
+        if stored.run != run {
+            bail!(
+                "{} holds a shear run of {} with other parameters or input ({:?}; now {:?}); choose another --out directory (earlier results are never overwritten)",
+                dir.display(),
+                stored.source,
+                stored.run,
+                run
+            );
+        }
+    } else {
+        for name in ["steps.csv", "events.csv"] {
+            let path = dir.join(name);
+            if path.exists() {
+                bail!(
+                    "{} exists but {} does not; choose another --out directory (earlier results are never overwritten)",
+                    path.display(),
+                    manifest_path.display()
+                );
+            }
+        }
+        let file = ManifestFile {
+            source: source.to_owned(),
+            run,
+        };
+        jamkit_io::write_atomic(
+            &manifest_path,
+            format!("{}\n", serde_json::to_string_pretty(&file)?).as_bytes(),
+        )?;
+    }
+    let steps = ResumableTable::open(dir.join("steps.csv"))?;
     let events = if search {
-        Some(CsvAppender::open(dir.join("events.csv"))?)
+        Some(ResumableTable::open(dir.join("events.csv"))?)
     } else {
         None
     };
+    if !quiet && (!steps.stored.is_empty() || events.as_ref().is_some_and(|e| !e.stored.is_empty()))
+    {
+        eprintln!(
+            "resuming {}: {} step row(s) stored; recomputing and checking them",
+            dir.display(),
+            steps.stored.len()
+        );
+    }
     Ok((steps, events))
 }
 
@@ -507,14 +734,14 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     // the neighbour list needs a box wider than twice the interaction range
     crate::info::neighbours(&a.file, &p)?;
     let search = a.to_strain.is_none();
+    let source = a.file.display().to_string();
     let (steps, events) = match &a.out {
         Some(dir) => {
-            let (s, e) = open_outputs(dir, search)?;
+            let (s, e) = open_outputs(dir, search, &source, manifest(&a, &p), a.json)?;
             (Some(s), e)
         }
         None => (None, None),
     };
-    let source = a.file.display().to_string();
     let one_plus_delta = 1.0 + p.cell.delta();
     let mut writer = Writer {
         steps,
@@ -529,9 +756,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     if let (Some(x), Some(m)) = (a.to_strain, a.steps) {
         let run = shear_steps(&p, x, m, &params, &mut writer)
             .with_context(|| format!("{source}: shear failed"))?;
+        writer.finish()?;
         if a.json {
             let out = StepsJson {
-                file: source,
+                file: source.clone(),
                 n: p.n(),
                 p0: p.p0,
                 stop: run.stop.as_str(),
@@ -555,13 +783,19 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             }
             println!("stop: {}", run.stop.as_str());
         }
-        return Ok(());
+        return stop_status(
+            &source,
+            &run.stop,
+            run.states.len().saturating_sub(1),
+            "step(s)",
+        );
     }
     let run = find_changes(&p, &params, &mut writer)
         .with_context(|| format!("{source}: shear failed"))?;
+    writer.finish()?;
     if a.json {
         let out = SearchJson {
-            file: source,
+            file: source.clone(),
             n: p.n(),
             p0: p.p0,
             g0: run.g0,
@@ -630,5 +864,27 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             run.relaxations
         );
     }
-    Ok(())
+    stop_status(&source, &run.stop, run.events.len(), "change(s)")
+}
+
+/// The run's exit: an error (exit code 3) when a relaxation did not converge.
+fn stop_status(source: &str, stop: &StopReason, done: usize, what: &str) -> anyhow::Result<()> {
+    match stop {
+        StopReason::NotConverged(t) => Err(crate::NotConverged(format!(
+            "{source}: the shear stopped after {done} {what}: a relaxation did not converge ({}); the results before it are reported",
+            t.as_str()
+        ))
+        .into()),
+        _ => Ok(()),
+    }
+}
+
+impl Writer {
+    /// Check that no stored row was left unmatched by the run.
+    fn finish(&self) -> anyhow::Result<()> {
+        for t in [&self.steps, &self.events].into_iter().flatten() {
+            t.finish()?;
+        }
+        Ok(())
+    }
 }

@@ -120,12 +120,15 @@ fn bad_arguments_are_clear_errors() {
     let dir = fresh_dir("create-bad");
     let d = dir.to_str().unwrap();
     for (args, needle) in [
-        (vec!["--n", "15", "--pressure", "1e-3"], "N = 15"),
-        (vec!["--n", "2", "--pressure", "1e-3"], "N = 2"),
-        (vec!["--n", "16", "--pressure", "-1"], "pressure = -1"),
-        (vec!["--n", "16", "--pressure", "0"], "pressure = 0"),
-        (vec!["--n", "16", "--pressure", "nan"], "pressure = NaN"),
-        (vec!["--n", "16", "--pressure", "inf"], "pressure = inf"),
+        (vec!["--n", "15", "--pressure", "1e-3"], "15 is odd"),
+        (vec!["--n", "2", "--pressure", "1e-3"], "from 10 to"),
+        (
+            vec!["--n", "16", "--pressure", "-1"],
+            "'--pressure <PRESSURE>'",
+        ),
+        (vec!["--n", "16", "--pressure", "0"], "out of range"),
+        (vec!["--n", "16", "--pressure", "nan"], "not finite"),
+        (vec!["--n", "16", "--pressure", "inf"], "not finite"),
         (
             vec!["--n", "16", "--pressure", "1e-3", "--count", "0"],
             "--count",

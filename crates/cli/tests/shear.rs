@@ -59,15 +59,37 @@ fn search_json_and_tables() {
         let info = jamkit(&["info", "--json", snap.to_str().unwrap()]);
         assert!(info.status.success());
     }
-    // a second run into the same directory refuses to overwrite
+    // the same run again resumes: it recomputes, checks the stored rows and leaves the
+    // directory as it was
+    let tables = |d: &std::path::Path| {
+        ["steps.csv", "events.csv", "change_002.jamkit"]
+            .map(|f| std::fs::read_to_string(d.join(f)).unwrap())
+    };
+    let before = tables(&out_dir);
     let again = jamkit(&[
         "shear",
         file.to_str().unwrap(),
         "--out",
         out_dir.to_str().unwrap(),
     ]);
-    assert!(!again.status.success());
-    assert!(String::from_utf8_lossy(&again.stderr).contains("exists"));
+    assert!(
+        again.status.success(),
+        "{}",
+        String::from_utf8_lossy(&again.stderr)
+    );
+    assert_eq!(tables(&out_dir), before);
+    // other parameters into the same directory: refused, nothing overwritten
+    let other = jamkit(&[
+        "shear",
+        file.to_str().unwrap(),
+        "--changes",
+        "2",
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]);
+    assert_eq!(other.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&other.stderr).contains("other parameters"));
+    assert_eq!(tables(&out_dir), before);
     let _ = std::fs::remove_dir_all(&out_dir);
 }
 
