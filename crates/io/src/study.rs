@@ -133,10 +133,9 @@ pub struct MemberRecord {
 /// Write a record atomically (pretty JSON).
 pub fn write_record(path: impl AsRef<Path>, r: &MemberRecord) -> Result<(), IoError> {
     let path = path.as_ref();
-    let text = serde_json::to_string_pretty(r).map_err(|e| IoError::Parse {
-        file: path.display().to_string(),
-        line: 0,
-        message: format!("cannot encode record: {e}"),
+    let text = serde_json::to_string_pretty(r).map_err(|e| IoError::Unwritable {
+        what: path.display().to_string(),
+        message: format!("cannot encode the record as JSON: {e}"),
     })?;
     write_atomic(path, text.as_bytes())
 }
