@@ -63,7 +63,7 @@ pub struct ContactBlock {
     pub ddu: Real,
     /// Pair stiffness K = u''·r̂r̂ᵀ + g·(I − r̂r̂ᵀ) (k), symmetric.
     pub k: [[Real; 2]; 2],
-    /// Mixed entries m[c][s] = ∂²U/∂y_{i,c}∂ε_s (k·R_s); particle j has −m.
+    /// Mixed entries m\[c\]\[s\] = ∂²U/∂y_{i,c}∂ε_s (k·R_s); particle j has −m.
     pub mixed: [[Real; N_STRAIN]; 2],
 }
 
