@@ -3,7 +3,7 @@
 //! File formats of jamkit:
 //! * [`native`]: our own packing snapshots (`jamkit-packing 1`, lossless, versioned, written
 //!   atomically);
-//! * [`reference`]: the text format of the reference code (JamBashBulk), read and written so
+//! * [`reference`](mod@reference): the text format of the reference code (JamBashBulk), read and written so
 //!   that published data sets interoperate;
 //! * [`table`]: appendable CSV tables of summary rows.
 //!
@@ -44,7 +44,7 @@ use std::path::Path;
 pub enum Format {
     /// jamkit's own format ([`native`]).
     Jamkit,
-    /// The reference code's format ([`reference`]).
+    /// The reference code's format ([`reference`](mod@reference)).
     Reference,
 }
 
