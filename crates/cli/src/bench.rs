@@ -30,7 +30,7 @@ pub struct Args {
     #[arg(long, value_enum, default_value_t = Group::All)]
     only: Group,
     /// Packings per creation and shear case (the figure printed is the mean; 1 to 1000).
-    #[arg(long, default_value_t = 3, allow_negative_numbers = true, value_parser = crate::values::repeat)]
+    #[arg(long, default_value_t = 3, allow_hyphen_values = true, value_parser = crate::values::repeat)]
     repeat: u64,
     /// Also run the slow cases (creation at N = 1024, P = 1e-5 and N = 256, P = 1e-7; shear at
     /// N = 256, P = 1e-4 and N = 1024; response at N = 65536, whose packing takes minutes to make).

@@ -29,17 +29,18 @@ pub struct Args {
     #[arg(long)]
     pub to: Target,
     /// Block of a multi-block reference input (0-based).
-    #[arg(long, allow_negative_numbers = true, value_parser = crate::values::block)]
+    #[arg(long, allow_hyphen_values = true, value_parser = crate::values::block)]
     pub block: Option<usize>,
 }
 
 /// Run `jamkit convert`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let loaded = load(&args.input, args.block)?;
+    // the checks every command applies (box size, coincident particles), whatever the target
+    let nl = neighbours(&args.input, &loaded.packing)?;
     match args.to {
         Target::Reference => {
             let p = &loaded.packing;
-            let nl = neighbours(&args.input, p)?;
             let pressure =
                 Observables::from_evaluation(p, &evaluate(p, &nl, &Harmonic::default())).pressure;
             write_reference(

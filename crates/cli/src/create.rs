@@ -26,30 +26,30 @@ use std::time::Instant;
 #[derive(clap::Args, Clone)]
 pub struct Args {
     /// Number of disks N (even, from 10 to 1000000; half small R = 1, half large R = 1.4).
-    #[arg(long, allow_negative_numbers = true, value_parser = crate::values::disks)]
+    #[arg(long, allow_hyphen_values = true, value_parser = crate::values::disks)]
     pub n: usize,
     /// Target pressure P0 (units of k; from 1e-9 to 0.1, the model's range; the paper uses
     /// 1e-7 … 1e-1).
-    #[arg(long, allow_negative_numbers = true, value_parser = crate::values::pressure)]
+    #[arg(long, allow_hyphen_values = true, value_parser = crate::values::pressure)]
     pub pressure: f64,
     /// Number of packings (1 to 1000000).
-    #[arg(long, default_value_t = 1, allow_negative_numbers = true, value_parser = crate::values::count)]
+    #[arg(long, default_value_t = 1, allow_hyphen_values = true, value_parser = crate::values::count)]
     pub count: u64,
     /// Master seed; member k uses a seed derived from (seed, N, P0, k).
-    #[arg(long, default_value_t = 1, allow_negative_numbers = true, value_parser = crate::values::seed)]
+    #[arg(long, default_value_t = 1, allow_hyphen_values = true, value_parser = crate::values::seed)]
     pub seed: u64,
     /// Index of the first packing (array jobs split an ensemble by index ranges); the last
     /// index, first + count − 1, must not exceed 999999999.
-    #[arg(long, default_value_t = 0, allow_negative_numbers = true, value_parser = crate::values::index)]
+    #[arg(long, default_value_t = 0, allow_hyphen_values = true, value_parser = crate::values::index)]
     pub first_index: u64,
     /// Output directory (created if missing; several ensembles may share it).
     #[arg(long, default_value = "jamkit-out")]
     pub out: PathBuf,
     /// Worker threads (default: all cores; at most 4096).
-    #[arg(long, allow_negative_numbers = true, value_parser = crate::values::threads)]
+    #[arg(long, allow_hyphen_values = true, value_parser = crate::values::threads)]
     pub threads: Option<usize>,
     /// FIRE iteration budget of the final stage (1 to 1e9).
-    #[arg(long, default_value_t = 5_000_000, allow_negative_numbers = true, value_parser = crate::values::max_iter)]
+    #[arg(long, default_value_t = 5_000_000, allow_hyphen_values = true, value_parser = crate::values::max_iter)]
     pub max_iter: usize,
     /// No progress bar or final message.
     #[arg(long)]
@@ -60,7 +60,7 @@ pub struct Args {
     #[arg(long, default_value = "direct", value_parser = ["direct", "ladder"])]
     pub protocol: String,
     /// First pressure of the ladder protocol (k; positive).
-    #[arg(long, default_value_t = 1e-4, allow_negative_numbers = true, value_parser = crate::values::positive)]
+    #[arg(long, default_value_t = 1e-4, allow_hyphen_values = true, value_parser = crate::values::positive)]
     pub ladder_start: f64,
 }
 

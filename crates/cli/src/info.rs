@@ -26,7 +26,7 @@ pub struct Args {
     pub json: bool,
     /// Block to show of a reference file holding several (0-based; shear runs store one per
     /// strain step). Required for such files.
-    #[arg(long, allow_negative_numbers = true, value_parser = crate::values::block)]
+    #[arg(long, allow_hyphen_values = true, value_parser = crate::values::block)]
     pub block: Option<usize>,
 }
 

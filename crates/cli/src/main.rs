@@ -97,3 +97,48 @@ fn main() -> ExitCode {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bench_offers_every_group_it_documents() {
+        for g in ["all", "create", "fire", "shear", "response"] {
+            let cli = Cli::try_parse_from(["jamkit", "bench", "--only", g]);
+            assert!(cli.is_ok(), "--only {g} refused");
+        }
+        assert!(Cli::try_parse_from(["jamkit", "bench", "--only", "lammps"]).is_err());
+    }
+
+    #[test]
+    fn negative_numbers_reach_the_value_parsers() {
+        let err = |args: &[&str]| match Cli::try_parse_from(args) {
+            Ok(_) => panic!("{args:?} accepted"),
+            Err(e) => e.to_string(),
+        };
+        let e = err(&["jamkit", "create", "--n", "-16", "--pressure", "1e-3"]);
+        assert!(e.contains("--n <N>") && e.contains("negative"), "{e}");
+        let e = err(&[
+            "jamkit",
+            "create",
+            "--n",
+            "16",
+            "--pressure",
+            "1e-3",
+            "--ladder-start",
+            "-1e-4",
+        ]);
+        assert!(e.contains("--ladder-start"), "{e}");
+        let e = err(&[
+            "jamkit",
+            "shear",
+            "f",
+            "--to-strain",
+            "-0.01",
+            "--steps",
+            "2",
+        ]);
+        assert!(e.contains("--to-strain"), "{e}");
+    }
+}

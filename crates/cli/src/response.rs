@@ -46,7 +46,7 @@ pub struct Args {
     #[arg(long, value_name = "PATH")]
     pairs: Option<PathBuf>,
     /// Gaps up to this distance (R_s) are candidates for making contact.
-    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true, value_parser = crate::values::non_negative)]
+    #[arg(long, default_value_t = 0.5, allow_hyphen_values = true, value_parser = crate::values::non_negative)]
     gap_cutoff: Real,
     /// Also compute dense eigenmodes (at most 4096 coordinates) and count zero modes.
     #[arg(long)]
@@ -257,7 +257,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let packings = match read_packings(path) {
             Ok(v) => v,
             Err(e) => {
-                eprintln!("error: {name}: {e:#}");
+                // most messages name the file already
+                let msg = format!("{e:#}");
+                if msg.starts_with(&name) {
+                    eprintln!("error: {msg}");
+                } else {
+                    eprintln!("error: {name}: {msg}");
+                }
                 failed += 1;
                 continue;
             }

@@ -39,42 +39,42 @@ pub struct Args {
     /// Packing file, in the jamkit format or the reference code's format.
     pub file: PathBuf,
     /// Block of a multi-block reference file (0-based).
-    #[arg(long, allow_negative_numbers = true, value_parser = crate::values::block)]
+    #[arg(long, allow_hyphen_values = true, value_parser = crate::values::block)]
     pub block: Option<usize>,
     /// Number of successive contact changes to find (0 to 100000).
-    #[arg(long, default_value_t = 3, allow_negative_numbers = true, value_parser = crate::values::changes)]
+    #[arg(long, default_value_t = 3, allow_hyphen_values = true, value_parser = crate::values::changes)]
     pub changes: usize,
     /// Fixed-strain stepping up to this strain (in --units; positive, at most 10) instead of
     /// the search.
-    #[arg(long, requires = "steps", allow_negative_numbers = true, value_parser = crate::values::strain)]
+    #[arg(long, requires = "steps", allow_hyphen_values = true, value_parser = crate::values::strain)]
     pub to_strain: Option<f64>,
     /// Number of fixed strain steps (with --to-strain; 1 to 1000000).
-    #[arg(long, requires = "to_strain", allow_negative_numbers = true, value_parser = crate::values::steps)]
+    #[arg(long, requires = "to_strain", allow_hyphen_values = true, value_parser = crate::values::steps)]
     pub steps: Option<usize>,
     /// Strain variable of the schedule and of --to-strain.
     #[arg(long, value_enum, default_value_t = Units::Dalpha)]
     pub units: Units,
     /// First strain of the first search (positive, at most 10).
-    #[arg(long, default_value = "1e-8", allow_negative_numbers = true, value_parser = crate::values::strain)]
+    #[arg(long, default_value = "1e-8", allow_hyphen_values = true, value_parser = crate::values::strain)]
     pub first_strain: f64,
     /// Step factor of the first search (above 1, at most 1000).
-    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true, value_parser = crate::values::factor)]
+    #[arg(long, default_value_t = 10.0, allow_hyphen_values = true, value_parser = crate::values::factor)]
     pub first_factor: f64,
     /// Step factor of later searches (above 1, at most 1000) [default: 10^(1/16)].
-    #[arg(long, allow_negative_numbers = true, value_parser = crate::values::factor)]
+    #[arg(long, allow_hyphen_values = true, value_parser = crate::values::factor)]
     pub later_factor: Option<f64>,
     /// Bisection stops when x_hi/x_lo ≤ 1 + this (in (0, 1]).
-    #[arg(long, default_value = "1e-6", allow_negative_numbers = true, value_parser = crate::values::tolerance)]
+    #[arg(long, default_value = "1e-6", allow_hyphen_values = true, value_parser = crate::values::tolerance)]
     pub bracket_tol: f64,
     /// Largest strain tried (positive, at most 10).
-    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true, value_parser = crate::values::strain)]
+    #[arg(long, default_value_t = 1.0, allow_hyphen_values = true, value_parser = crate::values::strain)]
     pub max_strain: f64,
     /// Where bisection probes start: low (the bracket's lower end, default) or last (the
     /// last probe, as the reference code).
     #[arg(long, default_value = "low")]
     pub probe_start: String,
     /// Force tolerance: largest non-rattler net force / mean contact force (in (0, 1]).
-    #[arg(long, default_value = "1e-12", allow_negative_numbers = true, value_parser = crate::values::tolerance)]
+    #[arg(long, default_value = "1e-12", allow_hyphen_values = true, value_parser = crate::values::tolerance)]
     pub force_tol: f64,
     /// Directory for steps.csv, events.csv and the post-change packings.
     #[arg(long)]

@@ -1,7 +1,7 @@
 //! Value parsers for command-line options: every number is checked when the arguments are
 //! parsed, and a bad one is refused with the option's rule (clap names the option).
 //!
-//! Options taking numbers accept a leading `-` (`allow_negative_numbers`), so that `--n -16`
+//! Options taking numbers accept a leading `-` (`allow_hyphen_values`), so that `--n -16`
 //! reaches these parsers and is refused for its sign, instead of being read as an unknown
 //! option. The limits below keep a typo from starting a run that would exhaust memory or
 //! never end; they are far above anything the paper's studies need.

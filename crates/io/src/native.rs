@@ -111,16 +111,25 @@ pub fn parse_jamkit(text: &str, file: &str) -> Result<JamkitPacking, IoError> {
         lines.next();
         let (key, value) = (key.trim(), value.trim());
         if !valid_key(key) {
-            return Err(bad(k, format!("malformed header key `{key}`")));
+            return Err(bad(
+                k,
+                format!("malformed header key `{}`", crate::text::clip(key)),
+            ));
         }
         if seen.iter().any(|s| s == key) {
             return Err(bad(k, format!("header key `{key}` given twice")));
         }
         seen.push(key.to_owned());
         let integer = |what: &str| -> Result<u64, IoError> {
-            value
-                .parse()
-                .map_err(|_| bad(k, format!("{what} `{value}` is not a non-negative integer")))
+            value.parse().map_err(|_| {
+                bad(
+                    k,
+                    format!(
+                        "{what} `{}` is not a non-negative integer",
+                        crate::text::clip(value)
+                    ),
+                )
+            })
         };
         if let Some(slot) = REQUIRED.iter().position(|&r| r == key) {
             required[slot] = Some((k, value));

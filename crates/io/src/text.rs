@@ -105,17 +105,27 @@ pub fn remove_stale_temps(dir: &Path) -> Result<Vec<PathBuf>, IoError> {
 /// code's 20-digit long-double output lands on the nearest f64.
 pub(crate) fn number(token: &str, file: &str, line: usize, what: &str) -> Result<f64, IoError> {
     let t = token.trim();
-    let v: f64 = t
-        .parse()
-        .map_err(|_| IoError::parse(file, line, format!("{what}: `{t}` is not a number")))?;
+    let v: f64 = t.parse().map_err(|_| {
+        IoError::parse(file, line, format!("{what}: `{}` is not a number", clip(t)))
+    })?;
     if !v.is_finite() {
         return Err(IoError::parse(
             file,
             line,
-            format!("{what}: `{t}` is not finite"),
+            format!("{what}: `{}` is not finite", clip(t)),
         ));
     }
     Ok(v)
+}
+
+/// At most 40 characters of a token, for error messages (a corrupt file may hold a line of
+/// megabytes).
+pub(crate) fn clip(t: &str) -> String {
+    let mut c: String = t.chars().take(40).collect();
+    if c.len() < t.len() {
+        c.push('…');
+    }
+    c
 }
 
 /// Parse a particle count N ≥ 2.
@@ -125,7 +135,7 @@ pub(crate) fn count(token: &str, file: &str, line: usize) -> Result<usize, IoErr
         IoError::parse(
             file,
             line,
-            format!("particle count `{t}` is not a non-negative integer"),
+            format!("particle count `{}` is not a non-negative integer", clip(t)),
         )
     })?;
     if n < 2 {
