@@ -1,0 +1,296 @@
+//! Kill -9 and resume: `create` and `shear --out` killed at pseudo-random moments, then rerun
+//! to completion, end exactly as an uninterrupted run (every field except timings) and leave
+//! no temporary file behind. A stale temporary of a dead writer planted in the directory is
+//! removed on resume; one of another machine is left alone.
+
+mod common;
+use common::*;
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn spawn(args: &[&str]) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_jamkit"))
+        .args(args)
+        .env_remove("SLURM_ARRAY_TASK_ID")
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start jamkit")
+}
+
+/// Run to completion; (seconds, stdout).
+fn run(args: &[&str]) -> (f64, String) {
+    let t = Instant::now();
+    let out = jamkit(args);
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    (
+        t.elapsed().as_secs_f64(),
+        String::from_utf8(out.stdout).unwrap(),
+    )
+}
+
+/// Start `args`, SIGKILL it after `delay`; the pid of the killed process.
+fn kill_after(args: &[&str], delay: Duration) -> u32 {
+    let mut child = spawn(args);
+    let pid = child.id();
+    std::thread::sleep(delay);
+    // kill() sends SIGKILL on Unix; the run may have finished already
+    let _ = child.kill();
+    let _ = child.wait();
+    pid
+}
+
+/// Pseudo-random fractions in (0.05, 0.95) from a fixed seed (SplitMix64).
+fn fractions(seed: u64, count: usize) -> Vec<f64> {
+    let mut z = seed;
+    (0..count)
+        .map(|_| {
+            z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut x = z;
+            x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            x ^= x >> 31;
+            0.05 + 0.9 * (x >> 11) as f64 / (1u64 << 53) as f64
+        })
+        .collect()
+}
+
+/// The host tag jamkit's temporary files carry (see jamkit_io::write_atomic).
+fn host_tag() -> String {
+    let name = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .ok()
+        .or_else(|| std::env::var("HOSTNAME").ok())
+        .unwrap_or_default();
+    let tag: String = name
+        .trim()
+        .chars()
+        .filter(|c| c.is_ascii_alphanumeric())
+        .take(32)
+        .collect();
+    if tag.is_empty() {
+        "host".into()
+    } else {
+        tag
+    }
+}
+
+fn temporaries(dir: &Path) -> Vec<PathBuf> {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| {
+            p.file_name()
+                .unwrap()
+                .to_string_lossy()
+                .contains(".jamkit-tmp-")
+        })
+        .collect()
+}
+
+/// Every file of `dir` (name → text), with `strip` applied to each text.
+fn contents(dir: &Path, strip: impl Fn(&str, &str) -> String) -> Vec<(String, String)> {
+    let mut v: Vec<(String, String)> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .map(|p| {
+            let name = p.file_name().unwrap().to_string_lossy().into_owned();
+            let text = std::fs::read_to_string(&p).unwrap();
+            let stripped = strip(&name, &text);
+            (name, stripped)
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+/// A packing file without its timing line, a summary table without its `seconds` column.
+fn without_timings(name: &str, text: &str) -> String {
+    if name.ends_with(".jamkit") {
+        return text
+            .lines()
+            .filter(|l| !l.starts_with("seconds"))
+            .collect::<Vec<_>>()
+            .join("\n");
+    }
+    if name == "summary.csv" {
+        let mut lines = text.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let col = header.iter().position(|&h| h == "seconds").unwrap();
+        return text
+            .lines()
+            .map(|l| {
+                l.split(',')
+                    .enumerate()
+                    .filter(|&(k, _)| k != col)
+                    .map(|(_, f)| f)
+                    .collect::<Vec<_>>()
+                    .join(",")
+            })
+            .collect::<Vec<_>>()
+            .join("\n");
+    }
+    text.to_owned()
+}
+
+#[test]
+fn create_killed_and_resumed_equals_an_uninterrupted_run() {
+    let base = fresh_dir("kill-create");
+    let (whole, killed) = (base.join("whole"), base.join("killed"));
+    let args = |out: &Path| {
+        [
+            "create",
+            "--n",
+            "32",
+            "--pressure",
+            "1e-2",
+            "--count",
+            "10",
+            "--seed",
+            "9",
+            "--threads",
+            "2",
+            "--quiet",
+            "--out",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .chain([out.display().to_string()])
+        .collect::<Vec<String>>()
+    };
+    let whole_args = args(&whole);
+    let whole_args: Vec<&str> = whole_args.iter().map(String::as_str).collect();
+    let (secs, _) = run(&whole_args);
+    let killed_args = args(&killed);
+    let killed_args: Vec<&str> = killed_args.iter().map(String::as_str).collect();
+    std::fs::create_dir_all(&killed).unwrap();
+    let mut last_pid = 0;
+    let mut interrupted = false;
+    for f in fractions(7, 4) {
+        last_pid = kill_after(&killed_args, Duration::from_secs_f64(f * secs));
+        let made = std::fs::read_dir(&killed)
+            .unwrap()
+            .filter(|e| {
+                let name = e.as_ref().unwrap().file_name();
+                let name = name.to_string_lossy();
+                name.starts_with('N') && name.ends_with(".jamkit")
+            })
+            .count();
+        interrupted |= made < 10;
+    }
+    assert!(interrupted, "no kill landed before the end of the run");
+    // a temporary of the killed writer (as if it died between write and rename), and one of
+    // another machine, which is not ours to remove
+    let ours = killed.join(format!(
+        ".N32-P1e-2-s9-00003.jamkit.jamkit-tmp-{}-{last_pid}-0",
+        host_tag()
+    ));
+    let foreign = killed.join(".N32-P1e-2-s9-00004.jamkit.jamkit-tmp-elsewhere-1-0");
+    std::fs::write(&ours, "partial").unwrap();
+    std::fs::write(&foreign, "partial").unwrap();
+    run(&killed_args);
+    assert!(!ours.exists(), "the dead writer's temporary is removed");
+    assert!(
+        foreign.exists(),
+        "another machine's fresh temporary is left"
+    );
+    std::fs::remove_file(&foreign).unwrap();
+    assert_eq!(temporaries(&killed), Vec::<PathBuf>::new());
+    assert_eq!(
+        contents(&killed, without_timings),
+        contents(&whole, without_timings)
+    );
+    let _ = std::fs::remove_dir_all(&base);
+}
+
+#[test]
+fn shear_killed_and_resumed_equals_an_uninterrupted_run() {
+    let base = fresh_dir("kill-shear");
+    let file = reference_packing("N16~P1e-3~0001.txt");
+    let file = file.to_str().unwrap();
+    let (whole, killed) = (base.join("whole"), base.join("killed"));
+    let (w, k) = (whole.to_str().unwrap(), killed.to_str().unwrap());
+    let (secs, whole_stdout) = run(&["shear", file, "--changes", "3", "--out", w]);
+    let mut last_pid = 0;
+    let mut interrupted = false;
+    for f in fractions(11, 5) {
+        last_pid = kill_after(
+            &["shear", file, "--changes", "3", "--out", k],
+            Duration::from_secs_f64(f * secs),
+        );
+        interrupted |= std::fs::read_to_string(killed.join("events.csv"))
+            .map_or(true, |t| t.lines().count() < 4);
+    }
+    assert!(interrupted, "no kill landed before the end of the run");
+    let _ = std::fs::create_dir_all(&killed);
+    let ours = killed.join(format!(
+        ".change_002.jamkit.jamkit-tmp-{}-{last_pid}-0",
+        host_tag()
+    ));
+    std::fs::write(&ours, "partial").unwrap();
+    let (_, resumed_stdout) = run(&["shear", file, "--changes", "3", "--out", k]);
+    assert!(!ours.exists(), "the dead writer's temporary is removed");
+    assert_eq!(temporaries(&killed), Vec::<PathBuf>::new());
+    assert_eq!(resumed_stdout, whole_stdout, "the printed results");
+    let same = |_: &str, t: &str| t.to_owned();
+    assert_eq!(contents(&killed, same), contents(&whole, same));
+    // every change listed in events.csv has its packing
+    let events = std::fs::read_to_string(killed.join("events.csv")).unwrap();
+    assert_eq!(events.lines().count(), 4);
+    let _ = std::fs::remove_dir_all(&base);
+}
+
+/// A killed run's partial last row is dropped and rewritten on resume.
+#[test]
+fn shear_resume_drops_a_partial_row() {
+    let base = fresh_dir("kill-shear-partial");
+    let file = reference_packing("N16~P1e-3~0001.txt");
+    let file = file.to_str().unwrap();
+    let (whole, cut) = (base.join("whole"), base.join("cut"));
+    let (w, c) = (whole.to_str().unwrap(), cut.to_str().unwrap());
+    let args = |d: &str| {
+        vec![
+            "shear",
+            file,
+            "--to-strain",
+            "0.001",
+            "--steps",
+            "8",
+            "--units",
+            "gamma",
+            "--out",
+        ]
+        .into_iter()
+        .map(String::from)
+        .chain([d.to_string()])
+        .collect::<Vec<String>>()
+    };
+    let wa = args(w);
+    run(&wa.iter().map(String::as_str).collect::<Vec<_>>());
+    std::fs::create_dir_all(&cut).unwrap();
+    for name in ["shear-run.json", "steps.csv"] {
+        std::fs::copy(whole.join(name), cut.join(name)).unwrap();
+    }
+    // keep three rows and half of the fourth, as a kill in the middle of a write would
+    let text = std::fs::read_to_string(cut.join("steps.csv")).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    let partial = format!(
+        "{}\n{}",
+        lines[..4].join("\n"),
+        &lines[4][..lines[4].len() / 2]
+    );
+    std::fs::write(cut.join("steps.csv"), partial).unwrap();
+    let ca = args(c);
+    run(&ca.iter().map(String::as_str).collect::<Vec<_>>());
+    assert_eq!(
+        std::fs::read_to_string(cut.join("steps.csv")).unwrap(),
+        text
+    );
+    let _ = std::fs::remove_dir_all(&base);
+}
