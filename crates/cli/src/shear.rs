@@ -888,3 +888,40 @@ impl Writer {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_relaxation_that_did_not_converge_is_exit_code_3() {
+        let stop = StopReason::NotConverged(jamkit_sim::Termination::MaxIterations);
+        let e = stop_status("f.txt", &stop, 2, "change(s)").unwrap_err();
+        let nc = e
+            .downcast_ref::<crate::NotConverged>()
+            .expect("NotConverged");
+        assert!(
+            nc.0.contains("f.txt") && nc.0.contains("after 2 change(s)"),
+            "{}",
+            nc.0
+        );
+        for ok in [
+            StopReason::Completed,
+            StopReason::MaxStrain,
+            StopReason::LostRigidity,
+        ] {
+            assert!(stop_status("f.txt", &ok, 1, "change(s)").is_ok());
+        }
+    }
+
+    #[test]
+    fn the_fingerprint_sees_every_bit() {
+        let cell = jamkit_core::Cell::new(10.0, 0.5, 10.0).unwrap();
+        let p = jamkit_core::Packing::new(cell, vec![[0.1, 0.2], [0.4, 0.6]], vec![1.0, 1.4], 1e-3)
+            .unwrap();
+        let mut q = p.clone();
+        q.frac[1][0] = f64::from_bits(q.frac[1][0].to_bits() + 1);
+        assert_ne!(fingerprint(&p), fingerprint(&q));
+        assert_eq!(fingerprint(&p), fingerprint(&p.clone()));
+    }
+}
