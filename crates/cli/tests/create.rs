@@ -143,3 +143,39 @@ fn bad_arguments_are_clear_errors() {
         assert!(!msg.contains("panicked"));
     }
 }
+
+/// Two ensembles sharing one `--out` folder: the summary lists both (3 + 4 rows), sorted by
+/// (N, P0, seed, index).
+#[test]
+fn ensembles_sharing_a_folder_keep_all_rows() {
+    let dir = fresh_dir("create-mix");
+    let d = dir.to_str().unwrap();
+    for (n, count) in [("32", "4"), ("16", "3")] {
+        let out = jamkit(&[
+            "create",
+            "--n",
+            n,
+            "--pressure",
+            "1e-2",
+            "--count",
+            count,
+            "--out",
+            d,
+            "--quiet",
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let files: Vec<String> = summary_rows(&dir)
+        .into_iter()
+        .map(|r| r[0].clone())
+        .collect();
+    let expected: Vec<String> = (0..3)
+        .map(|k| format!("N16-P1e-2-s1-0000{k}.jamkit"))
+        .chain((0..4).map(|k| format!("N32-P1e-2-s1-0000{k}.jamkit")))
+        .collect();
+    assert_eq!(files, expected);
+}
