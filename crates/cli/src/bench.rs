@@ -5,6 +5,7 @@
 use anyhow::Result;
 use jamkit_core::{Harmonic, NeighborList, Real};
 use jamkit_sim::create::{create, CreateParams, Protocol};
+use jamkit_sim::shear::{find_changes, NoObserver, ShearParams};
 use jamkit_sim::{minimize, BoxMode, FireParams};
 use std::time::Instant;
 
@@ -37,9 +38,9 @@ fn thread_cpu_seconds() -> Option<f64> {
 /// Run the benchmarks.
 pub fn run(args: Args) -> Result<()> {
     let all = args.only == "all";
-    if !all && !["create", "fire"].contains(&args.only.as_str()) {
+    if !all && !["create", "fire", "shear", "response"].contains(&args.only.as_str()) {
         anyhow::bail!(
-            "--only must be one of all, create, fire (got {:?})",
+            "--only must be one of all, create, fire, shear, response (got {:?})",
             args.only
         );
     }
@@ -182,9 +183,15 @@ fn bench_shear(args: &Args) -> Result<()> {
     for (n, p0, changes) in cases {
         let (mut secs, mut relax) = (0.0, 0usize);
         for k in 0..args.repeat {
-            let b = jamkit_sim::shear::bench_shear(n, p0, 1, k, changes)?;
-            secs += b.seconds;
-            relax += b.relaxations;
+            let made = create(&CreateParams::new(n, p0, 1, k))?;
+            let params = ShearParams {
+                changes,
+                ..Default::default()
+            };
+            let t = Instant::now();
+            let run = find_changes(&made.packing, &params, &mut NoObserver)?;
+            secs += t.elapsed().as_secs_f64();
+            relax += run.relaxations;
         }
         let r = args.repeat as f64;
         println!(
@@ -213,19 +220,39 @@ fn bench_response(args: &Args) -> Result<()> {
     }
     for n in sizes {
         let p = jamkit_sim::response::benchmark_packing(n, 1)?;
-        let b = jamkit_sim::response::benchmark(&p, faer::Par::Seq)?;
-        let t = &b.timings;
+        // "5" resets the peak RSS counter to the current RSS (Linux ≥ 4.0); harmless if refused
+        let _ = std::fs::write("/proc/self/clear_refs", "5");
+        let t = Instant::now();
+        let r = jamkit_sim::response::linear_response(
+            &p,
+            &Harmonic::default(),
+            &jamkit_sim::response::ResponseParams {
+                par: faer::Par::Seq,
+                ..Default::default()
+            },
+        )?;
+        let wall = t.elapsed().as_secs_f64();
+        let t = &r.timings;
         println!(
             "{:<8} {:>6} {:>10.4} {:>10.4} {:>10.4} {:>10.4} {:>10.4} {:>12.0}",
             "response",
             n,
-            b.wall,
+            wall,
             t.network + t.assembly,
             t.symbolic + t.numeric,
             t.solve,
             t.predictions,
-            b.peak_rss_after_mib.unwrap_or(f64::NAN)
+            proc_status_mib("VmHWM:").unwrap_or(f64::NAN)
         );
     }
     Ok(())
+}
+
+/// A memory figure of /proc/self/status in MiB (VmHWM: the peak resident set, since the last
+/// reset through /proc/self/clear_refs); `None` off Linux.
+fn proc_status_mib(key: &str) -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with(key))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
 }

@@ -19,8 +19,8 @@ use anyhow::{bail, Context};
 use jamkit_io::{write_jamkit, CsvAppender, JamkitPacking, Metadata};
 use jamkit_sim::response::{linear_response, ResponseParams};
 use jamkit_sim::shear::{
-    find_changes, shear_steps, ChangeEvent, ProbeStart, Schedule, ShearObserver, ShearParams,
-    StateSummary, StepRecord, StrainUnits,
+    find_changes, shear_steps, ChangeEvent, Schedule, ShearObserver, ShearParams, StateSummary,
+    StepRecord, StrainUnits,
 };
 use jamkit_sim::SimError;
 use serde::Serialize;
@@ -62,10 +62,6 @@ pub struct Args {
     /// Largest strain tried.
     #[arg(long, default_value_t = 1.0)]
     pub max_strain: f64,
-    /// Where bisection probes start: low (the bracket's lower end, default) or last (the
-    /// last probe, as the reference code).
-    #[arg(long, default_value = "low")]
-    pub probe_start: String,
     /// Force tolerance: largest non-rattler net force / mean contact force.
     #[arg(long, default_value = "1e-12")]
     pub force_tol: f64,
@@ -418,11 +414,6 @@ fn parse_params(a: &Args) -> anyhow::Result<ShearParams> {
         "gamma" => StrainUnits::Gamma,
         u => bail!("--units must be dalpha or gamma (got {u:?})"),
     };
-    let probe_start = match a.probe_start.as_str() {
-        "low" => ProbeStart::BracketLow,
-        "last" => ProbeStart::LastRelaxed,
-        s => bail!("--probe-start must be low or last (got {s:?})"),
-    };
     let defaults = Schedule::default();
     let mut params = ShearParams {
         schedule: Schedule {
@@ -432,7 +423,6 @@ fn parse_params(a: &Args) -> anyhow::Result<ShearParams> {
             later_factor: a.later_factor.unwrap_or(defaults.later_factor),
             bracket_tol: a.bracket_tol,
             max_strain: a.max_strain,
-            probe_start,
             ..defaults
         },
         changes: a.changes,

@@ -135,8 +135,9 @@ pub enum Termination {
     Converged,
     /// Iteration budget used up before convergence.
     MaxIterations,
-    /// No overlapping pairs at fixed box: the packing is unjammed (U = 0 is an exact, trivial
-    /// minimum). A free box never stops for this: P0 > 0 compresses it.
+    /// No overlapping pairs at fixed box, or only pairs whose overlap rounds to zero (no
+    /// force): the packing is unjammed (U = 0 is an exact, trivial minimum). A free box never
+    /// stops for this: P0 > 0 compresses it.
     NoContacts,
     /// A non-finite number appeared in positions, forces or the box.
     NonFinite,
@@ -223,10 +224,10 @@ pub(crate) fn force_residual(
     e: &Evaluation,
     floor_factor: Real,
 ) -> (Real, Real) {
-    if e.contacts == 0 {
+    let fmean = e.force_sum / e.contacts.max(1) as Real;
+    if !(fmean > 0.0) {
         return (Real::INFINITY, Real::INFINITY);
     }
-    let fmean = e.force_sum / e.contacts as Real;
     let (network, rattlers) = ra.max_forces(&e.forces);
     let (network, rattlers) = (network / fmean, rattlers / fmean);
     let res = if ra.contacts == 0 || rattlers > RATTLER_FORCE_TOL {
@@ -334,8 +335,11 @@ pub fn minimize_until<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>
             return Ok(finish(p, nl, e, Termination::NonFinite, iter, evaluations));
         }
         // At fixed box an overlap-free state is an exact minimum; with a free box P0 keeps
-        // compressing it, so the run goes on.
-        if e.contacts == 0 && !free {
+        // compressing it, so the run goes on. Pairs whose squared distance is below d² but
+        // whose distance rounds to d are counted as contacts with zero force: a state of only
+        // such contacts is as unjammed as one without any (its residual is 0/0, and waiting
+        // for the last of them to open can take FIRE millions of iterations).
+        if !free && (e.contacts == 0 || !(e.force_sum > 0.0)) {
             return Ok(finish(p, nl, e, Termination::NoContacts, iter, evaluations));
         }
         let l = p.cell.area().sqrt();

@@ -20,6 +20,19 @@
 //! rattler analysis) the tangential term is dropped, a Gauss–Newton model that pushes rattlers
 //! straight out of their overlaps; the network itself gets the exact Hessian.
 //!
+//! **Loaded rattlers.** The rattler rule assumes force balance, and a particle can balance
+//! between two (nearly) collinear loaded contacts — for instance after a break leaves it with
+//! those two and a weak third one. The count rule calls it a rattler, but it carries load, and
+//! it is unstable sideways (the tangential terms u'/r < 0 of its two contacts); the
+//! Gauss–Newton model does not see that. A relaxed state must therefore also have no rattler
+//! contact whose force exceeds the force tolerance (relative to f̄). While one does, the
+//! relaxation goes on; a rattler at such an unstable balance (net force below
+//! `RATTLER_FORCE_TOL`·f̄, a negative eigenvalue of the exact Hessian of its loaded contacts
+//! with its neighbours held) is nudged by 1e-3 R_s along the unstable direction, and the
+//! instability then plays out within the same relaxation (typically an avalanche that FIRE
+//! finishes): a contact change of this kind is one event, not a break followed by a second
+//! change at the next strain. [`Relaxation::nudges`] counts the nudges.
+//!
 //! **Convergence** uses the same criterion as [`crate::fire`]: the largest net force on a
 //! non-rattler divided by the mean contact force must fall below max(force_tol, c·ε·L/f̄),
 //! the round-off floor (f̄ the mean contact force, L the larger box edge, ε the machine
@@ -28,7 +41,9 @@
 //! step is also accepted when it lowers the force norm while the energy rises by no more than
 //! that. Whenever Newton fails (iteration budget, negative curvature of the network — an
 //! instability —, or a line search that cannot make progress) the relaxation hands over to
-//! FIRE, which is slow but robust, and reports that in [`Relaxation::fire_fallback`].
+//! FIRE, which is slow but robust, and reports that in [`Relaxation::fire_fallback`]. FIRE's
+//! own criterion bounds rattler forces only loosely, so its result is checked again and, if
+//! a rattler is still loaded, relaxed in a further round (at most four rounds).
 
 use crate::{fire, BoxMode, FireParams, Outcome, Residuals, SimError, Termination};
 use jamkit_core::{
@@ -96,6 +111,9 @@ pub struct Relaxation {
     pub cg_iterations: usize,
     /// Whether FIRE had to finish the job.
     pub fire_fallback: bool,
+    /// How many times a loaded rattler at an unstable point was nudged along its unstable
+    /// direction (module docs).
+    pub nudges: usize,
 }
 
 /// One contact's Hessian block [Kxx, Kxy, Kyy] between particles i and j.
@@ -160,8 +178,11 @@ impl Newton {
         self.initial.clear();
         self.initial.extend_from_slice(&p.frac);
         let mut evaluations = 0usize;
+        let mut fire_iterations = 0usize;
         let mut cg_total = 0usize;
         let mut iter = 0usize;
+        let mut nudges = 0usize;
+        let mut fire_fallback = false;
         let outcome =
             |reason, iterations, evaluations, res: Real, tol: Real, floor, nl: &NeighborList| {
                 Outcome {
@@ -177,89 +198,119 @@ impl Newton {
                     floor,
                 }
             };
-        evaluate_into(p, nl, pot, &mut self.eval);
-        evaluations += 1;
+        // Rounds: Newton iterations, then (if Newton could not finish) FIRE; a round that ends
+        // with a loaded rattler at an unstable point nudges it and starts another.
+        let mut round = 0usize;
         loop {
-            if !self.eval.energy.is_finite() {
-                return Ok(Relaxation {
-                    outcome: outcome(
+            round += 1;
+            evaluate_into(p, nl, pot, &mut self.eval);
+            evaluations += 1;
+            let mut round_iter = 0usize;
+            let mut nudged = false;
+            loop {
+                if !self.eval.energy.is_finite() {
+                    let out = outcome(
                         Termination::NonFinite,
-                        iter,
+                        iter + fire_iterations,
                         evaluations,
                         Real::NAN,
                         Real::NAN,
                         Real::NAN,
                         nl,
-                    ),
-                    cg_iterations: cg_total,
-                    fire_fallback: false,
-                });
-            }
-            if self.eval.contacts == 0 {
-                return Ok(Relaxation {
-                    outcome: outcome(
+                    );
+                    return Ok(relaxation(out, cg_total, fire_fallback, nudges));
+                }
+                // no contact carrying force (see `Termination::NoContacts`): unjammed
+                if self.eval.contacts == 0 || !(self.eval.force_sum > 0.0) {
+                    let out = outcome(
                         Termination::NoContacts,
-                        iter,
+                        iter + fire_iterations,
                         evaluations,
                         0.0,
                         0.0,
                         0.0,
                         nl,
-                    ),
-                    cg_iterations: cg_total,
-                    fire_fallback: false,
-                });
+                    );
+                    return Ok(relaxation(out, cg_total, fire_fallback, nudges));
+                }
+                let cs = contacts(p, nl);
+                let ra = rattler_analysis(n, &cs);
+                let (res, floor) = fire::force_residual(p, &ra, &self.eval, params.floor_factor);
+                let tol = params.force_tol.max(floor);
+                let fmean = self.eval.force_sum / self.eval.contacts as Real;
+                if res < tol {
+                    let load = rattler_load(pot, &cs, &ra) / fmean;
+                    if load < tol {
+                        pin_centroid(p, &self.initial, &ra);
+                        let out = outcome(
+                            Termination::Converged,
+                            iter + fire_iterations,
+                            evaluations,
+                            res,
+                            tol,
+                            floor,
+                            nl,
+                        );
+                        return Ok(relaxation(out, cg_total, fire_fallback, nudges));
+                    }
+                    // a rattler still carries load: at an unstable point it is nudged off
+                    // it; otherwise Newton goes on and pushes it out of its overlaps
+                    if !nudged && nudge_unstable_rattler(p, pot, &cs, &ra, &self.eval, tol) {
+                        nudges += 1;
+                        nudged = true;
+                        nl.update(p)?;
+                        evaluate_into(p, nl, pot, &mut self.eval);
+                        evaluations += 1;
+                        continue;
+                    }
+                }
+                if round_iter >= params.max_iter {
+                    break;
+                }
+                iter += 1;
+                round_iter += 1;
+                // Inexact Newton (Eisenstat & Walker, SIAM J. Sci. Comput. 17, 16 (1996)): the
+                // linearisation error after a step is O(|f|²), so solving the linear system
+                // much below |f|·(|f|/f̄) is wasted; never below what the final criterion needs.
+                let fmax = max_norm(&self.eval.forces);
+                let target = (0.05 * tol * fmean).max(fmax * (fmax / fmean).min(1e-2));
+                let Some(cg_iters) = self.newton_direction(pot, &cs, &ra, target) else {
+                    break; // negative curvature: leave it to FIRE
+                };
+                cg_total += cg_iters;
+                if !self.line_search(p, nl, pot, params.max_step, &mut evaluations)? {
+                    break;
+                }
             }
-            let cs = contacts(p, nl);
-            let ra = rattler_analysis(n, &cs);
-            let (res, floor) = crate::fire::force_residual(p, &ra, &self.eval, params.floor_factor);
-            let tol = params.force_tol.max(floor);
-            if res < tol {
-                pin_centroid(p, &self.initial, &ra);
-                return Ok(Relaxation {
-                    outcome: outcome(
-                        Termination::Converged,
-                        iter,
-                        evaluations,
-                        res,
-                        tol,
-                        floor,
-                        nl,
-                    ),
-                    cg_iterations: cg_total,
-                    fire_fallback: false,
-                });
+            // Newton could not finish: FIRE from the current (descended) state.
+            let out = fire::minimize(p, nl, pot, BoxMode::Fixed, &params.fire)?;
+            fire_fallback = true;
+            fire_iterations += out.iterations;
+            evaluations += out.evaluations;
+            if !out.converged() || round >= MAX_ROUNDS {
+                // FIRE's criterion bounds rattler forces only loosely: the state is accepted
+                // as converged by the last round only if no rattler carries load either
+                let mut out = out;
+                if out.converged() {
+                    evaluate_into(p, nl, pot, &mut self.eval);
+                    evaluations += 1;
+                    let cs = contacts(p, nl);
+                    let ra = rattler_analysis(n, &cs);
+                    let fmean = self.eval.force_sum / self.eval.contacts.max(1) as Real;
+                    let load = rattler_load(pot, &cs, &ra) / fmean;
+                    if !(load < out.tolerance) {
+                        out.reason = Termination::MaxIterations;
+                        out.residuals.force = out.residuals.force.max(load);
+                    }
+                }
+                pin_centroid(p, &self.initial, &rattler_analysis(n, &contacts(p, nl)));
+                out.iterations = iter + fire_iterations;
+                out.evaluations = evaluations;
+                out.neighbor_builds = nl.builds() - builds0;
+                return Ok(relaxation(out, cg_total, fire_fallback, nudges));
             }
-            if iter >= params.max_iter {
-                break;
-            }
-            iter += 1;
-            let fmean = self.eval.force_sum / self.eval.contacts as Real;
-            // Inexact Newton (Eisenstat & Walker, SIAM J. Sci. Comput. 17, 16 (1996)): the
-            // linearisation error after a step is O(|f|²), so solving the linear system much
-            // below |f|·(|f|/f̄) is wasted; never below what the final criterion needs.
-            let fmax = max_norm(&self.eval.forces);
-            let target = (0.05 * tol * fmean).max(fmax * (fmax / fmean).min(1e-2));
-            let Some(cg_iters) = self.newton_direction(pot, &cs, &ra, target) else {
-                break; // negative curvature: leave it to FIRE
-            };
-            cg_total += cg_iters;
-            if !self.line_search(p, nl, pot, params.max_step, &mut evaluations)? {
-                break;
-            }
+            // FIRE converged: the next round checks the rattlers' load (and polishes)
         }
-        // Newton could not finish: FIRE from the current (descended) state.
-        let mut out = fire::minimize(p, nl, pot, BoxMode::Fixed, &params.fire)?;
-        pin_centroid(p, &self.initial, &rattler_analysis(n, &contacts(p, nl)));
-        out.iterations += iter;
-        out.evaluations += evaluations;
-        out.neighbor_builds = nl.builds() - builds0;
-        debug_assert_eq!(p.n(), n);
-        Ok(Relaxation {
-            outcome: out,
-            cg_iterations: cg_total,
-            fire_fallback: true,
-        })
     }
 
     /// Assemble the contact blocks and solve H·Δx = f into `self.dx` by PCG. Returns the
@@ -424,6 +475,130 @@ impl Newton {
     }
 }
 
+/// Rounds of Newton (and FIRE) a relaxation may take; a new round starts after a FIRE
+/// fallback whose result still has a loaded rattler.
+const MAX_ROUNDS: usize = 4;
+
+/// Displacement of a nudge along a rattler's unstable direction (R_s): far above round-off,
+/// far below the particle size; the instability does the rest.
+const NUDGE: Real = 1e-3;
+
+fn relaxation(
+    outcome: Outcome,
+    cg_iterations: usize,
+    fire_fallback: bool,
+    nudges: usize,
+) -> Relaxation {
+    Relaxation {
+        outcome,
+        cg_iterations,
+        fire_fallback,
+        nudges,
+    }
+}
+
+/// The largest contact force |u'| on a rattler (k·R_s; 0 if no rattler touches anything).
+/// In a relaxed state a rattler carries no load: with fewer than three contacts, or three
+/// that do not surround it, its contact forces cannot balance unless they vanish — or unless
+/// two of them are collinear, an unstable balance.
+pub(crate) fn rattler_load<P: PairPotential>(
+    pot: &P,
+    cs: &[Contact],
+    ra: &RattlerAnalysis,
+) -> Real {
+    cs.iter()
+        .filter(|c| ra.rattler[c.i as usize] || ra.rattler[c.j as usize])
+        .map(|c| {
+            let r = c.r[0].hypot(c.r[1]);
+            pot.eval(r, r + c.overlap).1.abs()
+        })
+        .fold(0.0, Real::max)
+}
+
+/// Nudge every rattler that sits at an unstable balance: its net force is below
+/// [`fire::RATTLER_FORCE_TOL`]·f̄, it carries load (a contact force of at least `tol`·f̄) and
+/// the exact 2×2 Hessian of its loaded contacts (neighbours held fixed),
+/// Σ u''·n̂n̂ᵀ + (u'/r)·(I − n̂n̂ᵀ), has a negative eigenvalue — two (nearly) collinear loaded
+/// contacts, whose tangential terms u'/r < 0 make it tip sideways. It moves by [`NUDGE`]
+/// along the eigenvector, towards its net force, or else away from its unloaded contacts.
+/// Returns whether any rattler moved.
+fn nudge_unstable_rattler<P: PairPotential>(
+    p: &mut Packing,
+    pot: &P,
+    cs: &[Contact],
+    ra: &RattlerAnalysis,
+    e: &Evaluation,
+    tol: Real,
+) -> bool {
+    let n = p.n();
+    let fmean = e.force_sum / e.contacts.max(1) as Real;
+    // per particle: loaded-contact Hessian, loaded flag, direction away from weak contacts
+    let mut h = vec![[0.0 as Real; 3]; n];
+    let mut loaded = vec![false; n];
+    let mut away = vec![[0.0 as Real; 2]; n];
+    for c in cs {
+        let (i, j) = (c.i as usize, c.j as usize);
+        if !(ra.rattler[i] || ra.rattler[j]) {
+            continue;
+        }
+        let r = c.r[0].hypot(c.r[1]);
+        let (_, du, ddu) = pot.eval(r, r + c.overlap);
+        let nh = [c.r[0] / r, c.r[1] / r]; // from j to i
+        for (m, sign) in [(i, 1.0), (j, -1.0)] {
+            if !ra.rattler[m] {
+                continue;
+            }
+            if du.abs() >= tol * fmean {
+                let kt = du / r;
+                h[m][0] += ddu * nh[0] * nh[0] + kt * (1.0 - nh[0] * nh[0]);
+                h[m][1] += (ddu - kt) * nh[0] * nh[1];
+                h[m][2] += ddu * nh[1] * nh[1] + kt * (1.0 - nh[1] * nh[1]);
+                loaded[m] = true;
+            } else {
+                away[m][0] += sign * nh[0];
+                away[m][1] += sign * nh[1];
+            }
+        }
+    }
+    let c = p.cell;
+    let mut moved = false;
+    for m in 0..n {
+        let f = e.forces[m];
+        if !loaded[m] || f[0].hypot(f[1]) > fire::RATTLER_FORCE_TOL * fmean {
+            continue;
+        }
+        let [a, b, d] = h[m];
+        let mean = 0.5 * (a + d);
+        let rad = (0.25 * (a - d) * (a - d) + b * b).sqrt();
+        let lambda = mean - rad;
+        if !(lambda < 0.0) {
+            continue;
+        }
+        // eigenvector of the lower eigenvalue
+        let v = if b.abs() > 0.0 {
+            [lambda - d, b]
+        } else if a <= d {
+            [1.0, 0.0]
+        } else {
+            [0.0, 1.0]
+        };
+        let len = v[0].hypot(v[1]);
+        let v = [v[0] / len, v[1] / len];
+        let along = |w: [Real; 2]| w[0] * v[0] + w[1] * v[1];
+        let s = if along(f) != 0.0 {
+            along(f).signum()
+        } else if along(away[m]) != 0.0 {
+            along(away[m]).signum()
+        } else {
+            1.0
+        };
+        let x = c.to_cart(p.frac[m]);
+        p.frac[m] = c.to_frac([x[0] + s * NUDGE * v[0], x[1] + s * NUDGE * v[1]]);
+        moved = true;
+    }
+    moved
+}
+
 /// Translate all particles so that the centroid of the network (the non-rattlers of `ra`, or
 /// all particles if there are none) is where it was in `initial`: a relaxation never moves
 /// the network as a whole (translations are null modes), whatever its rattlers or a FIRE
@@ -518,5 +693,82 @@ mod tests {
             let e = (d[0] - mean[0]).hypot(d[1] - mean[1]);
             assert!(e < 1e-8, "particle {i}: {e}");
         }
+    }
+
+    /// The case, made by hand: in a compressed triangular lattice (rigid, at fixed
+    /// box) a smaller particle X sits on a lattice site, held only by its two row neighbours
+    /// (collinear, loaded) and touched from above by a tiny particle W (a weak contact). The
+    /// count rule makes X a rattler (three contacts, its centre on the edge of their
+    /// triangle), and its net force is tiny: the old criterion accepted this state, a tipping
+    /// point. The relaxation must instead nudge X off it and let it settle against the
+    /// lattice below, leaving no rattler with load.
+    #[test]
+    fn a_loaded_rattler_between_collinear_contacts_is_nudged_and_relaxed() {
+        let with_weak = loaded_rattler_case(true);
+        let exact = loaded_rattler_case(false);
+        eprintln!("nudges: with weak contact {with_weak}, exactly balanced {exact}");
+        assert!(exact >= 1, "the exact tipping point needs a nudge");
+    }
+
+    /// Returns the number of nudges.
+    fn loaded_rattler_case(weak: bool) -> usize {
+        let (ax, ay) = (1.8, 1.732);
+        let (nx, ny) = (6usize, 6usize);
+        let cell = jamkit_core::Cell::new(nx as Real * ax, 0.0, ny as Real * ay).unwrap();
+        let mut cart = Vec::new();
+        let mut radii = Vec::new();
+        for k in 0..ny {
+            for i in 0..nx {
+                cart.push([(i as Real + 0.5 * (k % 2) as Real) * ax, k as Real * ay]);
+                radii.push(1.0);
+            }
+        }
+        let x = 2 * nx + 2; // row 2, column 2
+        radii[x] = 0.85; // overlap 0.05 with its row neighbours, gap 0.1 to the diagonals
+                         // W touches X from above (or, without the weak contact, sits out of reach)
+        let above = [
+            cart[x][0],
+            cart[x][1] + 0.85 + 0.1 - if weak { 1e-9 } else { -0.02 },
+        ];
+        cart.push(above);
+        radii.push(0.1);
+        let w = radii.len() - 1;
+        let frac = cart.iter().map(|&c| cell.to_frac(c)).collect();
+        let mut p = Packing::new(cell, frac, radii, 0.0).unwrap();
+        let pot = Harmonic::default();
+        let mut nl = NeighborList::new(0.3);
+        nl.build(&p).unwrap();
+        let cs = contacts(&p, &nl);
+        let ra = rattler_analysis(p.n(), &cs);
+        let of = |m: usize| {
+            cs.iter()
+                .filter(|c| c.i as usize == m || c.j as usize == m)
+                .count()
+        };
+        assert!(ra.rattler[x] && ra.rattler[w], "X and W are rattlers");
+        assert_eq!((of(x), of(w)), if weak { (3, 1) } else { (2, 0) });
+        let y0 = p.pos(x)[1];
+        let r = Newton::new()
+            .relax(&mut p, &mut nl, &pot, &NewtonParams::default())
+            .unwrap();
+        assert!(r.outcome.converged(), "{r:?}");
+        nl.update(&p).unwrap();
+        let cs = contacts(&p, &nl);
+        let ra = rattler_analysis(p.n(), &cs);
+        let e = jamkit_core::evaluate(&p, &nl, &pot);
+        let fmean = e.force_sum / e.contacts as Real;
+        let load = rattler_load(&pot, &cs, &ra) / fmean;
+        assert!(load < r.outcome.tolerance, "rattler load {load:e}");
+        // X tipped away from W, into the lattice below, and joined the network
+        let dy = p.cell.min_image([0.0, (p.pos(x)[1] - y0) / p.cell.lyy])[1];
+        assert!(dy.abs() > 0.05 && (!weak || dy < 0.0), "X moved by {dy}");
+        assert!(!ra.rattler[x], "X is held by four contacts now");
+        // a true minimum: relaxing again changes nothing and needs no nudge
+        let again = Newton::new()
+            .relax(&mut p, &mut nl, &pot, &NewtonParams::default())
+            .unwrap();
+        assert!(again.outcome.converged() && again.nudges == 0, "{again:?}");
+        assert!(again.outcome.iterations <= 1, "{again:?}");
+        r.nudges
     }
 }

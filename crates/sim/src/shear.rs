@@ -12,9 +12,10 @@
 //! * stepping up: the previous step;
 //! * a bisection probe: the highest relaxed strain below it that shows no change (the lower
 //!   end of the bracket), so that every probe is approached from below, along the path the
-//!   forward shear takes, and its network is judged on the state relaxed at that strain
-//!   ([`ProbeStart::LastRelaxed`] instead starts from the last probe, as the reference code
-//!   does; the two differ only across hysteretic changes);
+//!   forward shear takes, and its network is judged on the state relaxed at that strain. The
+//!   reference code does the same: before every probe it restores the last relaxed state
+//!   below the change (after a probe that shows a change it goes back to the pre-step
+//!   state);
 //! * the next search: the first state with the previous change (the upper end of its
 //!   bracket), at strains x_after·10^(k/16) — what the reference code does, so the step
 //!   sequence matches its files.
@@ -71,19 +72,6 @@ pub enum StrainUnits {
     DAlpha,
 }
 
-/// Which relaxed state a bisection probe starts from.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ProbeStart {
-    /// The lower end of the bracket: every probe is approached from below, as in a forward
-    /// shear (the default).
-    BracketLow,
-    /// The last relaxed probe, wherever it lies — the reference code's choice. Across a
-    /// hysteretic (bistable) change a probe started above the change can stay on the new
-    /// branch, and the bisection then brackets the new branch's lower end instead of the
-    /// strain at which forward shear leaves the old branch.
-    LastRelaxed,
-}
-
 /// The contact-change search schedule (defaults: the reference code's).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Schedule {
@@ -104,8 +92,6 @@ pub struct Schedule {
     pub g0_strain: Real,
     /// Relative strain step ε of the modulus probe after each change (1e-4).
     pub modulus_step: Real,
-    /// Starting state of bisection probes.
-    pub probe_start: ProbeStart,
 }
 
 impl Default for Schedule {
@@ -119,7 +105,6 @@ impl Default for Schedule {
             max_strain: 1.0,
             g0_strain: 1e-7,
             modulus_step: 1e-4,
-            probe_start: ProbeStart::BracketLow,
         }
     }
 }
@@ -660,18 +645,13 @@ pub fn find_changes(
             x *= factor;
         };
         // 2. bisect in log strain (arithmetically while the lower end is γ = 0)
-        let mut last_is_hi = true;
         while hi.x > lo.x * (1.0 + sch.bracket_tol) {
             let mid = if lo.x > 0.0 {
                 (lo.x * hi.x).sqrt()
             } else {
                 0.5 * hi.x
             };
-            let base = match (sch.probe_start, last_is_hi) {
-                (ProbeStart::LastRelaxed, true) => &hi.packing,
-                _ => &lo.packing,
-            };
-            let s = path.relax_at(base, mid)?;
+            let s = path.relax_at(&lo.packing, mid)?;
             record(observer, k, Phase::Bisect, &s, &reference)?;
             if !usable(&s.relaxation) {
                 run.stop = not_converged(&s.relaxation);
@@ -679,13 +659,11 @@ pub fn find_changes(
             }
             if s.analysis.network != reference.network {
                 hi = s;
-                last_is_hi = true;
             } else {
                 if k == 0 {
                     fit_points.push((s.summary.gamma, s.summary.stress[1] - run.start.stress[1]));
                 }
                 lo = s;
-                last_is_hi = false;
             }
         }
         let change = classify(&reference, &hi.analysis)
@@ -775,43 +753,6 @@ pub fn shear_steps(
         prev = s;
     }
     Ok(run)
-}
-
-/// Timing of [`bench_shear`].
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct BenchResult {
-    /// Wall time of the search (s), excluding packing creation.
-    pub seconds: Real,
-    /// Relaxations performed.
-    pub relaxations: usize,
-    /// Changes found.
-    pub changes: usize,
-    /// Why the search ended.
-    pub stop: StopReason,
-}
-
-/// Benchmark: create a packing (N, P0, seed, index) and time the search for `changes`
-/// contact changes with the default schedule.
-pub fn bench_shear(
-    n: usize,
-    p0: Real,
-    seed: u64,
-    index: u64,
-    changes: usize,
-) -> Result<BenchResult, SimError> {
-    let made = crate::create::create(&crate::create::CreateParams::new(n, p0, seed, index))?;
-    let params = ShearParams {
-        changes,
-        ..Default::default()
-    };
-    let t = std::time::Instant::now();
-    let run = find_changes(&made.packing, &params, &mut NoObserver)?;
-    Ok(BenchResult {
-        seconds: t.elapsed().as_secs_f64(),
-        relaxations: run.relaxations,
-        changes: run.events.len(),
-        stop: run.stop,
-    })
 }
 
 #[cfg(test)]

@@ -6,10 +6,19 @@ use std::path::PathBuf;
 use faer::Par;
 use jamkit_core::hessian::hessian_entries;
 use jamkit_core::{contacts, rattler_analysis, Cell, Harmonic, NeighborList, Packing, Real};
+use jamkit_sim::newton::{Newton, NewtonParams};
 use jamkit_sim::response::{
-    dense_modes, first_root, linear_response, refine_event, relax_network_newton, ResponseError,
-    ResponseParams,
+    dense_modes, first_root, linear_response, refine_event, ResponseError, ResponseParams,
 };
+
+/// Relax `p` at fixed box with the contact-change search's relaxer.
+fn relax(p: &mut Packing) {
+    let mut nl = NeighborList::new(0.3);
+    let r = Newton::new()
+        .relax(p, &mut nl, &Harmonic::default(), &NewtonParams::default())
+        .unwrap();
+    assert!(r.outcome.converged(), "{r:?}");
+}
 
 fn data_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/reference")
@@ -176,11 +185,11 @@ fn modulus_and_displacements_match_newton_relaxation() {
         let r = linear_response(&p, &Harmonic::default(), &params()).unwrap();
         let active = network(&p);
         let mut base = p.clone();
-        relax_network_newton(&mut base, &Harmonic::default(), &active, 3).unwrap();
+        relax(&mut base);
         let sheared = |gamma: Real| {
             let mut q = base.clone();
             q.set_cell_affine(q.cell.sheared(gamma));
-            relax_network_newton(&mut q, &Harmonic::default(), &active, 3).unwrap();
+            relax(&mut q);
             q
         };
         // stress slope: central difference at γ = ±1e-7 (the quadratic term cancels)
@@ -336,24 +345,6 @@ fn bad_input_gives_errors() {
     let mut p = read_reference("N16~P1e-3~0001.txt");
     p.frac[3][0] = Real::NAN;
     assert!(linear_response(&p, &Harmonic::default(), &params()).is_err());
-}
-
-/// Benchmark (not timed in CI): `cargo test --profile ci -p jamkit-sim --test response --
-/// --ignored --nocapture benchmark_response`. Prints phase times and peak RSS for N = 1024 and
-/// N = 65536 on one core (`Par::Seq`).
-#[test]
-#[ignore]
-fn benchmark_response() {
-    for n in [1024, 65536] {
-        let t = std::time::Instant::now();
-        let p = jamkit_sim::response::benchmark_packing(n, 1).unwrap();
-        eprintln!(
-            "N = {n}: benchmark packing made in {:.1} s",
-            t.elapsed().as_secs_f64()
-        );
-        let b = jamkit_sim::response::benchmark(&p, Par::Seq).unwrap();
-        eprintln!("{}", serde_json::to_string_pretty(&b).unwrap());
-    }
 }
 
 /// A packing made at fixed box (P₀ = 0, so P ≠ P₀): the (P − P₀) terms that relate the

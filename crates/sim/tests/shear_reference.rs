@@ -5,14 +5,17 @@
 //!
 //! Two kinds of difference were investigated and are checked for what they are rather than
 //! passed by looser tolerances: contacts that are exact twins in the input (equal overlaps to
-//! round-off, by a symmetry of the packing) change together in f64, and hysteretic changes,
-//! where the reference's probe protocol ([`ProbeStart::LastRelaxed`]) must reproduce its
-//! number while forward shear leaves the old branch at a larger strain.
+//! round-off, by a symmetry of the packing) change together in f64, and a change across a
+//! bistable window (N16~P1e-1~0001 #1), where the new branch already exists at the
+//! reference's strain but forward shear from below stays on the old one until it vanishes.
+//! The reference restores a relaxed state below the change before every probe, as our
+//! search does; starting probes from the last probe instead (a mode jamkit had, removed)
+//! happened to land on the new branch there, but reported spurious changes elsewhere.
 
 use jamkit_core::{contacts, NeighborList, Packing, Real};
 use jamkit_sim::shear::{
-    find_changes, ChangeEvent, ChangeKind, NoObserver, Phase, ProbeStart, ShearObserver,
-    ShearParams, StepRecord, StopReason,
+    classify, find_changes, ChangeEvent, ChangeKind, NoObserver, Phase, ShearObserver, ShearParams,
+    ShearPath, StepRecord, StopReason,
 };
 use jamkit_sim::SimError;
 use std::collections::HashMap;
@@ -142,25 +145,18 @@ fn changes_match_the_reference_code() {
                 break;
             }
             if rel > tol {
-                // A hysteretic change: the reference starts bisection probes from its last
-                // probe, which above the change can stay on the new branch; forward shear from
-                // below leaves the old branch later. The reference's own probe protocol must
-                // then reproduce its number.
-                let mut theirs = params.clone();
-                theirs.schedule.probe_start = ProbeStart::LastRelaxed;
-                theirs.changes = k;
-                let r = find_changes(&p, &theirs, &mut NoObserver).unwrap();
+                // A change across a bistable window: the new branch already exists at the
+                // reference's (smaller) strain, while forward shear from below stays on the old
+                // one until it disappears. Which branch a probe lands on then depends on the
+                // state it starts from; both branches must exist at the reference's strain.
                 let ok = multi
                     && e.after.dalpha > post
-                    && r.events.get(k - 1).is_some_and(|f| {
-                        f.change.made == made
-                            && f.change.broken == broken
-                            && (f.after.dalpha - post).abs() <= 1e-5 * post
-                    });
+                    && post > e.before.dalpha * 0.9
+                    && bistable_at(&p, &params, k, post, &made, &broken);
                 if ok {
                     explained.push(format!(
-                        "{file} cc{k}: hysteretic; forward shear Δα {:.10e}, reference probes {:.10e}",
-                        e.after.dalpha, r.events[k - 1].after.dalpha
+                        "{file} cc{k}: bistable window: forward shear leaves the old branch at Δα {:.10e}, the new branch exists at the reference's {post:.10e}",
+                        e.after.dalpha
                     ));
                     continue; // same post-change network: later changes stay comparable
                 }
@@ -178,6 +174,60 @@ fn changes_match_the_reference_code() {
         "more exceptions than investigated: {explained:#?}"
     );
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// Keeps the relaxed packing just after each change.
+struct AfterStates(Vec<Packing>);
+
+impl ShearObserver for AfterStates {
+    fn step(&mut self, _: &StepRecord) -> Result<(), SimError> {
+        Ok(())
+    }
+    fn event(&mut self, _: &ChangeEvent, after: &Packing) -> Result<(), SimError> {
+        self.0.push(after.clone());
+        Ok(())
+    }
+}
+
+/// Whether, at strain `x` (Δα) below our change k, the state relaxed from just above the
+/// change (our post-change packing, started at `x`) carries the reference's change relative
+/// to the search's network, while the forward path from below (our pre-change state) does
+/// not: two relaxed branches at one strain.
+fn bistable_at(
+    p: &Packing,
+    params: &ShearParams,
+    k: usize,
+    x: Real,
+    made: &[(u32, u32)],
+    broken: &[(u32, u32)],
+) -> bool {
+    let mut after = AfterStates(Vec::new());
+    let run = find_changes(
+        p,
+        &ShearParams {
+            changes: k,
+            ..params.clone()
+        },
+        &mut after,
+    )
+    .unwrap();
+    let (Some(event), Some(post)) = (run.events.get(k - 1), after.0.get(k - 1)) else {
+        return false;
+    };
+    let mut path = ShearPath::new(p, params);
+    // the search's reference network: the start, or just after the previous change
+    let reference = if k == 1 {
+        path.relax_at(p, 0.0).unwrap().analysis
+    } else {
+        let prev = &after.0[k - 2];
+        path.relax_at(prev, run.events[k - 2].after.dalpha)
+            .unwrap()
+            .analysis
+    };
+    let from_above = path.relax_at(post, x).unwrap();
+    let new_branch = classify(&reference, &from_above.analysis)
+        .is_some_and(|c| c.made == made && c.broken == broken);
+    new_branch && event.before.dalpha > x
 }
 
 /// A small packing at low pressure unjams under shear after a few changes: the loss of every
