@@ -771,4 +771,53 @@ mod tests {
         assert!(again.outcome.iterations <= 1, "{again:?}");
         r.nudges
     }
+
+    /// A pair whose squared distance is below d² but whose distance rounds to d counts as a
+    /// contact without force. A state of only such contacts is unjammed: both relaxers must
+    /// say so at once (FIRE used to run its whole budget on it, 0/0 residual and all — the
+    /// shear searches of small packings that ended `not_converged`).
+    #[test]
+    fn zero_force_contacts_are_unjammed() {
+        let cell = jamkit_core::Cell::square(10.0).unwrap();
+        let pot = Harmonic::default();
+        // particle 1 just inside contact distance along x, then lifted a little at a time in
+        // y until r² is within the last ulps below fl(d²) (d = 2.4, whose square rounds up),
+        // where √(r²) ≥ d: a contact by the r² test, without force
+        let d: Real = 1.0 + 1.4;
+        let mut sx: Real = 0.24;
+        while (10.0 * sx) * (10.0 * sx) >= d * d {
+            sx = sx.next_down();
+        }
+        let mut t: Real = 0.0;
+        let p = loop {
+            let p =
+                Packing::new(cell, vec![[0.0, 0.5], [sx, 0.5 + t]], vec![1.0, 1.4], 0.0).unwrap();
+            let mut nl = NeighborList::new(0.3);
+            nl.build(&p).unwrap();
+            let e = jamkit_core::evaluate(&p, &nl, &pot);
+            assert_eq!(e.contacts, 1, "lifted out of contact at t = {t:e}");
+            if !(e.force_sum > 0.0) {
+                break p;
+            }
+            t += 1e-10;
+        };
+        let mut a = p.clone();
+        let mut nl = NeighborList::new(0.3);
+        let r = Newton::new()
+            .relax(&mut a, &mut nl, &pot, &NewtonParams::default())
+            .unwrap();
+        assert_eq!(r.outcome.reason, Termination::NoContacts, "{r:?}");
+        assert_eq!(r.outcome.iterations, 0);
+        let mut b = p.clone();
+        let f = fire::minimize(
+            &mut b,
+            &mut nl,
+            &pot,
+            BoxMode::Fixed,
+            &FireParams::default(),
+        )
+        .unwrap();
+        assert_eq!(f.reason, Termination::NoContacts, "{f:?}");
+        assert_eq!(f.iterations, 0);
+    }
 }

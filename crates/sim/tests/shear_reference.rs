@@ -272,7 +272,7 @@ impl ShearObserver for Strains {
 /// The schedule is the reference code's, step for step: its shear files list every relaxed
 /// strain (Δα, first column) of the three searches, and ours are the same numbers — for every
 /// reference packing but the two whose first change differs for the reasons investigated in
-/// [`changes_match_the_reference_code`] (a hysteretic change; degenerate twin contacts).
+/// [`changes_match_the_reference_code`] (a change across a bistable window; degenerate twin contacts).
 #[test]
 fn schedule_reproduces_the_reference_strain_sequences() {
     let explained = ["N16~P1e-1~0001", "N16~P1e-3~0008"];
