@@ -25,7 +25,8 @@
 //! those two and a weak third one. The count rule calls it a rattler, but it carries load, and
 //! it is unstable sideways (the tangential terms u'/r < 0 of its two contacts); the
 //! Gauss–Newton model does not see that. A relaxed state must therefore also have no rattler
-//! contact whose force exceeds the force tolerance (relative to f̄). While one does, the
+//! contact whose force exceeds the force tolerance (relative to f̄; near unjamming, 4 times
+//! the round-off floor, since a single overlap is noisier than the mean). While one does, the
 //! relaxation goes on; a rattler at such an unstable balance (net force below
 //! `RATTLER_FORCE_TOL`·f̄, a negative eigenvalue of the exact Hessian of its loaded contacts
 //! with its neighbours held) is nudged by 1e-3 R_s along the unstable direction, and the
@@ -240,7 +241,8 @@ impl Newton {
                 let fmean = self.eval.force_sum / self.eval.contacts as Real;
                 if res < tol {
                     let load = rattler_load(pot, &cs, &ra) / fmean;
-                    if load < tol {
+                    let load_tol = tol.max(LOAD_FLOOR_FACTOR * floor);
+                    if load < load_tol {
                         pin_centroid(p, &self.initial, &ra);
                         let out = outcome(
                             Termination::Converged,
@@ -255,7 +257,7 @@ impl Newton {
                     }
                     // a rattler still carries load: at an unstable point it is nudged off
                     // it; otherwise Newton goes on and pushes it out of its overlaps
-                    if !nudged && nudge_unstable_rattler(p, pot, &cs, &ra, &self.eval, tol) {
+                    if !nudged && nudge_unstable_rattler(p, pot, &cs, &ra, &self.eval, load_tol) {
                         nudges += 1;
                         nudged = true;
                         nl.update(p)?;
@@ -298,7 +300,7 @@ impl Newton {
                     let ra = rattler_analysis(n, &cs);
                     let fmean = self.eval.force_sum / self.eval.contacts.max(1) as Real;
                     let load = rattler_load(pot, &cs, &ra) / fmean;
-                    if !(load < out.tolerance) {
+                    if !(load < out.tolerance.max(LOAD_FLOOR_FACTOR * out.floor)) {
                         out.reason = Termination::MaxIterations;
                         out.residuals.force = out.residuals.force.max(load);
                     }
@@ -478,6 +480,12 @@ impl Newton {
 /// Rounds of Newton (and FIRE) a relaxation may take; a new round starts after a FIRE
 /// fallback whose result still has a loaded rattler.
 const MAX_ROUNDS: usize = 4;
+
+/// The load of a rattler is one contact's force, not a mean: near unjamming, when the mean
+/// contact force approaches the round-off of the positions, single overlaps carry several
+/// times the mean's floor of noise. A rattler contact counts as loaded only above this times
+/// the (relative) floor, as well as above the tolerance.
+const LOAD_FLOOR_FACTOR: Real = 4.0;
 
 /// Displacement of a nudge along a rattler's unstable direction (R_s): far above round-off,
 /// far below the particle size; the instability does the rest.
