@@ -25,7 +25,7 @@
 //! those two and a weak third one. The count rule calls it a rattler, but it carries load, and
 //! it is unstable sideways (the tangential terms u'/r < 0 of its two contacts); the
 //! Gauss–Newton model does not see that. A relaxed state must therefore also have no rattler
-//! contact whose force exceeds the force tolerance (relative to f̄; near unjamming, 4 times
+//! contact whose force exceeds the force tolerance (relative to f̄; near unjamming, 16 times
 //! the round-off floor, since a single overlap is noisier than the mean). While one does, the
 //! relaxation goes on; a rattler at such an unstable balance (net force below
 //! `RATTLER_FORCE_TOL`·f̄, a negative eigenvalue of the exact Hessian of its loaded contacts
@@ -485,7 +485,7 @@ const MAX_ROUNDS: usize = 4;
 /// contact force approaches the round-off of the positions, single overlaps carry several
 /// times the mean's floor of noise. A rattler contact counts as loaded only above this times
 /// the (relative) floor, as well as above the tolerance.
-const LOAD_FLOOR_FACTOR: Real = 4.0;
+const LOAD_FLOOR_FACTOR: Real = 16.0;
 
 /// Displacement of a nudge along a rattler's unstable direction (R_s): far above round-off,
 /// far below the particle size; the instability does the rest.
