@@ -26,7 +26,7 @@ use anyhow::{bail, Context};
 use jamkit_io::{write_jamkit, CsvAppender, JamkitPacking, Metadata};
 use jamkit_sim::response::{linear_response, ResponseParams};
 use jamkit_sim::shear::{
-    find_changes, shear_steps, ChangeEvent, ProbeStart, Schedule, ShearObserver, ShearParams,
+    find_changes, shear_steps, ChangeEvent, Schedule, ShearObserver, ShearParams,
     StateSummary, StepRecord, StopReason, StrainUnits,
 };
 use jamkit_sim::SimError;
@@ -69,10 +69,6 @@ pub struct Args {
     /// Largest strain tried (positive, at most 10).
     #[arg(long, default_value_t = 1.0, allow_hyphen_values = true, value_parser = crate::values::strain)]
     pub max_strain: f64,
-    /// Where bisection probes start: low (the bracket's lower end, default) or last (the
-    /// last probe, as the reference code).
-    #[arg(long, default_value = "low")]
-    pub probe_start: String,
     /// Force tolerance: largest non-rattler net force / mean contact force (in (0, 1]).
     #[arg(long, default_value = "1e-12", allow_hyphen_values = true, value_parser = crate::values::tolerance)]
     pub force_tol: f64,
@@ -544,7 +540,6 @@ struct Manifest {
     later_factor: Option<f64>,
     bracket_tol: f64,
     max_strain: f64,
-    probe_start: String,
     force_tol: f64,
 }
 
@@ -589,7 +584,6 @@ fn manifest(a: &Args, p: &jamkit_core::Packing) -> Manifest {
         later_factor: a.later_factor,
         bracket_tol: a.bracket_tol,
         max_strain: a.max_strain,
-        probe_start: a.probe_start.clone(),
         force_tol: a.force_tol,
     }
 }
@@ -598,11 +592,6 @@ fn parse_params(a: &Args) -> anyhow::Result<ShearParams> {
     let units = match a.units {
         Units::Dalpha => StrainUnits::DAlpha,
         Units::Gamma => StrainUnits::Gamma,
-    };
-    let probe_start = match a.probe_start.as_str() {
-        "low" => ProbeStart::BracketLow,
-        "last" => ProbeStart::LastRelaxed,
-        s => bail!("--probe-start must be low or last (got {s:?})"),
     };
     let defaults = Schedule::default();
     let mut params = ShearParams {
@@ -613,7 +602,6 @@ fn parse_params(a: &Args) -> anyhow::Result<ShearParams> {
             later_factor: a.later_factor.unwrap_or(defaults.later_factor),
             bracket_tol: a.bracket_tol,
             max_strain: a.max_strain,
-            probe_start,
             ..defaults
         },
         changes: a.changes,
