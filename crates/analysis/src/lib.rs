@@ -8,6 +8,11 @@
 //! and its class fractions, and how well linear response predicts the first change (same pair,
 //! and the ratio γ*_LR/γ*). The scaling variable N²P of the paper is listed with each ensemble.
 
+pub mod data;
+pub mod plot;
+pub mod stats;
+pub mod synth;
+
 use jamkit_io::study::MemberRecord;
 use serde::Serialize;
 use std::fmt::Write as _;
