@@ -9,9 +9,14 @@
 //! and the ratio γ*_LR/γ*). The scaling variable N²P of the paper is listed with each ensemble.
 
 pub mod data;
+pub mod figures;
 pub mod plot;
+pub mod report;
 pub mod stats;
+pub mod summary;
 pub mod synth;
+
+pub use report::write_html_report;
 
 use jamkit_io::study::MemberRecord;
 use serde::Serialize;

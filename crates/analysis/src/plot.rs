@@ -35,6 +35,8 @@ pub enum Marker {
 pub enum Style {
     /// A solid polyline.
     Line,
+    /// A solid polyline of a width (pixels), for transition diagrams.
+    Thick(u32),
     /// A dashed polyline.
     Dashed,
     /// A staircase through the points (for CDFs and histograms).
@@ -483,6 +485,9 @@ fn draw_panel<DB: DrawingBackend>(
                         PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2))
                     });
                 }
+            }
+            Style::Thick(w) => {
+                chart.draw_series(LineSeries::new(pts, c.mix(0.7).stroke_width(*w)))?;
             }
             Style::Dashed => {
                 let a = chart.draw_series(DashedLineSeries::new(pts, 6, 4, c.stroke_width(2)))?;
