@@ -59,6 +59,11 @@ fn per_n(
         .collect()
 }
 
+fn unlabelled(mut v: Vec<Series>) -> Vec<Series> {
+    v.iter_mut().for_each(|s| s.label.clear());
+    v
+}
+
 fn p_label(p: f64) -> String {
     let e = p.log10();
     if (e - e.round()).abs() < 1e-6 {
@@ -70,13 +75,18 @@ fn p_label(p: f64) -> String {
 
 /// A guide line y = c·x^β over [x0, x1].
 fn guide(label: &str, c: f64, beta: f64, x0: f64, x1: f64) -> Series {
+    guide_c(label, c, beta, x0, x1, colors::GREY)
+}
+
+/// A guide line of a colour.
+fn guide_c(label: &str, c: f64, beta: f64, x0: f64, x1: f64, col: (u8, u8, u8)) -> Series {
     let pts = (0..=20)
         .map(|k| {
             let x = x0 * (x1 / x0).powf(k as f64 / 20.0);
             (x, c * x.powf(beta))
         })
         .collect();
-    Series::new(label, colors::GREY, Style::Dashed, pts)
+    Series::new(label, col, Style::Dashed, pts)
 }
 
 fn range_of(pts: impl Iterator<Item = f64>) -> (f64, f64) {
@@ -267,7 +277,7 @@ pub fn fig04(s: &[EnsembleSummary]) -> FigResult {
         x_log: true,
         y_log: true,
         x_range: Some((ps[0] / 2.0, ps[ps.len() - 1] * 2.0)),
-        y_range: Some((n0 / 1.4, n1 * 1.4)),
+        y_range: Some((n0 / 1.4, n1 * 6.0)),
         series: vec![
             Series::new(
                 "rejected",
@@ -370,8 +380,22 @@ pub fn fig05(s: &[EnsembleSummary]) -> FigResult {
     let mk = |x: &dyn Fn(&EnsembleSummary) -> f64, title: &str, xl: &str| -> Panel {
         let mut series = per_n_err(s, Marker::Dot, |e| with_sem(e, x(e), e.n * e.n));
         let (x0, x1) = range_of(s.iter().map(x));
-        series.push(guide("∝ x", 2.0, 1.0, x0, (x1).min(1.0).max(x0 * 10.0)));
-        series.push(guide("∝ x^0.5", 1.8, 0.5, x0.max(1.0).min(x1 / 10.0), x1));
+        series.push(guide_c(
+            "∝ x",
+            0.8,
+            1.0,
+            x0,
+            x1.min(1.0).max(x0 * 10.0),
+            colors::BLUE,
+        ));
+        series.push(guide_c(
+            "∝ x^0.5",
+            0.6,
+            0.5,
+            x0.max(1.0).min(x1 / 10.0),
+            x1,
+            colors::RED,
+        ));
         Panel {
             title: title.into(),
             x_label: xl.into(),
@@ -519,8 +543,16 @@ pub fn fig09(s: &[EnsembleSummary]) -> FigResult {
             "no members with both a simulated first change and a linear-response prediction".into(),
         );
     }
-    let (lo, hi) = (0.7, 1.3);
-    let edges = stats::linear_edges(lo, hi, 60);
+    // window: the 1–99 % range of all ratios, symmetric about 1
+    let pooled: Vec<f64> = s.iter().flat_map(|e| e.lr_ratio.iter().copied()).collect();
+    let w = ((stats::quantile(&pooled, 0.01) - 1.0)
+        .abs()
+        .max((stats::quantile(&pooled, 0.99) - 1.0).abs())
+        * 1.2)
+        .clamp(0.03, 0.5);
+    let w = (w * 100.0).ceil() / 100.0;
+    let (lo, hi) = (1.0 - w, 1.0 + w);
+    let edges = stats::linear_edges(lo, hi, 50);
     let panel = |p: f64, tag: &str| -> Panel {
         let ens: Vec<&EnsembleSummary> = s.iter().filter(|e| e.p == p).collect();
         let k = sizes(s).len();
@@ -625,6 +657,7 @@ pub fn fig13(s: &[EnsembleSummary]) -> (FigResult, Option<stats::RangeFit>) {
     };
     let neg = Panel {
         title: "(b) fraction G1 < 0".into(),
+        legend_upper_left: true,
         x_label: "N²P·log10(N)^−0.7".into(),
         y_label: "Pr(G1 < 0)".into(),
         x_log: true,
@@ -670,6 +703,7 @@ pub fn fig13(s: &[EnsembleSummary]) -> (FigResult, Option<stats::RangeFit>) {
     };
     let width = Panel {
         title: "(c) robust width of G1/G0".into(),
+        legend_upper_left: true,
         x_label: "x = N²P·log10(N)^−0.7".into(),
         y_label: "S(G1/G0)".into(),
         x_log: true,
@@ -909,6 +943,7 @@ pub fn fig11(s: &[EnsembleSummary]) -> FigResult {
             Panel {
                 title: "(a) ℵ(q, r)".into(),
                 x_label: "r".into(),
+                y_range: Some((0.0, 1.6 * grid.iter().map(|g| g.2).fold(1e-3, f64::max))),
                 y_label: "ℵ (decades²)".into(),
                 series: lines,
                 legend_upper_left: true,
@@ -960,7 +995,7 @@ pub fn fig10(s: &[EnsembleSummary]) -> FigResult {
             x_log: true,
             y_log: true,
             series,
-            legend_upper_left: true,
+            legend_upper_left: false,
             ..Default::default()
         }
     };
@@ -976,9 +1011,9 @@ pub fn fig10(s: &[EnsembleSummary]) -> FigResult {
         y_label: "P_mk^LR".into(),
         x_log: true,
         y_log: true,
-        series: per_n(s, Style::Points(Marker::Dot, 3), |e| {
+        series: unlabelled(per_n(s, Style::Points(Marker::Dot, 3), |e| {
             Some((e.n2p_log(), 1.0 / (1.0 + e.gamma_mk_lr / e.gamma_bk_lr)))
-        }),
+        })),
         ..Default::default()
     }));
     b.inset_upper_left = false;
@@ -1324,9 +1359,9 @@ pub fn fig17(s: &[EnsembleSummary]) -> FigResult {
         ),
         panels: vec![
             p("(a) Schreck et al.", "N²P", "N^2.35·γcc", corey),
-            p("(b) residual", "N²P", "N^2.35·γcc / (N²P)^0.75", corey_res),
+            p("(b) residual", "N²P", "N^2.35·γcc / (N²P)^0.75", unlabelled(corey_res)),
             p("(c) Wyart", "N^1.8·P", "N^1.95·γcc", wy),
-            p("(d) residual", "N^1.8·P", "N^1.95·γcc / x", wy_res),
+            p("(d) residual", "N^1.8·P", "N^1.95·γcc / x", unlabelled(wy_res)),
         ],
         cols: 2,
     })

@@ -306,9 +306,9 @@ impl Figure {
             draw_panel(a, p, 15).map_err(|e| self.err(e))?;
             if let Some(ins) = &p.inset {
                 let (w, h) = a.dim_in_pixel();
-                let (iw, ih) = (w * 42 / 100, h * 40 / 100);
+                let (iw, ih) = (w * 40 / 100, h * 36 / 100);
                 let (x0, y0) = if p.inset_upper_left {
-                    (w * 20 / 100, h * 9 / 100)
+                    (w * 19 / 100, h * 6 / 100)
                 } else {
                     (w - iw - w * 4 / 100, h - ih - h * 20 / 100)
                 };
@@ -394,9 +394,30 @@ fn tick_label(v: f64, log: bool) -> String {
         if (v - r).abs() < 1e-6 {
             return format!("10{}", superscript(r as i64));
         }
-        return short_num(10f64.powf(v));
+        return sig2(10f64.powf(v));
     }
     short_num(v)
+}
+
+/// Two significant digits (for ticks between decades on a log axis).
+fn sig2(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return short_num(v);
+    }
+    let mag = v.abs().log10().floor() as i32;
+    let r = (v / 10f64.powi(mag - 1)).round() * 10f64.powi(mag - 1);
+    short_num(r)
+}
+
+/// How many tick labels to ask for: on a log axis spanning two or more decades, one per
+/// decade (plotters then puts them on integer exponents).
+fn label_count(lo: f64, hi: f64, log: bool) -> usize {
+    let r = hi - lo;
+    if log && r >= 2.0 {
+        (r.floor() as usize + 1).min(9)
+    } else {
+        6
+    }
 }
 
 fn superscript(k: i64) -> String {
@@ -458,8 +479,8 @@ fn draw_panel<DB: DrawingBackend>(
         .y_desc(p.y_label.as_str())
         .x_label_formatter(&xf)
         .y_label_formatter(&yf)
-        .x_labels(7)
-        .y_labels(7)
+        .x_labels(label_count(x0, x1, xl))
+        .y_labels(label_count(y0, y1, yl))
         .label_style(("sans-serif", font))
         .axis_desc_style(("sans-serif", font + 1))
         .light_line_style(RGBColor(235, 235, 235))
@@ -469,7 +490,17 @@ fn draw_panel<DB: DrawingBackend>(
     let mut any_label = false;
     for s in &p.series {
         let c = rgb(s.color);
-        let pts: Vec<(f64, f64)> = s.points.iter().filter_map(|q| tp(*q)).collect();
+        // points outside a fixed range are dropped (plotters does not clip lines)
+        let inside = |(x, y): (f64, f64)| {
+            (p.x_range.is_none() || (x >= x0 && x <= x1))
+                && (p.y_range.is_none() || (y >= y0 && y <= y1))
+        };
+        let pts: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .filter_map(|q| tp(*q))
+            .filter(|q| s.style == Style::Band || inside(*q))
+            .collect();
         let lab = !s.label.is_empty();
         any_label |= lab;
         match &s.style {
