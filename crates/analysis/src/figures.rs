@@ -342,7 +342,7 @@ pub fn aleph_of(s: &[EnsembleSummary], x: impl Fn(&EnsembleSummary) -> f64) -> f
 fn with_sem(e: &EnsembleSummary, x: f64, scale: f64) -> Option<(f64, f64, (f64, f64))> {
     let y = e.gamma_cc * scale;
     let d = e.gamma_cc_sem * scale;
-    (y.is_finite() && y > 0.0).then(|| (x, y, (y - d, y + d)))
+    (y.is_finite() && y > 0.0).then_some((x, y, (y - d, y + d)))
 }
 
 fn per_n_err(

@@ -319,7 +319,7 @@ pub fn render_html(r: &Report) -> Result<String, ReportError> {
          <h1>{t}</h1>\n",
         t = esc(&r.title)
     );
-    let _ = write!(
+    let _ = writeln!(
         s,
         "<h2>Headline</h2><ul>\
          <li>{} packings in {} ensembles.</li>\
@@ -327,7 +327,7 @@ pub fn render_html(r: &Report) -> Result<String, ReportError> {
          <li>Branch fits of N²γcc vs x = N^1.8·P: lower (x &lt; 0.1) {}; upper (x &gt; 10) {} (error: larger of fit-range variation and bootstrap).</li>\
          <li>Anderson–Darling exponentiality of γ* rejected at 5 % in {} of {} ensembles tested.</li>\
          <li>Linear response predicts the right pair in {} of first changes.</li>\
-         <li>Robust width of G1/G0 vs N²P·log10(N)^−0.7 (x ≥ 1): {}.</li></ul>\n",
+         <li>Robust width of G1/G0 vs N²P·log10(N)^−0.7 (x ≥ 1): {}.</li></ul>",
         h.packings,
         h.rows.len(),
         h.aleph_n2p,
