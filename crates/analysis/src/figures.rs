@@ -59,6 +59,14 @@ fn per_n(
         .collect()
 }
 
+fn unlabelled_n(
+    s: &[EnsembleSummary],
+    style: Style,
+    f: impl Fn(&EnsembleSummary) -> Option<(f64, f64)>,
+) -> Vec<Series> {
+    unlabelled(per_n(s, style, f))
+}
+
 fn unlabelled(mut v: Vec<Series>) -> Vec<Series> {
     v.iter_mut().for_each(|s| s.label.clear());
     v
@@ -1033,7 +1041,7 @@ pub fn fig10(s: &[EnsembleSummary]) -> FigResult {
 }
 
 /// Fig. 8: S_Q and the width of λ over (N, P).
-pub fn fig08(s: &[EnsembleSummary]) -> FigResult {
+pub fn fig08(s: &[EnsembleSummary], groups: &[crate::data::Ensemble<'_>]) -> FigResult {
     if s.iter().all(|e| e.q.len() < 3) {
         return Err("no fits of σxy(γ) before the first change (Q, λ) in the tables".into());
     }
@@ -1048,15 +1056,20 @@ pub fn fig08(s: &[EnsembleSummary]) -> FigResult {
         paper_label: "linres-stress-response-scaling-N-P".into(),
         title: "How linear is the stress before the first change?".into(),
         caption: format!(
-            "From the fit σxy − σxy(0) = G2·γ + λ·γ² to the relaxed points before the first change: \
-             (a) S_Q, half the 16–84 % width of Q = λγ*/G2, and (b) half the 16–84 % width of λ \
+            "Top: stress response of two packings of the smallest N at the highest P, the member of \
+             median |Q| and the one of largest |Q|: relaxed σxy − σxy(0) before the first change \
+             (×), the fit G2·γ + λ·γ² (solid), its linear part G2·γ (dashed) and linear response \
+             G_LR·γ (green); grey: γ*. Bottom: from that fit for every member, \
+             (c) S_Q, half the 16–84 % width of Q = λγ*/G2, and (d) half the 16–84 % width of λ \
              (k), vs P, one colour per N ({} packings with a fit). Robust widths, because Q has \
              heavy tails and no second moment.",
             s.iter().map(|e| e.q.len()).sum::<usize>()
         ),
         panels: vec![
+            stress_example(groups, false),
+            stress_example(groups, true),
             Panel {
-                title: "(a) S_Q".into(),
+                title: "(c) S_Q".into(),
                 x_label: "P (k)".into(),
                 y_label: "S_Q".into(),
                 x_log: true,
@@ -1066,7 +1079,7 @@ pub fn fig08(s: &[EnsembleSummary]) -> FigResult {
                 ..Default::default()
             },
             Panel {
-                title: "(b) width of λ".into(),
+                title: "(d) width of λ".into(),
                 x_label: "P (k)".into(),
                 y_label: "S_λ (k)".into(),
                 x_log: true,
@@ -1077,6 +1090,100 @@ pub fn fig08(s: &[EnsembleSummary]) -> FigResult {
         ],
         cols: 2,
     })
+}
+
+/// A stress-response example: the member of median (or largest) |Q| of the smallest N at the
+/// highest P.
+fn stress_example(groups: &[crate::data::Ensemble<'_>], extreme: bool) -> Panel {
+    let n_min = groups.iter().map(|e| e.key.n).min().unwrap_or(0);
+    let ens = groups
+        .iter()
+        .filter(|e| e.key.n == n_min)
+        .max_by(|a, b| a.p0().total_cmp(&b.p0()));
+    let mut cands: Vec<&crate::data::Member<'_>> = ens
+        .map(|e| {
+            e.members
+                .iter()
+                .filter(|m| {
+                    m.stress.len() >= 3
+                        && m.packing
+                            .is_some_and(|p| p.q.is_finite() && p.g2.is_finite())
+                        && m.first().is_some()
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    cands.sort_by(|a, b| {
+        let qa = a.packing.map_or(0.0, |p| p.q.abs());
+        let qb = b.packing.map_or(0.0, |p| p.q.abs());
+        qa.total_cmp(&qb)
+    });
+    let pick = if extreme {
+        cands.last()
+    } else {
+        cands.get(cands.len() / 2)
+    };
+    let Some(m) = pick else {
+        return Panel {
+            title: "no stress points".into(),
+            ..Default::default()
+        };
+    };
+    let p = m.packing.expect("filtered");
+    let s0 = m.stress[0].sigma_xy;
+    let gs = m.first().expect("filtered").gamma_after;
+    let pts: Vec<(f64, f64)> = m
+        .stress
+        .iter()
+        .map(|s| (s.gamma, s.sigma_xy - s0))
+        .collect();
+    let curve = |f: &dyn Fn(f64) -> f64| -> Vec<(f64, f64)> {
+        (0..=20)
+            .map(|k| {
+                let x = gs * k as f64 / 20.0;
+                (x, f(x))
+            })
+            .collect()
+    };
+    let glr = m.response0.map_or(f64::NAN, |r| r.g);
+    let fit = curve(&|x| p.g2 * x + p.lambda * x * x);
+    let lin = curve(&|x| p.g2 * x);
+    let lr = curve(&|x| glr * x);
+    let ys = || {
+        pts.iter()
+            .chain(&fit)
+            .chain(&lin)
+            .chain(&lr)
+            .map(|p| p.1)
+            .filter(|v| v.is_finite())
+    };
+    let ymax = ys().fold(0.0, f64::max);
+    let ymin = ys().fold(0.0, f64::min);
+    Panel {
+        title: format!(
+            "{} N = {}, P = {:.0e}: Q = {:.3}",
+            if extreme { "largest |Q|," } else { "typical," },
+            p.key.n,
+            p.key.p0,
+            p.q
+        ),
+        x_label: "γ (strain)".into(),
+        y_label: "σxy − σxy(0) (k)".into(),
+        series: vec![
+            Series::new("DNS", colors::RED, Style::Points(Marker::Cross, 5), pts),
+            Series::new(
+                "G2·γ + λ·γ²",
+                colors::BLUE,
+                Style::Line,
+                curve(&|x| p.g2 * x + p.lambda * x * x),
+            ),
+            Series::new("G2·γ", colors::BLACK, Style::Dashed, curve(&|x| p.g2 * x)),
+            Series::new("G_LR·γ", colors::GREEN, Style::Dashed, curve(&|x| glr * x)),
+            Series::new("", colors::GREY, Style::Line, vec![(gs, 0.0), (gs, ymax)]),
+        ],
+        legend_upper_left: true,
+        ..Default::default()
+    }
 }
 
 /// Fig. 15: extremal statistics: pooled CDF, γ_dist/γbk, synthetic ensembles.
@@ -1271,24 +1378,76 @@ pub fn fig15(s: &[EnsembleSummary]) -> FigResult {
     })
 }
 
-/// Fig. 16: σ∥ and σ⊥ collapses.
+/// Rescaled PDFs of u∥ or u⊥ for the showcase N at the lowest, a middle and the highest P.
+fn u_pdf(s: &[EnsembleSummary], par: bool) -> Panel {
+    let n = showcase_n(s).unwrap_or(0);
+    let ens: Vec<&EnsembleSummary> = of_n(s, n).into_iter().filter(|e| e.contacts > 1).collect();
+    let picks: Vec<&EnsembleSummary> = match ens.len() {
+        0 => vec![],
+        1 | 2 => ens.clone(),
+        k => vec![ens[0], ens[k / 2], ens[k - 1]],
+    };
+    let edges = if par {
+        stats::linear_edges(-4.0, 4.0, 60)
+    } else {
+        stats::linear_edges(0.0, 5.0, 50)
+    };
+    let series = picks
+        .iter()
+        .enumerate()
+        .map(|(i, e)| {
+            let (u, sd) = if par {
+                (&e.u_par, e.sigma_par)
+            } else {
+                (&e.u_perp, e.sigma_perp)
+            };
+            let x: Vec<f64> = u.iter().map(|v| v / sd).collect();
+            Series::new(
+                format!("{}: σ = {}", p_label(e.p), crate::plot::short_num(sd)),
+                palette(i, picks.len().max(2)),
+                Style::Step,
+                stats::density(&x, &edges),
+            )
+        })
+        .collect();
+    let (t, xl) = if par {
+        (format!("(a) PDF of u∥/σ∥, N = {n}"), "u∥/σ∥")
+    } else {
+        (format!("(b) PDF of u⊥/σ⊥, N = {n}"), "u⊥/σ⊥")
+    };
+    Panel {
+        title: t,
+        x_label: xl.into(),
+        y_label: "PDF".into(),
+        y_log: true,
+        series,
+        legend_upper_left: !par,
+        ..Default::default()
+    }
+}
+
+/// Fig. 16: u∥, u⊥ distributions rescaled by their widths; σ∥ and σ⊥ collapses.
 pub fn fig16(s: &[EnsembleSummary]) -> FigResult {
     if s.iter().all(|e| e.contacts < 2) {
         return Err("no per-contact u∥, u⊥ (contacts table) in the study".into());
     }
     Ok(Figure {
         name: "fig16-upar-uperp".into(),
-        paper_label: "upar-scaling, uperp-scaling".into(),
+        paper_label: "upar-uperp-multi, upar-scaling, uperp-scaling".into(),
         title: "Relative motion of contacting pairs under shear".into(),
         caption: format!(
-            "Standard deviations over every contact of every packing of u∥ (a, scaled by N^0.5) \
-             and u⊥ (b, scaled by N^−0.5), in R_s per unit strain, vs N²P, one colour per N ({} \
-             contacts).",
+            "Top: histogram densities of u∥/σ∥ and u⊥/σ⊥ over every contact of every packing, for \
+             N = {} at three pressures (σ in the legend, R_s per unit strain). Bottom: standard \
+             deviations σ∥ (c, scaled by N^0.5) and σ⊥ (d, scaled by N^−0.5) vs N²P, one colour \
+             per N ({} contacts).",
+            showcase_n(s).unwrap_or(0),
             s.iter().map(|e| e.contacts).sum::<usize>()
         ),
         panels: vec![
+            u_pdf(s, true),
+            u_pdf(s, false),
             Panel {
-                title: "(a) σ∥".into(),
+                title: "(c) σ∥".into(),
                 x_label: "N²P".into(),
                 y_label: "N^0.5·σ∥".into(),
                 x_log: true,
@@ -1300,12 +1459,12 @@ pub fn fig16(s: &[EnsembleSummary]) -> FigResult {
                 ..Default::default()
             },
             Panel {
-                title: "(b) σ⊥".into(),
+                title: "(d) σ⊥".into(),
                 x_label: "N²P".into(),
                 y_label: "N^−0.5·σ⊥".into(),
                 x_log: true,
                 y_log: true,
-                series: per_n(s, Style::Points(Marker::Dot, 4), |e| {
+                series: unlabelled_n(s, Style::Points(Marker::Dot, 4), |e| {
                     (e.contacts > 1).then(|| (e.n2p(), e.sigma_perp / e.n.sqrt()))
                 }),
                 ..Default::default()

@@ -471,8 +471,10 @@ fn draw_panel<DB: DrawingBackend>(
     }
     let mut chart = b.build_cartesian_2d(x0..x1, y0..y1)?;
     let (xl, yl) = (p.x_log, p.y_log);
-    let xf = move |v: &f64| tick_label(*v, xl);
-    let yf = move |v: &f64| tick_label(*v, yl);
+    // a tick at zero computed as ±1e-20 prints as 0
+    let (xs, ys) = (x1 - x0, y1 - y0);
+    let xf = move |v: &f64| tick_label(if v.abs() < 1e-9 * xs { 0.0 } else { *v }, xl);
+    let yf = move |v: &f64| tick_label(if v.abs() < 1e-9 * ys { 0.0 } else { *v }, yl);
     chart
         .configure_mesh()
         .x_desc(p.x_label.as_str())

@@ -155,7 +155,7 @@ pub fn build_report(data: &StudyData) -> Report {
     push("10 (lr-ensemble-averages)", figures::fig10(&s), &mut figs);
     push(
         "8 (linres-stress-response-scaling)",
-        figures::fig08(&s),
+        figures::fig08(&s, &groups),
         &mut figs,
     );
     push(
@@ -192,11 +192,6 @@ pub fn build_report(data: &StudyData) -> Report {
     unsupported.push((
         "2 (rattler-naar-nul: overlaps vs strain for a rattler creation)".into(),
         "per-pair overlaps along the strain path are not stored in the study tables".into(),
-    ));
-    unsupported.push((
-        "16 (upar-uperp-multi: rescaled distributions of u∥, u⊥)".into(),
-        "only the widths (panel 16) are drawn; the rescaled PDFs per ensemble are left for later"
-            .into(),
     ));
     let ns = figures::sizes(&s);
     if !ns.contains(&1024) {

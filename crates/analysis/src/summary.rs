@@ -66,6 +66,10 @@ pub struct EnsembleSummary {
     pub sigma_perp: f64,
     /// Contacts counted for σ∥, σ⊥.
     pub contacts: usize,
+    /// u∥ of every contact (R_s per unit γ).
+    pub u_par: Vec<f64>,
+    /// u⊥ of every contact (R_s per unit γ).
+    pub u_perp: Vec<f64>,
     /// Pooled positive breaking strains γij† of every contact of every member.
     pub pool_bk: Vec<f64>,
     /// ⟨N_bk⟩: mean number of contacts per member that break under positive strain.
@@ -251,6 +255,8 @@ fn summarize_one(e: &Ensemble<'_>) -> EnsembleSummary {
         sigma_par: stats::std_dev(&upar),
         sigma_perp: stats::std_dev(&uperp),
         contacts: upar.len(),
+        u_par: upar,
+        u_perp: uperp,
         pool_bk,
         mean_n_bk,
         gamma_dist,
