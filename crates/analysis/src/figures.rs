@@ -1171,15 +1171,10 @@ fn stress_example(groups: &[crate::data::Ensemble<'_>], extreme: bool) -> Panel 
         y_label: "σxy − σxy(0) (k)".into(),
         series: vec![
             Series::new("DNS", colors::RED, Style::Points(Marker::Cross, 5), pts),
-            Series::new(
-                "G2·γ + λ·γ²",
-                colors::BLUE,
-                Style::Line,
-                curve(&|x| p.g2 * x + p.lambda * x * x),
-            ),
-            Series::new("G2·γ", colors::BLACK, Style::Dashed, curve(&|x| p.g2 * x)),
-            Series::new("G_LR·γ", colors::GREEN, Style::Dashed, curve(&|x| glr * x)),
-            Series::new("", colors::GREY, Style::Line, vec![(gs, 0.0), (gs, ymax)]),
+            Series::new("G2·γ + λ·γ²", colors::BLUE, Style::Line, fit),
+            Series::new("G2·γ", colors::BLACK, Style::Dashed, lin),
+            Series::new("G_LR·γ", colors::GREEN, Style::Dashed, lr),
+            Series::new("", colors::GREY, Style::Line, vec![(gs, ymin), (gs, ymax)]),
         ],
         legend_upper_left: true,
         ..Default::default()
