@@ -1162,7 +1162,11 @@ fn stress_example(groups: &[crate::data::Ensemble<'_>], extreme: bool) -> Panel 
     Panel {
         title: format!(
             "{} N = {}, P = {:.0e}: Q = {:.3}",
-            if extreme { "largest |Q|," } else { "typical," },
+            if extreme {
+                "(b) largest |Q|,"
+            } else {
+                "(a) typical,"
+            },
             p.key.n,
             p.key.p0,
             p.q

@@ -149,3 +149,46 @@ fn bench_report_20000_members() {
         (t2 - t1).as_secs_f64()
     );
 }
+
+#[test]
+fn unwritable_report_directory_is_a_clear_error() {
+    let dir = out_dir("report-blocked");
+    std::fs::create_dir_all(&dir).unwrap();
+    // a file where the report directory should go
+    std::fs::write(dir.join("report"), "not a directory").unwrap();
+    let data = synthetic_study(&SynthSpec {
+        ns: vec![16],
+        ps: vec![1e-3],
+        members: 3,
+        changes: 1,
+        seed: 1,
+        contacts: false,
+    });
+    let e = write_html_report(&dir, &data).unwrap_err();
+    assert!(e.to_string().contains("report"), "{e}");
+    assert!(e.to_string().contains("cannot write"), "{e}");
+}
+
+#[test]
+fn a_tiny_study_lists_what_it_cannot_show() {
+    // one ensemble, three members, no contacts: most figures are unsupported, none silently
+    let data = synthetic_study(&SynthSpec {
+        ns: vec![16],
+        ps: vec![1e-3],
+        members: 3,
+        changes: 1,
+        seed: 1,
+        contacts: false,
+    });
+    let r = build_report(&data);
+    let labels: Vec<&str> = r.unsupported.iter().map(|(l, _)| l.as_str()).collect();
+    for want in ["4 ", "15 ", "16 ", "11 ", "14 "] {
+        assert!(
+            labels.iter().any(|l| l.starts_with(want)),
+            "{want} not listed: {labels:?}"
+        );
+    }
+    assert_eq!(r.figures.len() + r.unsupported.len() - 3, 16, "{labels:?}");
+    let html = jamkit_analysis::report::render_html(&r).unwrap();
+    assert!(html.contains("no per-contact breaking strains"));
+}
