@@ -683,13 +683,13 @@ pub fn fig13(s: &[EnsembleSummary]) -> (FigResult, Option<stats::RangeFit>) {
         .iter()
         .map(|e| (e.n2p_log(), stats::robust_width(&e.g_ratio)))
         .collect();
-    let fit = stats::fit_range_variation(&pts, (1.0, f64::INFINITY), 200, 13).ok();
+    let fit = stats::fit_range_variation(&pts, (3.0, f64::INFINITY), 200, 13).ok();
     let mut series = per_n(s, Style::Points(Marker::Dot, 4), |e| {
         (e.g_ratio.len() >= 3).then(|| (e.n2p_log(), stats::robust_width(&e.g_ratio)))
     });
     let fit_text = match &fit {
         Some(f) => {
-            let (x0, x1) = range_of(pts.iter().map(|p| p.0).filter(|x| *x >= 1.0));
+            let (x0, x1) = range_of(pts.iter().map(|p| p.0).filter(|x| *x >= 3.0));
             series.push(Series::new(
                 format!("fit ∝ x^{:.2}", f.fit.exponent),
                 colors::BLACK,
@@ -702,12 +702,12 @@ pub fn fig13(s: &[EnsembleSummary]) -> (FigResult, Option<stats::RangeFit>) {
                     .collect(),
             ));
             format!(
-                "Fit for x ≥ 1: S ∝ x^β with β = {:.3} ± {:.3} (fit-range variation by a decade; \
+                "Fit for x ≥ 3 (above the peak of fluctuations at x ≈ 1): S ∝ x^β with β = {:.3} ± {:.3} (fit-range variation by a decade; \
                  bootstrap ± {:.3}; {} ensembles); the paper: β = −0.35 ± 0.01.",
                 f.fit.exponent, f.exponent_spread, f.exponent_bootstrap_se, f.fit.points
             )
         }
-        None => "Too few ensembles with x ≥ 1 for a power-law fit.".into(),
+        None => "Too few ensembles with x ≥ 3 for a power-law fit.".into(),
     };
     let width = Panel {
         title: "(c) robust width of G1/G0".into(),
@@ -1247,13 +1247,41 @@ pub fn fig15(s: &[EnsembleSummary]) -> FigResult {
         ..Default::default()
     };
     let ratio = Panel {
-        title: "(b) γ_dist / γbk^LR".into(),
+        title: "(c) γ_dist / γbk^LR".into(),
         x_label: "N²P·log10(N)^−0.7".into(),
         y_label: "γ_dist/γbk^LR".into(),
         x_log: true,
         series: per_n(s, Style::Points(Marker::Dot, 4), |e| {
             (e.pool_bk.len() >= 10).then(|| (e.n2p_log(), e.gamma_dist / e.gamma_bk_lr))
         }),
+        ..Default::default()
+    };
+    let mut sc = per_n(s, Style::Points(Marker::Dot, 4), |e| {
+        (e.pool_bk.len() >= 10).then(|| (e.n2p_log(), e.n * e.n * e.gamma_dist))
+    });
+    let mut bg: Vec<(f64, f64)> = s
+        .iter()
+        .filter(|e| e.gamma_bk_lr.is_finite())
+        .map(|e| (e.n2p_log(), e.n * e.n * e.gamma_bk_lr))
+        .collect();
+    bg.sort_by(|a, b| a.0.total_cmp(&b.0));
+    sc.insert(
+        0,
+        Series::new(
+            "N²γbk^LR",
+            (200, 200, 200),
+            Style::Points(Marker::Dot, 6),
+            bg,
+        ),
+    );
+    let scaling = Panel {
+        title: "(b) N²γ_dist".into(),
+        x_label: "N²P·log10(N)^−0.7".into(),
+        y_label: "N²γ_dist".into(),
+        x_log: true,
+        y_log: true,
+        series: sc,
+        legend_upper_left: true,
         ..Default::default()
     };
     // synthetic ensembles from the showcase pool
@@ -1357,11 +1385,12 @@ pub fn fig15(s: &[EnsembleSummary]) -> FigResult {
             "(a) Pooled empirical CDF of the positive breaking strains γij† (linear response) of \
              every contact of every packing of N = {}, P = {:.1e} ({} packings, ⟨N_bk⟩ = {:.1}); \
              γ_dist solves Pr(γij† < γ_dist) = 1/⟨N_bk⟩; γbk^LR is the mean per-packing minimum. \
-             (b) γ_dist/γbk^LR for every ensemble with contacts. (c) Survival function of the \
+             (b) N²γ_dist for every ensemble with contacts (grey: N²γbk^LR) and (c) the ratio \
+             γ_dist/γbk^LR. (d) Survival function of the \
              per-system minima vs ⟨N_bk⟩ times the pooled CDF, for {nsys} bootstrapped synthetic \
              systems of {nbk} strains drawn from (a)'s pool (seeded): uncorrelated, with a per-system \
              scale ~ U(0, 1), and with one strain per system divided by 10³; solid: the study's \
-             packings. (d) The same with every strain divided by its system's mean.",
+             packings. (e) The same with every strain divided by its system's mean.",
             show.key.n,
             show.p,
             show.members,
@@ -1369,11 +1398,12 @@ pub fn fig15(s: &[EnsembleSummary]) -> FigResult {
         ),
         panels: vec![
             cdf,
+            scaling,
             ratio,
-            pan("(c) minima vs pooled CDF", syn),
-            pan("(d) rescaled per system", syn_r),
+            pan("(d) minima vs pooled CDF", syn),
+            pan("(e) rescaled per system", syn_r),
         ],
-        cols: 2,
+        cols: 3,
     })
 }
 

@@ -57,7 +57,7 @@ pub struct Headline {
     pub best_qr: Option<(f64, f64, f64)>,
     /// Branch fits of N²γcc vs N^1.8·P.
     pub branches: BranchFits,
-    /// Fit of the robust width of G1/G0 vs N²P·log10(N)^−0.7 for x ≥ 1.
+    /// Fit of the robust width of G1/G0 vs N²P·log10(N)^−0.7 for x ≥ 3.
     pub g_width_fit: Option<RangeFit>,
     /// All members with a prediction: fraction with the right pair.
     pub lr_right_total: f64,
@@ -271,6 +271,43 @@ fn fit_text(f: &Option<RangeFit>) -> String {
     }
 }
 
+/// Mean of `f` over the rows with `keep` (NaN-free), or NaN.
+fn mean_over(
+    h: &Headline,
+    keep: impl Fn(&HeadlineRow) -> bool,
+    f: impl Fn(&HeadlineRow) -> f64,
+) -> f64 {
+    let v: Vec<f64> = h
+        .rows
+        .iter()
+        .filter(|r| keep(r))
+        .map(f)
+        .filter(|x| x.is_finite())
+        .collect();
+    stats::mean(&v)
+}
+
+/// Headline bullets for the paper's trends: Pr(mk) at small and large N²P·log10(N)^−0.7 and
+/// σ(γ*_LR/γ*) at the smallest and largest N.
+fn trend_bullets(h: &Headline) -> String {
+    let x = |r: &HeadlineRow| stats::n2p_log(r.n as f64, r.p);
+    let lo = mean_over(h, |r| x(r) < 0.1, |r| r.p_make);
+    let hi = mean_over(h, |r| x(r) > 10.0, |r| r.p_make);
+    let nmin = h.rows.iter().map(|r| r.n).min().unwrap_or(0);
+    let nmax = h.rows.iter().map(|r| r.n).max().unwrap_or(0);
+    let s_lo = mean_over(h, |r| r.n == nmin, |r| r.lr_sigma);
+    let s_hi = mean_over(h, |r| r.n == nmax, |r| r.lr_sigma);
+    format!(
+        "<li>Pr(mk), mean over ensembles: {} for N²P·log10(N)^−0.7 &lt; 0.1, {} above 10 (the \
+         paper: → 0 and → ½).</li><li>σ(γ*_LR/γ*) averaged over P: {} at N = {nmin}, {} at N = \
+         {nmax} (the paper: ≈ 5 % at N = 16, ≈ 1 % at large N).</li>",
+        g(lo),
+        g(hi),
+        g(s_lo),
+        g(s_hi)
+    )
+}
+
 /// The headline summary as CSV (one row per ensemble).
 pub fn headline_csv(h: &Headline) -> String {
     let mut s = String::from(
@@ -322,7 +359,7 @@ pub fn render_html(r: &Report) -> Result<String, ReportError> {
          <li>Branch fits of N²γcc vs x = N^1.8·P: lower (x &lt; 0.1) {}; upper (x &gt; 10) {} (error: larger of fit-range variation and bootstrap).</li>\
          <li>Anderson–Darling exponentiality of γ* rejected at 5 % in {} of {} ensembles tested.</li>\
          <li>Linear response predicts the right pair in {} of first changes.</li>\
-         <li>Robust width of G1/G0 vs N²P·log10(N)^−0.7 (x ≥ 1): {}.</li></ul>",
+         <li>Robust width of G1/G0 vs N²P·log10(N)^−0.7 (x ≥ 3): {}.</li>{}</ul>",
         h.packings,
         h.rows.len(),
         h.aleph_n2p,
@@ -341,6 +378,7 @@ pub fn render_html(r: &Report) -> Result<String, ReportError> {
             "–".into()
         },
         fit_text(&h.g_width_fit),
+        trend_bullets(h),
     );
     s.push_str(
         "<table><tr><th>N</th><th>P0</th><th>N²P</th><th>packings</th><th>γcc ± sem</th>\

@@ -818,6 +818,20 @@ mod tests {
     }
 
     #[test]
+    fn ad_matches_a_published_textbook_example() {
+        // Failure times of n = 20 light bulbs, a standard exercise for the exponentiality test
+        // with estimated mean: A*² = 1.671, 0.01 < p < 0.025.
+        let w = [
+            1354.0, 1552.0, 1766.0, 1325.0, 2183.0, 1354.0, 1299.0, 627.0, 695.0, 2586.0, 2420.0,
+            71.0, 2195.0, 1825.0, 159.0, 1577.0, 3725.0, 884.0, 1014.0, 965.0,
+        ];
+        let t = anderson_darling_exponential(&w).unwrap();
+        assert!((t.a2_modified - 1.671).abs() < 5e-4, "{}", t.a2_modified);
+        assert!(t.p_value > 0.01 && t.p_value < 0.025, "{}", t.p_value);
+        assert!(t.rejects(0.05) && t.rejects(0.025) && !t.rejects(0.01));
+    }
+
+    #[test]
     fn ad_refuses_bad_input() {
         assert!(matches!(
             anderson_darling_exponential(&[1.0]),
