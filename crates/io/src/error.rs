@@ -73,6 +73,15 @@ pub enum IoError {
         /// The first line of the existing file.
         found: String,
     },
+    /// A Parquet table is unreadable, truncated, of another schema version or table, or has a
+    /// missing or mistyped column.
+    #[error("table {file}: {message}")]
+    Table {
+        /// The table file.
+        file: String,
+        /// What is wrong (naming the column where one is at fault).
+        message: String,
+    },
 }
 
 impl IoError {

@@ -5,7 +5,9 @@
 //!   atomically);
 //! * [`reference`]: the text format of the reference code (JamBashBulk), read and written so
 //!   that published data sets interoperate;
-//! * [`table`]: appendable CSV tables of summary rows.
+//! * [`table`]: appendable CSV tables of summary rows;
+//! * [`tables`]: a study's results as tidy Parquet tables (row types, writer, reader; schema
+//!   in `crates/io/TABLES.md`).
 //!
 //! Units follow jamkit-core: lengths in small radii R_s, pressures and stresses in k.
 //! Every parse error names the file, the line and what is wrong ([`IoError`]); no input
@@ -26,6 +28,7 @@ pub mod native;
 pub mod reference;
 pub mod study;
 pub mod table;
+pub mod tables;
 mod text;
 
 pub use error::IoError;
