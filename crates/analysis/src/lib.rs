@@ -15,8 +15,10 @@ pub mod report;
 pub mod stats;
 pub mod summary;
 pub mod synth;
+pub mod tables;
 
 pub use report::write_html_report;
+pub use tables::{from_tables, read_study_data};
 
 use jamkit_io::study::MemberRecord;
 use serde::Serialize;
