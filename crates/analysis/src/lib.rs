@@ -8,6 +8,18 @@
 //! and its class fractions, and how well linear response predicts the first change (same pair,
 //! and the ratio γ*_LR/γ*). The scaling variable N²P of the paper is listed with each ensemble.
 
+pub mod data;
+pub mod figures;
+pub mod plot;
+pub mod report;
+pub mod stats;
+pub mod summary;
+pub mod synth;
+pub mod tables;
+
+pub use report::write_html_report;
+pub use tables::{from_tables, read_study_data};
+
 use jamkit_io::study::MemberRecord;
 use serde::Serialize;
 use std::fmt::Write as _;
