@@ -1,15 +1,16 @@
 //! # jamkit-analysis
 //!
-//! Ensemble statistics and the study report, computed from stored member records
-//! ([`jamkit_io::study::MemberRecord`]) only: nothing here re-simulates.
+//! Ensemble statistics and the study report, computed from a study's stored tables
+//! ([`jamkit_io::tables::StudyTables`]) only: nothing here re-simulates.
 //!
 //! Per ensemble (N, P0): means with standard errors of φ, Z, excess contacts, the shear
 //! modulus G0 from simulation and G from linear response, the first contact-change strain γ*
 //! and its class fractions, and how well linear response predicts the first change (same pair,
 //! and the ratio γ*_LR/γ*). The scaling variable N²P of the paper is listed with each ensemble.
 
-use jamkit_io::study::MemberRecord;
+use jamkit_io::tables::{EventRow, PackingRow, ResponseRow, StudyTables};
 use serde::Serialize;
+use std::collections::HashMap;
 use std::fmt::Write as _;
 
 /// Mean and standard error of the mean of a sample.
@@ -92,22 +93,58 @@ pub struct EnsembleStats {
 
 const KINDS: [&str; 4] = ["break", "make", "make_rattler", "mixed"];
 
-/// Group records by (N, P0) and compute the statistics, in (N, P0) order.
-pub fn ensembles(records: &[MemberRecord]) -> Vec<EnsembleStats> {
-    let mut keys: Vec<(usize, f64)> = records.iter().map(|r| (r.n, r.p0)).collect();
-    keys.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
+/// A member's keys with P0 as bits (hashable).
+type Key = (u32, u64, u64, u64);
+
+fn key_of(n: u32, p0: f64, seed: u64, index: u64) -> Key {
+    (n, p0.to_bits(), seed, index)
+}
+
+/// Per member: its first event and its unstrained response.
+struct Lookup<'a> {
+    first: HashMap<Key, &'a EventRow>,
+    response0: HashMap<Key, &'a ResponseRow>,
+}
+
+impl<'a> Lookup<'a> {
+    fn new(t: &'a StudyTables) -> Self {
+        Self {
+            first: t
+                .events
+                .iter()
+                .filter(|e| e.event == 1)
+                .map(|e| (key_of(e.n, e.p0, e.seed, e.index), e))
+                .collect(),
+            response0: t
+                .response
+                .iter()
+                .filter(|r| r.state == 0)
+                .map(|r| (key_of(r.n, r.p0, r.seed, r.index), r))
+                .collect(),
+        }
+    }
+}
+
+/// Group the members of a study by (N, P0) and compute the statistics, in (N, P0) order.
+pub fn ensembles(tables: &StudyTables) -> Vec<EnsembleStats> {
+    let look = Lookup::new(tables);
+    let mut keys: Vec<(u32, f64)> = tables.packings.iter().map(|r| (r.n, r.p0)).collect();
+    keys.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
     keys.dedup();
     keys.into_iter()
         .map(|(n, p0)| {
-            let rs: Vec<&MemberRecord> =
-                records.iter().filter(|r| r.n == n && r.p0 == p0).collect();
-            stats(n, p0, &rs)
+            let rs: Vec<&PackingRow> = tables
+                .packings
+                .iter()
+                .filter(|r| r.n == n && r.p0 == p0)
+                .collect();
+            stats(n as usize, p0, &rs, &look)
         })
         .collect()
 }
 
-fn stats(n: usize, p0: f64, rs: &[&MemberRecord]) -> EnsembleStats {
-    let col = |f: &dyn Fn(&MemberRecord) -> Option<f64>| -> Estimate {
+fn stats(n: usize, p0: f64, rs: &[&PackingRow], look: &Lookup) -> EnsembleStats {
+    let col = |f: &dyn Fn(&PackingRow) -> Option<f64>| -> Estimate {
         Estimate::of(
             &rs.iter()
                 .filter_map(|r| f(r))
@@ -115,9 +152,14 @@ fn stats(n: usize, p0: f64, rs: &[&MemberRecord]) -> EnsembleStats {
                 .collect::<Vec<_>>(),
         )
     };
-    let firsts: Vec<&jamkit_io::study::EventRecord> = rs
+    let key = |r: &PackingRow| key_of(r.n, r.p0, r.seed, r.index);
+    let firsts: Vec<&EventRow> = rs
         .iter()
-        .filter_map(|r| r.shear.as_ref()?.events.first())
+        .filter_map(|r| look.first.get(&key(r)).copied())
+        .collect();
+    let responses: Vec<&ResponseRow> = rs
+        .iter()
+        .filter_map(|r| look.response0.get(&key(r)).copied())
         .collect();
     let mut kinds = [0.0; 4];
     for e in &firsts {
@@ -131,21 +173,25 @@ fn stats(n: usize, p0: f64, rs: &[&MemberRecord]) -> EnsembleStats {
     // prediction of the first change: the earlier of the predicted first break and make
     let (mut predicted, mut correct, mut ratios) = (0, 0, Vec::new());
     for r in rs {
-        let (Some(s), Some(lr)) = (r.shear.as_ref(), r.response.as_ref()) else {
+        let (Some(ev), Some(lr)) = (look.first.get(&key(r)), look.response0.get(&key(r))) else {
             continue;
         };
-        let Some(ev) = s.events.first() else { continue };
-        let pred = [lr.first_break.as_ref(), lr.first_make.as_ref()]
+        let bk = lr.gamma_bk.zip(lr.bk_i.zip(lr.bk_j));
+        let mk = lr.gamma_mk.zip(lr.mk_i.zip(lr.mk_j));
+        let pred = [bk, mk]
             .into_iter()
             .flatten()
-            .min_by(|a, b| a.strain.total_cmp(&b.strain));
-        let Some(pred) = pred else { continue };
+            .min_by(|a, b| a.0.total_cmp(&b.0));
+        let Some((strain, (i, j))) = pred else {
+            continue;
+        };
         predicted += 1;
-        if ev.made.contains(&pred.pair) || ev.broken.contains(&pred.pair) {
+        let has = |a: &[u32], b: &[u32]| a.iter().zip(b).any(|(&x, &y)| (x, y) == (i, j));
+        if has(&ev.made_i, &ev.made_j) || has(&ev.broken_i, &ev.broken_j) {
             correct += 1;
         }
         if ev.gamma_after > 0.0 {
-            ratios.push(pred.strain / ev.gamma_after);
+            ratios.push(strain / ev.gamma_after);
         }
     }
     EnsembleStats {
@@ -153,23 +199,26 @@ fn stats(n: usize, p0: f64, rs: &[&MemberRecord]) -> EnsembleStats {
         p0,
         n2p: (n * n) as f64 * p0,
         members: rs.len(),
-        converged: rs.iter().filter(|r| r.create.converged).count(),
-        phi: col(&|r| Some(r.create.phi)),
-        z: col(&|r| Some(r.create.z)),
-        excess_contacts: col(&|r| Some(r.create.excess_contacts as f64)),
-        g0: col(&|r| r.shear.as_ref()?.g0),
-        g_lr: col(&|r| Some(r.response.as_ref()?.g)),
-        stable: rs
-            .iter()
-            .filter(|r| r.response.as_ref().is_some_and(|x| x.stable))
-            .count(),
+        converged: rs.iter().filter(|r| r.converged).count(),
+        phi: col(&|r| Some(r.phi)),
+        z: col(&|r| Some(r.z)),
+        excess_contacts: col(&|r| Some(r.excess_contacts as f64)),
+        g0: col(&|r| r.g0),
+        g_lr: Estimate::of(
+            &responses
+                .iter()
+                .filter_map(|r| r.g)
+                .filter(|v| v.is_finite())
+                .collect::<Vec<_>>(),
+        ),
+        stable: responses.iter().filter(|r| r.stable == Some(true)).count(),
         gamma_first: Estimate::of(&firsts.iter().map(|e| e.gamma_after).collect::<Vec<_>>()),
         first_kind_fractions: kinds,
-        changes: col(&|r| Some(r.shear.as_ref()?.events.len() as f64)),
+        changes: col(&|r| r.shear_stop.as_ref().map(|_| r.changes_found as f64)),
         predicted,
         predicted_pair_correct: correct,
         prediction_ratio: Estimate::of(&ratios),
-        with_problems: rs.iter().filter(|r| !r.problems.is_empty()).count(),
+        with_problems: rs.iter().filter(|r| r.problems.is_some()).count(),
     }
 }
 
@@ -201,11 +250,11 @@ fn est(e: &Estimate) -> String {
 }
 
 /// The study report as Markdown.
-pub fn report_markdown(title: &str, records: &[MemberRecord]) -> String {
-    let ens = ensembles(records);
+pub fn report_markdown(title: &str, tables: &StudyTables) -> String {
+    let ens = ensembles(tables);
     let mut s = String::new();
     let _ = writeln!(s, "# {title}\n");
-    let _ = writeln!(s, "{} members in {} ensembles. Means ± standard error of the mean. Strains are geometric γ = ΔLyx/Lyy; moduli per unit γ, in units of k.\n", records.len(), ens.len());
+    let _ = writeln!(s, "{} members in {} ensembles. Means ± standard error of the mean. Strains are geometric γ = ΔLyx/Lyy; moduli per unit γ, in units of k.\n", tables.packings.len(), ens.len());
     let _ = writeln!(s, "## Packings\n");
     let _ = writeln!(
         s,
@@ -226,11 +275,13 @@ pub fn report_markdown(title: &str, records: &[MemberRecord]) -> String {
             est(&e.excess_contacts)
         );
     }
-    let problems: Vec<String> = records
+    let problems: Vec<String> = tables
+        .packings
         .iter()
         .flat_map(|r| {
             r.problems
                 .iter()
+                .flat_map(|p| p.split("; "))
                 .map(move |m| format!("- N = {}, P0 = {:e}, member {}: {m}", r.n, r.p0, r.index))
         })
         .collect();
@@ -291,66 +342,61 @@ pub fn report_markdown(title: &str, records: &[MemberRecord]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use jamkit_io::study::*;
 
-    fn record(
-        n: usize,
-        p0: f64,
-        index: u64,
+    /// A member with one first change (`kind`, pair broken) at `gamma` and a predicted first
+    /// break of pair [0, 1] at `pred`.
+    fn member(
+        t: &mut StudyTables,
+        (n, p0, index): (u32, f64, u64),
         gamma: f64,
         kind: &str,
         pair: [u32; 2],
         pred: f64,
-    ) -> MemberRecord {
-        MemberRecord {
-            version: RECORD_VERSION,
+    ) {
+        t.packings.push(PackingRow {
             n,
             p0,
             seed: 1,
             index,
-            packing_file: String::new(),
-            create: CreateRecord {
-                pressure: p0,
-                phi: 0.84,
-                z: 4.2,
-                contacts: 70,
-                rattlers: 1,
-                excess_contacts: 2,
-                iterations: 10,
-                converged: true,
-                seconds: 0.1,
-            },
-            shear: Some(ShearRecord {
-                g0: Some(0.1),
-                q: None,
-                events: vec![EventRecord {
-                    index: 1,
-                    kind: kind.into(),
-                    gamma_before: gamma * 0.999999,
-                    gamma_after: gamma,
-                    made: vec![],
-                    broken: vec![pair],
-                    sigma_xy_before: 0.0,
-                    sigma_xy_after: 0.0,
-                    contacts_after: 69,
-                    modulus_after: None,
-                }],
-                stop: "completed".into(),
-                seconds: 0.1,
-            }),
-            response: Some(ResponseRecord {
-                g: 0.1,
-                bulk_modulus: 0.5,
-                stable: true,
-                first_break: Some(PredictionRecord {
-                    strain: pred,
-                    pair: [0, 1],
-                }),
-                first_make: None,
-                seconds: 0.0,
-            }),
-            problems: Vec::new(),
-        }
+            phi: 0.84,
+            z: 4.2,
+            contacts: 70,
+            rattlers: 1,
+            excess_contacts: 2,
+            converged: true,
+            g0: Some(0.1),
+            changes_found: 1,
+            shear_stop: Some("completed".into()),
+            ..Default::default()
+        });
+        t.events.push(EventRow {
+            n,
+            p0,
+            seed: 1,
+            index,
+            event: 1,
+            kind: kind.into(),
+            gamma_before: gamma * 0.999999,
+            gamma_after: gamma,
+            broken_i: vec![pair[0]],
+            broken_j: vec![pair[1]],
+            n_broken: 1,
+            ..Default::default()
+        });
+        t.response.push(ResponseRow {
+            n,
+            p0,
+            seed: 1,
+            index,
+            state: 0,
+            g: Some(0.1),
+            bulk: Some(0.5),
+            stable: Some(true),
+            gamma_bk: Some(pred),
+            bk_i: Some(0),
+            bk_j: Some(1),
+            ..Default::default()
+        });
     }
 
     #[test]
@@ -372,12 +418,11 @@ mod tests {
 
     #[test]
     fn ensembles_group_and_score_predictions() {
-        let rs = vec![
-            record(16, 1e-3, 0, 1e-3, "break", [0, 1], 1.1e-3),
-            record(16, 1e-3, 1, 2e-3, "break", [2, 3], 1.8e-3),
-            record(32, 1e-3, 0, 1e-3, "mixed", [0, 1], 1e-3),
-        ];
-        let e = ensembles(&rs);
+        let mut t = StudyTables::default();
+        member(&mut t, (16, 1e-3, 0), 1e-3, "break", [0, 1], 1.1e-3);
+        member(&mut t, (16, 1e-3, 1), 2e-3, "break", [2, 3], 1.8e-3);
+        member(&mut t, (32, 1e-3, 0), 1e-3, "mixed", [0, 1], 1e-3);
+        let e = ensembles(&t);
         assert_eq!(e.len(), 2);
         assert_eq!((e[0].n, e[0].members), (16, 2));
         assert_eq!(e[0].predicted_pair_correct, 1);
@@ -385,15 +430,15 @@ mod tests {
         assert!((e[0].prediction_ratio.mean - 1.0).abs() < 1e-12);
         assert!((e[0].n2p - 0.256).abs() < 1e-15);
         assert_eq!(e[1].first_kind_fractions[3], 1.0);
-        let md = report_markdown("t", &rs);
+        let md = report_markdown("t", &t);
         assert!(md.contains("| 16 | 1e-3 |"), "{md}");
         assert!(!md.contains("without a result"));
-        let mut rs = rs;
-        rs[1].response = None;
-        rs[1].problems.push("linear response: not rigid".into());
-        let e = ensembles(&rs);
+        // member 1's response failed
+        t.response.retain(|r| r.index != 1 || r.n != 16);
+        t.packings[1].problems = Some("linear response: not rigid".into());
+        let e = ensembles(&t);
         assert_eq!((e[0].with_problems, e[0].predicted), (1, 1));
-        let md = report_markdown("t", &rs);
+        let md = report_markdown("t", &t);
         assert!(
             md.contains("1 stage(s) without a result")
                 && md.contains("member 1: linear response: not rigid"),

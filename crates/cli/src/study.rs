@@ -1,163 +1,30 @@
-//! `jamkit study [FILE]`: the paper's ensembles over an (N, P0) grid, resumable, in parallel,
-//! and splittable into array jobs; `jamkit report DIR` turns the stored records into the
-//! report.
+//! `jamkit study [FILE]`, `jamkit study estimate FILE` and `jamkit report DIR`: a thin shell
+//! over [`jamkit_study`], which defines, runs, resumes and splits studies and stores their
+//! results as Parquet tables (schema in `crates/io/TABLES.md`; study file format in
+//! `jamkit_study::spec`).
 //!
-//! A study file is TOML:
-//!
-//! ```toml
-//! name = "first contact changes"
-//! seed = 1                 # master seed; member k of (N, P0) uses a seed derived from it
-//! n = [16, 32, 64]         # system sizes (even, >= 4)
-//! pressure = [1e-2, 1e-4]  # target pressures (> 0)
-//! count = 8                # packings per (N, P0)
-//! changes = 3              # contact changes to find per packing (0: no shear)
-//! response = true          # linear-response predictions per packing
-//! protocol = "direct"      # creation: "direct" (the paper's) or "ladder" (faster at low P)
-//! ladder_start = 1e-4      # first pressure of the ladder
-//! ```
-//!
-//! Without a file the built-in default below runs. Layout of the output directory:
-//! `study.toml` (the resolved study; a rerun must match it), `packings/*.jamkit`,
-//! `members/*.json` (one record per finished member, written atomically), and after the last
-//! member `summary.csv`, `ensembles.csv` and `report.md`. A rerun skips finished members and
-//! reuses finished packings, so a killed study loses only the members in flight. With
-//! `--tasks C --task I` the process runs members I, I+C, I+2C, … of the fixed member order;
-//! run `jamkit report DIR` once all tasks are done.
+//! Output directory: `study.toml`, `packings/`, `parts/` (finished members until their task's
+//! tables are written), `tables/{table}.{tag}.parquet`, and once every member is stored
+//! `ensembles.csv` (one row per (N, P0): means and standard errors) and `report.md`, both
+//! computed from the tables alone. A rerun skips every stored member; `--tasks C --task I` (or
+//! `$SLURM_ARRAY_TASK_ID` with `$SLURM_ARRAY_TASK_COUNT`) runs members I, I+C, I+2C, … of the
+//! fixed member order; `jamkit report DIR` writes the report once all tasks are done, and
+//! names the members still missing otherwise.
 
-use crate::create::{self, summary_row};
 use anyhow::{bail, Context, Result};
-use jamkit_io::study::{
-    read_record, read_records, write_record, CreateRecord, EventRecord, MemberRecord,
-    PredictionRecord, ResponseRecord, ShearRecord, RECORD_VERSION,
-};
-use jamkit_io::{read_jamkit, write_atomic};
-use jamkit_sim::response::{linear_response, ResponseParams};
-use jamkit_sim::shear::{find_changes, NoObserver, ShearParams};
-use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
+use jamkit_io::tables::StudyTables;
+use jamkit_io::write_atomic;
+use jamkit_study::{RunOptions, Study};
+use serde::Serialize;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
-
-/// A study definition.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Study {
-    /// Title of the report.
-    pub name: String,
-    /// Master seed.
-    #[serde(default = "one")]
-    pub seed: u64,
-    /// System sizes N.
-    pub n: Vec<usize>,
-    /// Target pressures P0 (k).
-    pub pressure: Vec<f64>,
-    /// Packings per (N, P0).
-    pub count: u64,
-    /// Contact changes per packing (0: no shear).
-    #[serde(default)]
-    pub changes: usize,
-    /// Linear response per packing.
-    #[serde(default)]
-    pub response: bool,
-    /// Creation protocol: `direct` (the paper's, default) or `ladder` (see `jamkit create`).
-    #[serde(default = "direct")]
-    pub protocol: String,
-    /// First pressure of the ladder protocol (k).
-    #[serde(default = "ladder_start")]
-    pub ladder_start: f64,
-}
-
-fn direct() -> String {
-    "direct".into()
-}
-
-fn ladder_start() -> f64 {
-    1e-4
-}
-
-fn one() -> u64 {
-    1
-}
-
-impl Default for Study {
-    /// The built-in default: a small study that runs in about a minute on two cores.
-    fn default() -> Self {
-        Self {
-            name: "jamkit default study".into(),
-            seed: 1,
-            n: vec![16, 32, 64],
-            pressure: vec![1e-2, 1e-3, 1e-4],
-            count: 6,
-            changes: 3,
-            response: true,
-            protocol: direct(),
-            ladder_start: ladder_start(),
-        }
-    }
-}
-
-impl Study {
-    /// Check every field; errors name the field and the offending value.
-    pub fn validate(&self) -> Result<()> {
-        if self.n.is_empty() || self.pressure.is_empty() {
-            bail!("`n` and `pressure` must list at least one value each");
-        }
-        for &n in &self.n {
-            jamkit_sim::create::CreateParams::new(n, 1e-3, 0, 0)
-                .validate()
-                .with_context(|| format!("`n` = {n}"))?;
-        }
-        for &p in &self.pressure {
-            jamkit_sim::create::CreateParams::new(16, p, 0, 0)
-                .validate()
-                .with_context(|| format!("`pressure` = {p}"))?;
-        }
-        if self.count == 0 {
-            bail!("`count` must be at least 1");
-        }
-        if !["direct", "ladder"].contains(&self.protocol.as_str()) {
-            bail!(
-                "`protocol` must be \"direct\" or \"ladder\" (got {:?})",
-                self.protocol
-            );
-        }
-        if !(self.ladder_start.is_finite() && self.ladder_start > 0.0) {
-            bail!(
-                "`ladder_start` = {} must be positive and finite",
-                self.ladder_start
-            );
-        }
-        Ok(())
-    }
-
-    /// Read and validate a study file.
-    pub fn read(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read study file {}", path.display()))?;
-        let s: Study =
-            toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-        s.validate()
-            .with_context(|| format!("{}: invalid study", path.display()))?;
-        Ok(s)
-    }
-
-    /// Every member (N, P0, index), in the fixed order that array tasks split.
-    pub fn members(&self) -> Vec<(usize, f64, u64)> {
-        let mut out = Vec::new();
-        for &n in &self.n {
-            for &p in &self.pressure {
-                for k in 0..self.count {
-                    out.push((n, p, k));
-                }
-            }
-        }
-        out
-    }
-}
 
 /// Arguments of `jamkit study`.
 #[derive(clap::Args)]
+#[command(args_conflicts_with_subcommands = true)]
 pub struct Args {
+    /// Other actions on a study file.
+    #[command(subcommand)]
+    pub action: Option<Action>,
     /// Study file (TOML); without it the built-in default study runs.
     pub file: Option<PathBuf>,
     /// Output directory.
@@ -166,12 +33,43 @@ pub struct Args {
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Number of array tasks the study is split into.
-    #[arg(long, default_value_t = 1)]
-    pub tasks: usize,
-    /// This task's number, 0 ≤ task < tasks (default: $SLURM_ARRAY_TASK_ID, else 0).
+    /// Number of array tasks the study is split into (default 1, or
+    /// $SLURM_ARRAY_TASK_COUNT under a Slurm array job).
+    #[arg(long)]
+    pub tasks: Option<usize>,
+    /// This task's number, 0 ≤ task < tasks (default: $SLURM_ARRAY_TASK_ID, less
+    /// $SLURM_ARRAY_TASK_MIN unless --tasks is given; else 0).
     #[arg(long)]
     pub task: Option<usize>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// `jamkit study` actions besides running.
+#[derive(clap::Subcommand)]
+pub enum Action {
+    /// Project a study's cost from short measured runs at its grid corners.
+    Estimate(EstimateArgs),
+}
+
+/// Arguments of `jamkit study estimate`.
+#[derive(clap::Args)]
+pub struct EstimateArgs {
+    /// Study file (TOML).
+    pub file: PathBuf,
+    /// Cores the study would run on (for the wall-time line).
+    #[arg(long, default_value_t = 2)]
+    pub cores: usize,
+    /// Members measured per grid corner.
+    #[arg(long, default_value_t = 2)]
+    pub samples: u64,
+    /// Largest N measured (larger N are extrapolated).
+    #[arg(long, default_value_t = 128)]
+    pub max_n: usize,
+    /// Worker threads of the measurement (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -184,243 +82,158 @@ pub struct ReportArgs {
     pub dir: PathBuf,
 }
 
-fn member_name(seed: u64, n: usize, p: f64, k: u64) -> String {
-    format!("N{n}-P{p:e}-s{seed}-{k:05}")
+fn env_number(name: &str) -> Result<Option<usize>> {
+    match std::env::var(name) {
+        Ok(v) => Ok(Some(v.trim().parse().with_context(|| {
+            format!("${name} = {v:?} is not a non-negative integer")
+        })?)),
+        Err(_) => Ok(None),
+    }
 }
 
-/// Run one member: its packing (made or reused), shear and response; returns its record.
-fn run_member(study: &Study, dir: &Path, n: usize, p0: f64, k: u64) -> Result<MemberRecord> {
-    let name = member_name(study.seed, n, p0, k);
-    let rel = format!("packings/{name}.jamkit");
-    let path = dir.join(&rel);
-    if !path.exists() {
-        let args = create::Args {
-            n,
-            pressure: p0,
-            count: 1,
-            seed: study.seed,
-            first_index: k,
-            out: dir.join("packings"),
-            threads: Some(1),
-            max_iter: 5_000_000,
-            quiet: true,
-            protocol: study.protocol.clone(),
-            ladder_start: study.ladder_start,
-        };
-        create::make_one(&args, k)?;
+/// The (tasks, task) split from the options and the Slurm environment.
+fn split(args: &Args) -> Result<(usize, usize)> {
+    if let Some(task) = args.task {
+        return Ok((args.tasks.unwrap_or(1), task));
     }
-    let jp = read_jamkit(&path)?;
-    let row = summary_row(&path, &jp)?;
-    let record = MemberRecord {
-        version: RECORD_VERSION,
-        n,
-        p0,
-        seed: study.seed,
-        index: k,
-        packing_file: rel,
-        create: CreateRecord {
-            pressure: row.pressure,
-            phi: row.phi,
-            z: row.z,
-            contacts: row.contacts,
-            rattlers: row.rattlers,
-            excess_contacts: row.excess_contacts,
-            iterations: row.iterations,
-            converged: row.termination == "converged",
-            seconds: row.seconds,
-        },
-        shear: None,
-        response: None,
-        problems: Vec::new(),
-    };
-    let mut record = record;
-    if study.changes > 0 {
-        record.shear = Some(shear_member(&jp.packing, study.changes)?);
-    }
-    if study.response {
-        match response_member(&jp.packing) {
-            Ok(r) => record.response = Some(r),
-            Err(e) => record.problems.push(format!("linear response: {e:#}")),
+    match env_number("SLURM_ARRAY_TASK_ID")? {
+        // an explicit --tasks C: the array task ids are the task numbers (resubmitting task I
+        // alone as `--array=I` keeps the split)
+        Some(id) if args.tasks.is_some() => Ok((args.tasks.unwrap_or(1), id)),
+        Some(id) => {
+            let min = env_number("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
+            let task = id.checked_sub(min).with_context(|| {
+                format!("$SLURM_ARRAY_TASK_ID = {id} is below $SLURM_ARRAY_TASK_MIN = {min}")
+            })?;
+            let tasks = env_number("SLURM_ARRAY_TASK_COUNT")?.with_context(|| {
+                format!("$SLURM_ARRAY_TASK_ID = {id} is set but the number of tasks is not: pass --tasks or set $SLURM_ARRAY_TASK_COUNT")
+            })?;
+            Ok((tasks, task))
         }
+        None => Ok((args.tasks.unwrap_or(1), 0)),
     }
-    Ok(record)
-}
-
-/// The shear part of a member: the first `changes` contact changes.
-fn shear_member(p: &jamkit_core::Packing, changes: usize) -> Result<ShearRecord> {
-    let t = Instant::now();
-    let params = ShearParams {
-        changes,
-        ..Default::default()
-    };
-    let run = find_changes(p, &params, &mut NoObserver)?;
-    let pairs = |v: &[(u32, u32)]| v.iter().map(|&(i, j)| [i, j]).collect();
-    Ok(ShearRecord {
-        g0: run.g0.is_finite().then_some(run.g0),
-        q: run.fit.map(|f| f.q),
-        events: run
-            .events
-            .iter()
-            .map(|e| EventRecord {
-                index: e.index,
-                kind: e.change.kind.as_str().into(),
-                gamma_before: e.before.gamma,
-                gamma_after: e.after.gamma,
-                made: pairs(&e.change.made),
-                broken: pairs(&e.change.broken),
-                sigma_xy_before: e.before.stress[1],
-                sigma_xy_after: e.after.stress[1],
-                contacts_after: e.after.contacts,
-                modulus_after: e.modulus_after,
-            })
-            .collect(),
-        stop: run.stop.as_str().into(),
-        seconds: t.elapsed().as_secs_f64(),
-    })
-}
-
-/// The linear-response part of a member: moduli, stability and predicted first changes.
-fn response_member(p: &jamkit_core::Packing) -> Result<ResponseRecord> {
-    let t = Instant::now();
-    let r = linear_response(
-        p,
-        &jamkit_core::Harmonic::default(),
-        &ResponseParams::default(),
-    )?;
-    let pred = |e: Option<jamkit_sim::response::Event>| {
-        e.map(|e| PredictionRecord {
-            strain: e.strain,
-            pair: e.pair,
-        })
-    };
-    Ok(ResponseRecord {
-        g: r.g,
-        bulk_modulus: r.bulk,
-        stable: r.stable,
-        first_break: pred(r.first_break),
-        first_make: pred(r.first_make),
-        seconds: t.elapsed().as_secs_f64(),
-    })
 }
 
 /// Run `jamkit study`.
 pub fn run(args: Args) -> Result<()> {
+    if let Some(Action::Estimate(e)) = args.action {
+        return run_estimate(e);
+    }
     let study = match &args.file {
         Some(f) => Study::read(f)?,
-        None => Study::default(),
+        None => Study::default_study(),
     };
-    if args.tasks == 0 {
-        bail!("--tasks must be at least 1");
-    }
-    let task = match args.task {
-        Some(t) => t,
-        None => match std::env::var("SLURM_ARRAY_TASK_ID") {
-            Ok(v) => v
-                .trim()
-                .parse()
-                .with_context(|| format!("SLURM_ARRAY_TASK_ID = {v:?} is not a task number"))?,
-            Err(_) => 0,
-        },
+    let (tasks, task) = split(&args)?;
+    let opts = RunOptions {
+        tasks,
+        task,
+        threads: args.threads,
     };
-    if task >= args.tasks {
-        bail!("--task {task} must be below --tasks {}", args.tasks);
-    }
-    if args.threads == Some(0) {
-        bail!("--threads must be at least 1");
-    }
-    let dir = &args.out;
-    for sub in ["packings", "members"] {
-        std::fs::create_dir_all(dir.join(sub))
-            .with_context(|| format!("cannot create {}", dir.join(sub).display()))?;
-    }
-    // the study definition: written once, checked on every rerun
-    let spec_path = dir.join("study.toml");
-    let spec = toml::to_string(&study)?;
-    if spec_path.exists() {
-        let old = Study::read(&spec_path)
-            .with_context(|| format!("{} holds a study that cannot be read", dir.display()))?;
-        if old != study {
-            bail!(
-                "{} holds a different study ({}); use another --out",
-                dir.display(),
-                spec_path.display()
-            );
-        }
-    } else {
-        write_atomic(&spec_path, spec.as_bytes())?;
-    }
-    let all = study.members();
-    let mine: Vec<(usize, f64, u64)> = all
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| i % args.tasks == task)
-        .map(|(_, m)| *m)
-        .collect();
-    let record_path = |&(n, p, k): &(usize, f64, u64)| {
-        dir.join("members")
-            .join(format!("{}.json", member_name(study.seed, n, p, k)))
+    let bar = crate::progress_bar(0, args.quiet, "members");
+    let progress = |done: usize, total: usize| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
     };
-    let todo: Vec<(usize, f64, u64)> = mine
-        .iter()
-        .copied()
-        .filter(|m| read_record(record_path(m)).is_err())
-        .collect();
-    let bar = crate::progress_bar(todo.len() as u64, args.quiet, "members");
-    let t = Instant::now();
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.threads.unwrap_or(0))
-        .build()?;
-    let results: Vec<Result<()>> = pool.install(|| {
-        todo.par_iter()
-            .map(|m| {
-                let (n, p, k) = *m;
-                let r = run_member(&study, dir, n, p, k)
-                    .with_context(|| format!("member {}", member_name(study.seed, n, p, k)))?;
-                write_record(record_path(m), &r)?;
-                bar.inc(1);
-                Ok(())
-            })
-            .collect()
-    });
+    let summary = jamkit_study::run_task(&args.out, &study, opts, &progress)?;
     bar.finish_and_clear();
-    let failed: Vec<String> = results
-        .into_iter()
-        .filter_map(|r| r.err())
-        .map(|e| format!("{e:#}"))
-        .collect();
-    let done = all.iter().filter(|m| record_path(m).exists()).count();
     if !args.quiet {
-        eprintln!("task {task}/{}: {} member(s) run, {} skipped, in {:.1} s; {done} of {} members of the study done", args.tasks, todo.len() - failed.len(), mine.len() - todo.len(), t.elapsed().as_secs_f64(), all.len());
-    }
-    if !failed.is_empty() {
-        bail!(
-            "{} member(s) failed (the others are stored):\n{}",
-            failed.len(),
-            failed.join("\n")
+        eprintln!(
+            "task {task}/{tasks}: {} member(s) run, {} skipped, in {:.1} s; {} of {} members of the study stored in the tables",
+            summary.run,
+            summary.skipped,
+            summary.seconds,
+            summary.done,
+            summary.total
         );
     }
-    if done == all.len() {
-        let report = write_report(dir, &study.name)?;
+    if !summary.failed.is_empty() {
+        let lines: Vec<String> = summary
+            .failed
+            .iter()
+            .map(|(m, e)| format!("  {m}: {e}"))
+            .collect();
+        bail!(
+            "{} member(s) failed (the others are stored; a rerun retries them):\n{}",
+            summary.failed.len(),
+            lines.join("\n")
+        );
+    }
+    if summary.complete() {
+        let (study, tables) = jamkit_study::load(&args.out)?;
+        let report = write_report(&args.out, &study.name, &tables)?;
         if !args.quiet {
             eprintln!("report: {}", report.display());
+            let problems = tables
+                .packings
+                .iter()
+                .filter(|r| r.problems.is_some())
+                .count();
+            if problems > 0 {
+                eprintln!("{problems} member(s) have stages without a result: see the report and the `problems` column of the packings table");
+            }
         }
     } else if !args.quiet {
         eprintln!(
             "run `jamkit report {}` once every task is done",
-            dir.display()
+            args.out.display()
         );
     }
     Ok(())
 }
 
-/// Write `summary.csv`, `ensembles.csv` and `report.md` from the stored records.
-fn write_report(dir: &Path, title: &str) -> Result<PathBuf> {
-    let records = read_records(dir.join("members"))?;
-    if records.is_empty() {
-        bail!("{}: no member records", dir.join("members").display());
+fn run_estimate(a: EstimateArgs) -> Result<()> {
+    let study = Study::read(&a.file)?;
+    if a.cores == 0 {
+        bail!("--cores must be at least 1");
+    }
+    let bar = crate::progress_bar(0, a.quiet, "measured members");
+    let progress = |done: usize, total: usize| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    };
+    let e = jamkit_study::estimate(&study, a.samples, a.max_n, a.threads, &progress)?;
+    bar.finish_and_clear();
+    println!(
+        "study {:?} ({}): {} members in {} ensembles",
+        study.name,
+        a.file.display(),
+        study.member_count(),
+        e.ensembles.len()
+    );
+    println!(
+        "measured {} member(s) per corner in {:.1} s (one core each):",
+        a.samples, e.measure_seconds
+    );
+    for (n, p0, t, k) in &e.measured {
+        println!("  N = {n:5}  P0 = {p0:8.1e}: {t:9.3} core-s per member ({k} run)");
+    }
+    println!(
+        "fit: ln t = {:.3} + {:.3} ln N + {:.3} ln P0 + {:.4} ln N ln P0",
+        e.fit[0], e.fit[1], e.fit[2], e.fit[3]
+    );
+    println!("     N        P0   members   core-s/member   core-hours");
+    for c in &e.ensembles {
+        println!(
+            "{:6} {:9.2e} {:9} {:15.3} {:12.4}",
+            c.n, c.p0, c.count, c.seconds_per_member, c.core_hours
+        );
+    }
+    println!(
+        "total: {:.2} core-hours; {:.2} h wall on {} core(s)",
+        e.total_core_hours,
+        e.wall_hours(a.cores),
+        a.cores
+    );
+    Ok(())
+}
+
+/// Write `ensembles.csv` and `report.md` from the stored tables.
+fn write_report(dir: &Path, title: &str, tables: &StudyTables) -> Result<PathBuf> {
+    if tables.packings.is_empty() {
+        bail!("{}: the tables hold no member", dir.display());
     }
     let mut w = csv::Writer::from_writer(Vec::new());
-    for e in jamkit_analysis::ensembles(&records) {
+    for e in jamkit_analysis::ensembles(tables) {
         w.serialize(EnsembleRow::from(&e))?;
     }
     write_atomic(
@@ -430,7 +243,7 @@ fn write_report(dir: &Path, title: &str) -> Result<PathBuf> {
     let report = dir.join("report.md");
     write_atomic(
         &report,
-        jamkit_analysis::report_markdown(title, &records).as_bytes(),
+        jamkit_analysis::report_markdown(title, tables).as_bytes(),
     )?;
     Ok(report)
 }
@@ -496,15 +309,10 @@ impl From<&jamkit_analysis::EnsembleStats> for EnsembleRow {
     }
 }
 
-/// Run `jamkit report`.
+/// Run `jamkit report`: the report of a finished study from its tables alone.
 pub fn run_report(args: ReportArgs) -> Result<()> {
-    let spec = args.dir.join("study.toml");
-    let title = if spec.exists() {
-        Study::read(&spec)?.name
-    } else {
-        "jamkit report".into()
-    };
-    let report = write_report(&args.dir, &title)?;
+    let (study, tables) = jamkit_study::load(&args.dir)?;
+    let report = write_report(&args.dir, &study.name, &tables)?;
     println!("{}", std::fs::read_to_string(&report)?);
     Ok(())
 }

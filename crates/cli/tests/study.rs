@@ -1,62 +1,237 @@
-//! `jamkit study` and `jamkit report` as a user runs them: array tasks, resume, report.
+//! `jamkit study` and `jamkit report` as a user runs them: one process, array tasks, kill -9
+//! and resume all give the same tables row for row (wall times aside); bad study files,
+//! unfinished studies and half-set Slurm variables are refused with a message that names the
+//! problem.
 
 mod common;
 use common::*;
+use jamkit_io::tables::{read_study_tables, StudyTables};
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
 
-const STUDY: &str = "name = \"tiny\"\nseed = 3\nn = [16]\npressure = [1e-2, 1e-3]\ncount = 2\nchanges = 2\nresponse = false\n";
+const STUDY: &str = "name = \"tiny\"\nseed = 3\nn = [16]\npressure = [1e-2, 1e-3]\ncount = 3\nchanges = 2\nresponse = true\nto_strain = 0.001\nsteps = 3\n";
+
+/// The binary with `args`, outside any Slurm array job unless `env` sets its variables.
+fn jamkit_env(args: &[&str], env: &[(&str, &str)]) -> Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_jamkit"));
+    c.args(args);
+    for v in [
+        "SLURM_ARRAY_TASK_ID",
+        "SLURM_ARRAY_TASK_COUNT",
+        "SLURM_ARRAY_TASK_MIN",
+    ] {
+        c.env_remove(v);
+    }
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    c.output().expect("run jamkit")
+}
+
+fn ok(o: &Output) -> String {
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(o.status.success(), "{err}");
+    err
+}
+
+/// The tables with every wall-time column zeroed, as text (NaN compares equal as text).
+fn normalised(dir: &Path) -> String {
+    let mut t: StudyTables = read_study_tables(dir).unwrap();
+    for r in &mut t.packings {
+        r.create_seconds = 0.0;
+        r.shear_seconds = r.shear_seconds.map(|_| 0.0);
+    }
+    for r in &mut t.response {
+        r.seconds = 0.0;
+    }
+    t.sets.clear();
+    format!(
+        "{:?}\n{:?}\n{:?}\n{:?}\n{:?}",
+        t.packings, t.events, t.response, t.contacts, t.stress
+    )
+}
 
 #[test]
-fn array_tasks_then_report() {
-    let dir = fresh_dir("study-tasks");
+fn one_process_array_tasks_and_kills_give_the_same_tables() {
+    let dir = fresh_dir("study-equal");
     let spec = dir.join("tiny.toml");
     std::fs::write(&spec, STUDY).unwrap();
-    let out = dir.join("out");
-    let (s, o) = (spec.to_str().unwrap(), out.to_str().unwrap());
-    let first = jamkit(&["study", s, "--out", o, "--tasks", "2", "--task", "0"]);
+    let s = spec.to_str().unwrap();
+
+    // one process, one thread
+    let single = dir.join("single");
+    let o = single.to_str().unwrap();
+    ok(&jamkit(&[
+        "study",
+        s,
+        "--out",
+        o,
+        "--threads",
+        "1",
+        "--quiet",
+    ]));
+    let reference = normalised(&single);
+    let t = read_study_tables(&single).unwrap();
+    assert_eq!(t.packings.len(), 6);
+    assert_eq!(t.response.iter().filter(|r| r.state == 0).count(), 6);
+    assert!(!t.contacts.is_empty() && !t.events.is_empty());
     assert!(
-        first.status.success(),
-        "{}",
-        String::from_utf8_lossy(&first.stderr)
+        t.stress.iter().any(|r| r.series == "steps") && t.stress.iter().any(|r| r.series == "fit")
     );
-    let msg = String::from_utf8_lossy(&first.stderr);
-    assert!(msg.contains("2 of 4 members"), "{msg}");
-    assert!(
-        !out.join("report.md").exists(),
-        "no report before every task is done"
+    // one `steps` row per step plus the start, per member
+    assert_eq!(
+        t.stress.iter().filter(|r| r.series == "steps").count(),
+        6 * 4
     );
-    let second = jamkit(&["study", s, "--out", o, "--tasks", "2", "--task", "1"]);
-    assert!(second.status.success());
-    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
-    assert!(report.contains("# tiny"));
+    // each event's response row after it
+    for e in &t.events {
+        assert!(t
+            .response
+            .iter()
+            .any(|r| r.index == e.index && r.p0 == e.p0 && r.state == e.event));
+    }
+    assert!(t.sets[0]
+        .1
+        .get("jamkit.study")
+        .is_some_and(|v| v.contains("tiny")));
+    let report = std::fs::read_to_string(single.join("report.md")).unwrap();
     assert!(
-        report.contains("| 16 | 1e-2 |") && report.contains("| 16 | 1e-3 |"),
+        report.contains("# tiny") && report.contains("| 16 | 1e-2 |"),
         "{report}"
     );
-    // every member's record is there, with two changes each (or a recorded stop)
-    let members: Vec<_> = std::fs::read_dir(out.join("members")).unwrap().collect();
-    assert_eq!(members.len(), 4);
-    let rec: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(out.join("members/N16-P1e-2-s3-00001.json")).unwrap(),
-    )
-    .unwrap();
-    let events = rec["shear"]["events"].as_array().unwrap();
-    assert!(events.len() == 2 || rec["shear"]["stop"] != "completed");
-    assert!(events[0]["gamma_after"].as_f64().unwrap() > 0.0);
-    // a rerun does nothing; `report` rewrites the report from the records alone
-    let again = jamkit(&["study", s, "--out", o]);
-    assert!(String::from_utf8_lossy(&again.stderr).contains("0 member(s) run, 4 skipped"));
-    std::fs::remove_file(out.join("report.md")).unwrap();
+    let again = ok(&jamkit(&["study", s, "--out", o]));
+    assert!(again.contains("0 member(s) run, 6 skipped"), "{again}");
+
+    // three array tasks, two threads each; the report waits for the last one, and `report`
+    // names the members still missing
+    let split = dir.join("split");
+    let o = split.to_str().unwrap();
+    let first = ok(&jamkit(&[
+        "study",
+        s,
+        "--out",
+        o,
+        "--tasks",
+        "3",
+        "--task",
+        "0",
+        "--threads",
+        "2",
+    ]));
+    assert!(first.contains("2 of 6 members"), "{first}");
+    assert!(!split.join("report.md").exists());
+    let unfinished = jamkit(&["report", o]);
+    assert_eq!(unfinished.status.code(), Some(2));
+    let msg = String::from_utf8_lossy(&unfinished.stderr);
+    assert!(
+        msg.contains("unfinished")
+            && msg.contains("4 not run yet")
+            && msg.contains("N16-P1e-2-s3-00001"),
+        "{msg}"
+    );
+    ok(&jamkit(&[
+        "study", s, "--out", o, "--tasks", "3", "--task", "2",
+    ]));
+    // Slurm's variables choose the task; the count comes from SLURM_ARRAY_TASK_COUNT
+    ok(&jamkit_env(
+        &["study", s, "--out", o, "--quiet"],
+        &[
+            ("SLURM_ARRAY_TASK_ID", "11"),
+            ("SLURM_ARRAY_TASK_MIN", "10"),
+            ("SLURM_ARRAY_TASK_COUNT", "3"),
+        ],
+    ));
+    assert_eq!(normalised(&split), reference);
+    std::fs::remove_file(split.join("report.md")).unwrap();
     let rep = jamkit(&["report", o]);
-    assert!(rep.status.success());
+    ok(&rep);
     assert_eq!(
-        std::fs::read_to_string(out.join("report.md")).unwrap(),
+        std::fs::read_to_string(split.join("report.md")).unwrap(),
         report
     );
+
+    // kill -9 at several moments, then resume
+    let killed = dir.join("killed");
+    let o = killed.to_str().unwrap();
+    for wait_ms in [150, 400, 900] {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_jamkit"))
+            .args(["study", s, "--out", o, "--threads", "2", "--quiet"])
+            .env_remove("SLURM_ARRAY_TASK_ID")
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let t0 = Instant::now();
+        while t0.elapsed() < Duration::from_millis(wait_ms) {
+            if child.try_wait().unwrap().is_some() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let _ = child.kill();
+        let _ = child.wait();
+    }
+    ok(&jamkit(&[
+        "study",
+        s,
+        "--out",
+        o,
+        "--threads",
+        "1",
+        "--quiet",
+    ]));
+    assert_eq!(normalised(&killed), reference);
+    assert_eq!(
+        std::fs::read_to_string(killed.join("report.md")).unwrap(),
+        report
+    );
+    let parts = std::fs::read_dir(killed.join("parts"))
+        .unwrap()
+        .filter(|e| {
+            !e.as_ref()
+                .unwrap()
+                .file_name()
+                .to_string_lossy()
+                .starts_with('.')
+        })
+        .count();
+    assert_eq!(parts, 0, "parts are removed once assembled");
+
     // a different study in the same directory is refused
-    std::fs::write(&spec, STUDY.replace("count = 2", "count = 3")).unwrap();
-    let clash = jamkit(&["study", s, "--out", o]);
+    std::fs::write(&spec, STUDY.replace("count = 3", "count = 4")).unwrap();
+    let clash = jamkit(&["study", s, "--out", single.to_str().unwrap()]);
     assert_eq!(clash.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&clash.stderr).contains("different study"));
+}
+
+#[test]
+fn slurm_task_without_count_says_what_is_missing() {
+    let dir = fresh_dir("study-slurm-env");
+    let out = jamkit_env(
+        &["study", "--out", dir.join("o").to_str().unwrap()],
+        &[("SLURM_ARRAY_TASK_ID", "1")],
+    );
+    assert_eq!(out.status.code(), Some(2));
+    let msg = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        msg.contains("SLURM_ARRAY_TASK_COUNT") && msg.contains("--tasks"),
+        "{msg}"
+    );
+    let out = jamkit_env(
+        &[
+            "study",
+            "--out",
+            dir.join("o").to_str().unwrap(),
+            "--tasks",
+            "2",
+            "--task",
+            "2",
+        ],
+        &[],
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("task 2 must be below"));
 }
 
 #[test]
@@ -65,11 +240,11 @@ fn bad_study_files_name_the_problem() {
     for (text, needle) in [
         (
             "name = \"x\"\nn = [15]\npressure = [1e-3]\ncount = 1\n",
-            "`n` = 15",
+            "`n`: 15",
         ),
         (
             "name = \"x\"\nn = [16]\npressure = [-1e-3]\ncount = 1\n",
-            "`pressure` = -0.001",
+            "`pressure`: -0.001",
         ),
         (
             "name = \"x\"\nn = [16]\npresure = [1e-3]\ncount = 1\n",
@@ -80,9 +255,26 @@ fn bad_study_files_name_the_problem() {
             "`count`",
         ),
         ("name = \"x\"\nn = 16\n", "line 2"),
+        (
+            "name = \"x\"\nn = [16, 16]\npressure = [1e-3]\ncount = 1\n",
+            "lists 16 twice",
+        ),
+        (
+            "name = \"x\"\nn = [1000000000]\npressure = [1e-3]\ncount = 1\n",
+            "largest N",
+        ),
+        (
+            "name = \"x\"\nn = [16]\npressure = [1e-3]\ncount = 1000000000000\n",
+            "`count`: 1000000000000 exceeds",
+        ),
+        (
+            "name = \"x\"\nn = []\npressure = [1e-3]\ncount = 1\n",
+            "`n`: must list",
+        ),
     ] {
         let spec = dir.join("s.toml");
         std::fs::write(&spec, text).unwrap();
+        let t0 = Instant::now();
         let out = jamkit(&[
             "study",
             spec.to_str().unwrap(),
@@ -90,10 +282,20 @@ fn bad_study_files_name_the_problem() {
             dir.join("o").to_str().unwrap(),
         ]);
         assert_eq!(out.status.code(), Some(2), "{text}");
+        assert!(
+            t0.elapsed() < Duration::from_secs(10),
+            "{text}: refused up front"
+        );
         let msg = String::from_utf8_lossy(&out.stderr);
         assert!(
             msg.contains(needle) && msg.contains("s.toml"),
             "{text}: {msg}"
         );
     }
+    // a directory holding results but no study definition is not reused
+    let odd = dir.join("odd");
+    std::fs::create_dir_all(odd.join("tables")).unwrap();
+    let out = jamkit(&["study", "--out", odd.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no study.toml"));
 }

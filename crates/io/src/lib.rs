@@ -26,7 +26,6 @@
 pub mod error;
 pub mod native;
 pub mod reference;
-pub mod study;
 pub mod table;
 pub mod tables;
 mod text;

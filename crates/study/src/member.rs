@@ -1,0 +1,482 @@
+//! One study member: its packing (created, or reused from its stored file), its shear run,
+//! its linear responses, and the table rows they give.
+//!
+//! Every value in the rows comes from the stored packing file (the creation record in its
+//! header, the observables recomputed from it) or from deterministic computations on it, so a
+//! member run twice, in any thread, gives the same rows except for wall times.
+
+use crate::spec::{MemberKey, Study};
+use crate::StudyError;
+use jamkit_core::{
+    contacts, evaluate, rattler_analysis, Harmonic, NeighborList, Observables, Packing,
+    PairPotential,
+};
+use jamkit_io::tables::{ContactRow, EventRow, MemberRows, PackingRow, ResponseRow, StressRow};
+use jamkit_io::{read_jamkit, write_jamkit, JamkitPacking, Metadata};
+use jamkit_sim::create::{create, CreateParams, Created};
+use jamkit_sim::response::{first_root, linear_response, Response, ResponseParams};
+use jamkit_sim::shear::{
+    find_changes, shear_steps, ChangeEvent, Phase, ShearObserver, ShearParams, StepRecord,
+    StrainUnits,
+};
+use jamkit_sim::SimError;
+use std::path::Path;
+use std::time::Instant;
+
+/// FIRE iteration budget of the final creation stage.
+pub const CREATE_MAX_ITER: usize = 5_000_000;
+
+/// The creation record stored in a packing file's header (the keys `jamkit create` writes).
+fn creation_record(
+    c: &Created,
+    protocol: &jamkit_sim::create::Protocol,
+    seconds: f64,
+) -> Vec<(String, String)> {
+    let r = &c.relax.residuals;
+    vec![
+        ("iterations".into(), c.iterations().to_string()),
+        (
+            "resolve_iterations".into(),
+            c.resolve.iterations.to_string(),
+        ),
+        ("termination".into(), c.relax.reason.as_str().into()),
+        ("res_force".into(), format!("{:?}", r.force)),
+        ("res_pressure".into(), format!("{:?}", r.pressure)),
+        ("res_shear".into(), format!("{:?}", r.shear_stress)),
+        ("res_tau".into(), format!("{:?}", r.tau)),
+        ("tolerance".into(), format!("{:?}", c.relax.tolerance)),
+        ("floor".into(), format!("{:?}", c.relax.floor)),
+        ("protocol".into(), protocol.name()),
+        ("seconds".into(), format!("{seconds:.6}")),
+    ]
+}
+
+/// Create the packing of member `m` and return it with its file contents.
+pub fn create_packing(study: &Study, m: &MemberKey) -> Result<JamkitPacking, StudyError> {
+    let mut params = CreateParams::new(m.n, m.p0, study.seed, m.index);
+    params.fire.max_iter = CREATE_MAX_ITER;
+    params.protocol = study.protocol();
+    let t = Instant::now();
+    let c = create(&params).map_err(|e| StudyError::Sim {
+        stage: "creation",
+        cause: e,
+    })?;
+    let secs = t.elapsed().as_secs_f64();
+    Ok(JamkitPacking {
+        packing: c.packing.clone(),
+        meta: Metadata {
+            seed: Some(study.seed),
+            index: Some(m.index),
+            created_by: Some(format!("jamkit {} study", env!("CARGO_PKG_VERSION"))),
+            extra: creation_record(&c, &params.protocol, secs),
+        },
+    })
+}
+
+/// The stored packing of member `m` under `dir/packings/`, created and written first if
+/// missing. Returns the file as read back, so that a reused and a fresh packing are the same.
+pub fn stored_packing(
+    study: &Study,
+    dir: &Path,
+    m: &MemberKey,
+) -> Result<JamkitPacking, StudyError> {
+    let path = dir
+        .join(crate::PACKINGS_DIR)
+        .join(format!("{}.jamkit", study.member_name(m)));
+    if !path.exists() {
+        let jp = create_packing(study, m)?;
+        write_jamkit(&path, &jp)?;
+    }
+    let jp = read_jamkit(&path)?;
+    if jp.packing.n() != m.n || jp.packing.p0 != m.p0 || jp.meta.index != Some(m.index) {
+        return Err(StudyError::Conflict(format!(
+            "{} holds N = {}, P0 = {:e}, index {:?}, not the member's N = {}, P0 = {:e}, index {}",
+            path.display(),
+            jp.packing.n(),
+            jp.packing.p0,
+            jp.meta.index,
+            m.n,
+            m.p0,
+            m.index
+        )));
+    }
+    Ok(jp)
+}
+
+/// Collects the fit points of the first search, fixed steps, and post-change packings.
+struct Collector {
+    series: &'static str,
+    stress: Vec<StressRow>,
+    after: Vec<Packing>,
+    key: (u32, f64, u64, u64),
+}
+
+impl Collector {
+    fn new(series: &'static str, key: (u32, f64, u64, u64)) -> Self {
+        Self {
+            series,
+            stress: Vec::new(),
+            after: Vec::new(),
+            key,
+        }
+    }
+}
+
+impl ShearObserver for Collector {
+    fn step(&mut self, s: &StepRecord) -> Result<(), SimError> {
+        let keep = match s.phase {
+            // before the first change: the states of the first search whose network is the
+            // start's (what the G2/λ fit uses)
+            Phase::Start | Phase::G0 | Phase::Step | Phase::Bisect => {
+                self.series == "fit" && s.search == 0 && s.made == 0 && s.broken == 0
+            }
+            Phase::Fixed => self.series == "steps",
+            Phase::Modulus => false,
+        } || (self.series == "steps" && s.phase == Phase::Start);
+        if keep {
+            let st = &s.state;
+            self.stress.push(StressRow {
+                n: self.key.0,
+                p0: self.key.1,
+                seed: self.key.2,
+                index: self.key.3,
+                series: self.series.into(),
+                step: self.stress.len() as u32,
+                phase: s.phase.as_str().into(),
+                gamma: st.gamma,
+                dalpha: st.dalpha,
+                sigma_xx: st.stress[0],
+                sigma_xy: st.stress[1],
+                sigma_yy: st.stress[2],
+                pressure: st.pressure,
+                energy: st.energy,
+                contacts: st.contacts as u32,
+                rattlers: st.rattlers as u32,
+            });
+        }
+        Ok(())
+    }
+
+    fn event(&mut self, _: &ChangeEvent, after: &Packing) -> Result<(), SimError> {
+        self.after.push(after.clone());
+        Ok(())
+    }
+}
+
+fn pairs_split(v: &[(u32, u32)]) -> (Vec<u32>, Vec<u32>) {
+    v.iter().map(|&(i, j)| (i, j)).unzip()
+}
+
+/// The response row of one state, and the response itself when it succeeded.
+fn response_row(
+    key: (u32, f64, u64, u64),
+    state: u32,
+    gamma: f64,
+    p: &Packing,
+) -> (ResponseRow, Option<Response>) {
+    let t = Instant::now();
+    let r = linear_response(p, &Harmonic::default(), &ResponseParams::default());
+    let seconds = t.elapsed().as_secs_f64();
+    let mut row = ResponseRow {
+        n: key.0,
+        p0: key.1,
+        seed: key.2,
+        index: key.3,
+        state,
+        gamma,
+        error: None,
+        g: None,
+        g_stress: None,
+        bulk: None,
+        pure_shear: None,
+        stable: None,
+        gamma_bk: None,
+        bk_i: None,
+        bk_j: None,
+        gamma_mk: None,
+        mk_i: None,
+        mk_j: None,
+        make_complete: None,
+        lambda_min: None,
+        lambda_max_bound: None,
+        residual: None,
+        network_contacts: None,
+        seconds,
+    };
+    match r {
+        Ok(r) => {
+            row.g = Some(r.g);
+            row.g_stress = Some(r.g_stress);
+            row.bulk = Some(r.bulk);
+            row.pure_shear = Some(r.pure_shear);
+            row.stable = Some(r.stable);
+            row.gamma_bk = r.first_break.map(|e| e.strain);
+            row.bk_i = r.first_break.map(|e| e.pair[0]);
+            row.bk_j = r.first_break.map(|e| e.pair[1]);
+            row.gamma_mk = r.first_make.map(|e| e.strain);
+            row.mk_i = r.first_make.map(|e| e.pair[0]);
+            row.mk_j = r.first_make.map(|e| e.pair[1]);
+            row.make_complete = Some(r.make_complete());
+            row.lambda_min = Some(r.lambda_min);
+            row.lambda_max_bound = Some(r.lambda_max_bound);
+            row.residual = Some(r.residual);
+            row.network_contacts = Some(r.network_contacts as u32);
+            (row, Some(r))
+        }
+        Err(e) => {
+            row.error = Some(e.to_string());
+            (row, None)
+        }
+    }
+}
+
+/// The contact rows of the unstrained packing's response.
+fn contact_rows(
+    key: (u32, f64, u64, u64),
+    p: &Packing,
+    r: &Response,
+    first_sim: Option<&EventRow>,
+) -> Vec<ContactRow> {
+    let pot = Harmonic::default();
+    let lr_first = r.first_change().map(|e| e.pair);
+    let in_first = |i: u32, j: u32| {
+        first_sim.is_some_and(|e| {
+            let hit = |a: &[u32], b: &[u32]| {
+                a.iter()
+                    .zip(b)
+                    .any(|(&x, &y)| (x, y) == (i, j) || (y, x) == (i, j))
+            };
+            hit(&e.made_i, &e.made_j) || hit(&e.broken_i, &e.broken_j)
+        })
+    };
+    r.pairs
+        .iter()
+        .map(|q| {
+            let d = p.radii[q.i as usize] + p.radii[q.j as usize];
+            let rr = q.gap + d;
+            let force = if q.contact {
+                pot.eval(rr, d).1.abs()
+            } else {
+                0.0
+            };
+            // in the frame where r̂ = x̂, u = (u∥, u⊥); strain −γ moves the pair along −u
+            let gamma_neg = first_root([rr, 0.0], [-q.u_par, -q.u_perp], d);
+            ContactRow {
+                n: key.0,
+                p0: key.1,
+                seed: key.2,
+                index: key.3,
+                i: q.i,
+                j: q.j,
+                contact: q.contact,
+                rattler: q.rattler,
+                gap: q.gap,
+                force,
+                u_par: q.u_par,
+                u_perp: q.u_perp,
+                gamma_pos: q.strain,
+                gamma_neg,
+                lr_first: lr_first == Some([q.i, q.j]) && !q.rattler,
+                sim_first: in_first(q.i, q.j),
+            }
+        })
+        .collect()
+}
+
+/// The creation part of the member's `packings` row, from its stored file.
+fn packing_row(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<PackingRow, StudyError> {
+    let p = &jp.packing;
+    let file = format!("{}/{}.jamkit", crate::PACKINGS_DIR, study.member_name(m));
+    let extra = |k: &str| {
+        jp.meta
+            .extra
+            .iter()
+            .find(|(key, _)| key == k)
+            .map(|(_, v)| v.as_str())
+    };
+    let num = |k: &str| -> Result<f64, StudyError> {
+        let v = extra(k)
+            .ok_or_else(|| StudyError::Conflict(format!("{file}: creation record lacks `{k}`")))?;
+        v.parse()
+            .map_err(|_| StudyError::Conflict(format!("{file}: `{k} = {v}` is not a number")))
+    };
+    let mut nl = NeighborList::new(0.3);
+    nl.build(p)
+        .map_err(|e| StudyError::Conflict(format!("{file}: {e}")))?;
+    let pot = Harmonic::default();
+    let obs = Observables::from_evaluation(p, &evaluate(p, &nl, &pot));
+    let ra = rattler_analysis(p.n(), &contacts(p, &nl));
+    let termination = extra("termination").unwrap_or("unknown").to_owned();
+    let iterations: u64 = extra("iterations")
+        .and_then(|v| v.parse().ok())
+        .ok_or_else(|| {
+            StudyError::Conflict(format!("{file}: creation record lacks `iterations`"))
+        })?;
+    Ok(PackingRow {
+        n: m.n as u32,
+        p0: m.p0,
+        seed: study.seed,
+        index: m.index,
+        file: file.clone(),
+        pressure: obs.pressure,
+        phi: obs.phi,
+        z: ra.z(),
+        contacts: ra.contacts as u32,
+        rattlers: ra.n_rattlers as u32,
+        excess_contacts: ra.excess_contacts(),
+        sigma_xx: obs.stress[0],
+        sigma_yy: obs.stress[2],
+        sigma_xy: obs.stress[1],
+        energy: obs.energy,
+        enthalpy: obs.enthalpy,
+        lxx: p.cell.lxx,
+        lyx: p.cell.lyx,
+        lyy: p.cell.lyy,
+        iterations,
+        converged: termination == "converged",
+        termination,
+        res_force: num("res_force")?,
+        res_pressure: num("res_pressure")?,
+        res_shear: num("res_shear")?,
+        res_tau: num("res_tau")?,
+        tolerance: num("tolerance")?,
+        floor: num("floor")?,
+        protocol: extra("protocol").unwrap_or("direct").to_owned(),
+        create_seconds: num("seconds")?,
+        g0: None,
+        g2: None,
+        lambda: None,
+        q: None,
+        changes_found: 0,
+        shear_stop: None,
+        relaxations: 0,
+        shear_seconds: None,
+        problems: None,
+    })
+}
+
+/// Run member `m` on its stored packing `jp` and return its rows.
+pub fn run_on(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<MemberRows, StudyError> {
+    let key = (m.n as u32, m.p0, study.seed, m.index);
+    let mut packing = packing_row(study, m, jp)?;
+    let p = &jp.packing;
+    let mut events = Vec::new();
+    let mut stress = Vec::new();
+    let mut after = Vec::new();
+    let mut problems: Vec<String> = Vec::new();
+    if !packing.converged {
+        problems.push(format!("creation: {}", packing.termination));
+    }
+    let t = Instant::now();
+    if study.changes > 0 {
+        let params = ShearParams {
+            changes: study.changes,
+            ..Default::default()
+        };
+        let mut obs = Collector::new("fit", key);
+        let run = find_changes(p, &params, &mut obs).map_err(|e| StudyError::Sim {
+            stage: "shear",
+            cause: e,
+        })?;
+        packing.g0 = run.g0.is_finite().then_some(run.g0);
+        packing.g2 = run.fit.map(|f| f.g2);
+        packing.lambda = run.fit.map(|f| f.lambda);
+        packing.q = run.fit.map(|f| f.q);
+        packing.changes_found = run.events.len() as u32;
+        packing.shear_stop = Some(run.stop.as_str().into());
+        packing.relaxations = run.relaxations as u64;
+        if run.stop.as_str() == "not_converged" {
+            problems.push(format!(
+                "shear: stopped not converged after {} change(s)",
+                run.events.len()
+            ));
+        }
+        stress.extend(obs.stress);
+        after = obs.after;
+        for e in &run.events {
+            let (made_i, made_j) = pairs_split(&e.change.made);
+            let (broken_i, broken_j) = pairs_split(&e.change.broken);
+            events.push(EventRow {
+                n: key.0,
+                p0: key.1,
+                seed: key.2,
+                index: key.3,
+                event: e.index as u32,
+                kind: e.change.kind.as_str().into(),
+                gamma_before: e.before.gamma,
+                gamma_after: e.after.gamma,
+                dalpha_after: e.after.dalpha,
+                n_made: made_i.len() as u32,
+                n_broken: broken_i.len() as u32,
+                made_i,
+                made_j,
+                broken_i,
+                broken_j,
+                rattlers_joined: e.change.joined.clone(),
+                rattlers_created: e.change.became_rattlers.clone(),
+                contacts_after: e.after.contacts as u32,
+                rattlers_after: e.after.rattlers as u32,
+                sigma_xy_before: e.before.stress[1],
+                sigma_xy_after: e.after.stress[1],
+                pressure_after: e.after.pressure,
+                energy_before: e.before.energy,
+                energy_after: e.after.energy,
+                g_lr_after: None,
+                g_fd_after: e.modulus_after,
+                rigid: e.rigid,
+            });
+        }
+    }
+    if study.steps > 0 {
+        let mut params = ShearParams::default();
+        params.schedule.units = StrainUnits::Gamma;
+        let mut obs = Collector::new("steps", key);
+        let run = shear_steps(p, study.to_strain, study.steps, &params, &mut obs).map_err(|e| {
+            StudyError::Sim {
+                stage: "fixed-strain steps",
+                cause: e,
+            }
+        })?;
+        if run.stop.as_str() == "not_converged" {
+            problems.push("fixed-strain steps: stopped not converged".into());
+        }
+        stress.extend(obs.stress);
+    }
+    if study.changes > 0 || study.steps > 0 {
+        packing.shear_seconds = Some(t.elapsed().as_secs_f64());
+    }
+    let mut response = Vec::new();
+    let mut contact = Vec::new();
+    if study.response {
+        let (row, r) = response_row(key, 0, 0.0, p);
+        if let Some(e) = &row.error {
+            problems.push(format!("linear response: {e}"));
+        }
+        if let Some(r) = r {
+            contact = contact_rows(key, p, &r, events.first());
+        }
+        response.push(row);
+        for (k, (ev, q)) in events.iter_mut().zip(&after).enumerate() {
+            let (row, _) = response_row(key, k as u32 + 1, ev.gamma_after, q);
+            if let Some(e) = &row.error {
+                problems.push(format!("linear response after change {}: {e}", k + 1));
+            }
+            ev.g_lr_after = row.g;
+            response.push(row);
+        }
+    }
+    packing.problems = (!problems.is_empty()).then(|| problems.join("; "));
+    Ok(MemberRows {
+        packing,
+        events,
+        response,
+        contacts: contact,
+        stress,
+    })
+}
+
+/// Run member `m` of `study` with its packing stored under `dir` (created if missing).
+pub fn run_member(study: &Study, dir: &Path, m: &MemberKey) -> Result<MemberRows, StudyError> {
+    let jp = stored_packing(study, dir, m)?;
+    run_on(study, m, &jp)
+}
