@@ -26,8 +26,8 @@ use anyhow::{bail, Context};
 use jamkit_io::{write_jamkit, CsvAppender, JamkitPacking, Metadata};
 use jamkit_sim::response::{linear_response, ResponseParams};
 use jamkit_sim::shear::{
-    find_changes, shear_steps, ChangeEvent, Schedule, ShearObserver, ShearParams,
-    StateSummary, StepRecord, StopReason, StrainUnits,
+    find_changes, shear_steps, ChangeEvent, Schedule, ShearObserver, ShearParams, StateSummary,
+    StepRecord, StopReason, StrainUnits,
 };
 use jamkit_sim::SimError;
 use serde::Serialize;

@@ -227,7 +227,8 @@ fn run_estimate(a: EstimateArgs) -> Result<()> {
     Ok(())
 }
 
-/// Write `ensembles.csv` and `report.md` from the stored tables.
+/// Write `ensembles.csv`, `report.md` and the HTML report `report/index.html` (figures as
+/// SVG inline, PNG and CSV beside) from the stored tables; returns the HTML page's path.
 fn write_report(dir: &Path, title: &str, tables: &StudyTables) -> Result<PathBuf> {
     if tables.packings.is_empty() {
         bail!("{}: the tables hold no member", dir.display());
@@ -240,12 +241,14 @@ fn write_report(dir: &Path, title: &str, tables: &StudyTables) -> Result<PathBuf
         &dir.join("ensembles.csv"),
         &w.into_inner().map_err(|e| anyhow::anyhow!("{e}"))?,
     )?;
-    let report = dir.join("report.md");
     write_atomic(
-        &report,
+        &dir.join("report.md"),
         jamkit_analysis::report_markdown(title, tables).as_bytes(),
     )?;
-    Ok(report)
+    let data = jamkit_analysis::from_tables(title, tables)
+        .with_context(|| format!("{}: tables unfit for the report", dir.display()))?;
+    let html = jamkit_analysis::write_html_report(dir, &data)?;
+    Ok(html)
 }
 
 /// Flat CSV row of an ensemble's statistics.
@@ -313,6 +316,7 @@ impl From<&jamkit_analysis::EnsembleStats> for EnsembleRow {
 pub fn run_report(args: ReportArgs) -> Result<()> {
     let (study, tables) = jamkit_study::load(&args.dir)?;
     let report = write_report(&args.dir, &study.name, &tables)?;
-    println!("{}", std::fs::read_to_string(&report)?);
+    println!("{}", std::fs::read_to_string(args.dir.join("report.md"))?);
+    println!("report: {}", report.display());
     Ok(())
 }
