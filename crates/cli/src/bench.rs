@@ -3,24 +3,30 @@
 //! the per-particle cost of a FIRE iteration.
 
 use anyhow::Result;
-use jamkit_core::{Harmonic, NeighborList, Real};
-use jamkit_sim::create::{create, CreateParams, Protocol};
+use jamkit_core::{contacts, rattler_analysis, Harmonic, NeighborList, Packing, Real};
+use jamkit_sim::create::{create, CreateParams, Created, Protocol};
+use jamkit_sim::shear::{find_changes, NoObserver, ShearParams};
 use jamkit_sim::{minimize, BoxMode, FireParams};
 use std::time::Instant;
 
 /// Arguments of `jamkit bench`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// Which group of cases: create, fire, shear, response, or all.
+    /// Which group of cases: create, fire, shear, response, large, or all (all but large).
     #[arg(long, default_value = "all")]
     only: String,
     /// Packings per creation case (the figure printed is the mean).
     #[arg(long, default_value_t = 3)]
     repeat: u64,
-    /// Also run the slow cases (creation at N = 1024, P = 1e-5 and N = 256, P = 1e-7; shear at
-    /// N = 256, P = 1e-4 and N = 1024; response at N = 65536, whose packing takes minutes to make).
+    /// Also run the slow cases (creation at N = 1024, P = 1e-5 … 1e-7 and N = 256, P = 1e-7 side
+    /// by side with FIRE alone; shear at N = 256, P = 1e-4 and N = 1024; response at
+    /// N = 65536; with `--only large` creation, first contact change and response at
+    /// N = 16384 and 65536).
     #[arg(long)]
     full: bool,
+    /// Threads of the `large` group (within-packing parallelism).
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
 }
 
 /// CPU time of the calling thread (s), from /proc/thread-self/stat (Linux; 10 ms ticks).
@@ -37,11 +43,14 @@ fn thread_cpu_seconds() -> Option<f64> {
 /// Run the benchmarks.
 pub fn run(args: Args) -> Result<()> {
     let all = args.only == "all";
-    if !all && !["create", "fire"].contains(&args.only.as_str()) {
+    if !all && !["create", "fire", "shear", "response", "large"].contains(&args.only.as_str()) {
         anyhow::bail!(
-            "--only must be one of all, create, fire (got {:?})",
+            "--only must be one of all, create, fire, shear, response, large (got {:?})",
             args.only
         );
+    }
+    if args.threads == 0 {
+        anyhow::bail!("--threads must be at least 1");
     }
     if args.repeat == 0 {
         anyhow::bail!("--repeat must be at least 1");
@@ -59,52 +68,230 @@ pub fn run(args: Args) -> Result<()> {
     if all || args.only == "response" {
         bench_response(&args)?;
     }
+    if args.only == "large" {
+        bench_large(&args)?;
+    }
     Ok(())
 }
 
+/// Creation: each case made with FIRE only ([`Protocol::Direct`], the paper's) and with the
+/// Newton tail ([`Protocol::Newton`]) on the same members, side by side, with the ratio of
+/// CPU times and how many members end in the same minimum (non-rattler positions within
+/// 1e-8 R_s after removing the translation). FIRE-only is skipped where it would take hours.
 fn bench_create(args: &Args) -> Result<()> {
     let ladder = Protocol::Ladder { start: 1e-4 };
-    let mut cases: Vec<(usize, Real, Protocol)> = vec![
-        (64, 1e-3, Protocol::Direct),
-        (256, 1e-3, Protocol::Direct),
-        (256, 1e-5, Protocol::Direct),
-        (1024, 1e-3, Protocol::Direct),
-        (256, 1e-7, ladder),
+    // (N, P0, the protocol compared with Newton; None: Newton alone)
+    let mut cases: Vec<(usize, Real, Option<Protocol>)> = vec![
+        (64, 1e-3, Some(Protocol::Direct)),
+        (256, 1e-3, Some(Protocol::Direct)),
+        (256, 1e-5, Some(Protocol::Direct)),
+        (1024, 1e-3, Some(Protocol::Direct)),
+        (256, 1e-6, Some(Protocol::Direct)),
+        (256, 1e-7, Some(ladder)),
     ];
     if args.full {
         cases.extend([
-            (1024, 1e-5, Protocol::Direct),
-            (256, 1e-7, Protocol::Direct),
-            (1024, 1e-7, ladder),
+            (1024, 1e-5, Some(Protocol::Direct)),
+            (256, 1e-7, Some(Protocol::Direct)),
+            (1024, 1e-6, Some(Protocol::Direct)),
+            (1024, 1e-7, Some(Protocol::Direct)),
         ]);
     }
     println!(
-        "{:<8} {:>6} {:>8} {:>13} {:>10} {:>12} {:>12} {:>10}",
-        "case", "N", "P0", "protocol", "seconds", "iterations", "ns/(N·it)", "converged"
+        "{:<8} {:>6} {:>8} {:>10} {:>10} {:>12} {:>10} {:>12} {:>8} {:>7} {:>9} {:>6}",
+        "case",
+        "N",
+        "P0",
+        "versus",
+        "cpu s",
+        "iterations",
+        "newton s",
+        "fire it+nwt",
+        "ratio",
+        "same",
+        "converged",
+        "phases"
     );
-    for (n, p0, protocol) in cases {
-        let (mut secs, mut iters, mut ok) = (0.0, 0usize, 0u64);
+    for (n, p0, versus) in cases {
+        let r = args.repeat as f64;
+        let (mut t_other, mut it_other) = (0.0, 0usize);
+        let (mut t_newton, mut it_newton, mut steps, mut phases) = (0.0, 0usize, 0usize, 0usize);
+        let (mut ok, mut same) = (0u64, 0u64);
         for k in 0..args.repeat {
             let mut params = CreateParams::new(n, p0, 1, k);
-            params.protocol = protocol;
-            let t = Instant::now();
-            let c = create(&params)?;
-            secs += t.elapsed().as_secs_f64();
-            iters += c.iterations();
-            ok += c.relax.converged() as u64;
+            params.protocol = Protocol::Newton;
+            let (b, secs) = timed_create(&params)?;
+            t_newton += secs;
+            it_newton += b.iterations();
+            steps += b.newton_steps();
+            phases += b.hybrid.map_or(0, |h| h.newton_phases);
+            let mut good = b.relax.converged();
+            if let Some(other) = versus {
+                params.protocol = other;
+                let (a, secs) = timed_create(&params)?;
+                t_other += secs;
+                it_other += a.iterations();
+                good &= a.relax.converged();
+                same += (same_minimum(&a.packing, &b.packing)? < 1e-8) as u64;
+            }
+            ok += good as u64;
         }
-        let r = args.repeat as f64;
+        let (vs, cpu, its, ratio, same) = match versus {
+            Some(v) => (
+                v.name(),
+                format!("{:.3}", t_other / r),
+                format!("{:.0}", it_other as f64 / r),
+                format!("{:.1}", t_other / t_newton),
+                format!("{same}/{}", args.repeat),
+            ),
+            None => ("-".into(), "-".into(), "-".into(), "-".into(), "-".into()),
+        };
         println!(
-            "{:<8} {:>6} {:>8.0e} {:>13} {:>10.4} {:>12.0} {:>12.1} {:>7}/{}",
+            "{:<8} {:>6} {:>8.0e} {:>10} {:>10} {:>12} {:>10.3} {:>12} {:>8} {:>7} {:>7}/{} {:>6.1}",
             "create",
             n,
             p0,
-            protocol.name(),
-            secs / r,
-            iters as f64 / r,
-            secs * 1e9 / (iters as f64 * n as f64),
+            vs,
+            cpu,
+            its,
+            t_newton / r,
+            format!("{:.0}+{:.0}", it_newton as f64 / r, steps as f64 / r),
+            ratio,
+            same,
             ok,
-            args.repeat
+            args.repeat,
+            phases as f64 / r
+        );
+    }
+    Ok(())
+}
+
+/// Create one packing; returns it and the CPU time of the calling thread (s; wall time if
+/// the CPU clock is unavailable). With several threads the CPU time of the pool is not
+/// counted, so multi-threaded cases report wall time instead ([`bench_large`]).
+fn timed_create(params: &CreateParams) -> Result<(Created, f64)> {
+    let t = Instant::now();
+    let cpu0 = thread_cpu_seconds();
+    let c = create(params)?;
+    let secs = match (cpu0, thread_cpu_seconds()) {
+        (Some(a), Some(b)) => b - a,
+        _ => t.elapsed().as_secs_f64(),
+    };
+    Ok((c, secs))
+}
+
+/// Largest distance (R_s) between the non-rattlers of two packings of the same members after
+/// removing the mean translation (nearest image, in the first box), plus the largest change of
+/// a box entry; infinite when the rattler sets differ.
+fn same_minimum(a: &Packing, b: &Packing) -> Result<Real> {
+    let rattlers = |p: &Packing| -> Result<Vec<bool>> {
+        let mut nl = NeighborList::new(0.3);
+        nl.build(p)?;
+        Ok(rattler_analysis(p.n(), &contacts(p, &nl)).rattler)
+    };
+    let ra = rattlers(a)?;
+    if ra != rattlers(b)? {
+        return Ok(Real::INFINITY);
+    }
+    let d: Vec<[Real; 2]> = (0..a.n())
+        .filter(|&i| !ra[i])
+        .map(|i| {
+            let ds = [a.frac[i][0] - b.frac[i][0], a.frac[i][1] - b.frac[i][1]];
+            a.cell
+                .to_cart([ds[0] - ds[0].round(), ds[1] - ds[1].round()])
+        })
+        .collect();
+    let k = d.len().max(1) as Real;
+    let mean = d
+        .iter()
+        .fold([0.0, 0.0], |m, x| [m[0] + x[0] / k, m[1] + x[1] / k]);
+    let worst = d
+        .iter()
+        .map(|x| (x[0] - mean[0]).hypot(x[1] - mean[1]))
+        .fold(0.0, Real::max);
+    let dbox = (a.cell.lxx - b.cell.lxx)
+        .abs()
+        .max((a.cell.lyx - b.cell.lyx).abs())
+        .max((a.cell.lyy - b.cell.lyy).abs());
+    Ok(worst.max(dbox))
+}
+
+/// The large cases, on `--threads` threads (wall time): creation with the Newton tail, peak
+/// memory, and the time to the first contact change under shear (`shear --changes 1`) and of
+/// the linear response of the packing made.
+fn bench_large(args: &Args) -> Result<()> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads)
+        .build()?;
+    println!(
+        "{:<8} {:>6} {:>8} {:>8} {:>10} {:>12} {:>8} {:>10} {:>12} {:>10} {:>12}",
+        "case",
+        "N",
+        "P0",
+        "threads",
+        "create s",
+        "fire it+nwt",
+        "conv",
+        "shear s",
+        "first γ",
+        "response s",
+        "peak MiB"
+    );
+    let mut cases: Vec<(usize, Real, bool)> = vec![(1024, 1e-7, true)];
+    if args.full {
+        cases.extend([
+            (16384, 1e-5, true),
+            (16384, 1e-6, true),
+            (65536, 1e-5, true),
+        ]);
+    }
+    for (n, p0, shear) in cases {
+        let mut params = CreateParams::new(n, p0, 1, 0);
+        params.protocol = Protocol::Newton;
+        let (c, secs) = pool.install(|| -> Result<(Created, f64)> {
+            let t = Instant::now();
+            let c = create(&params)?;
+            Ok((c, t.elapsed().as_secs_f64()))
+        })?;
+        let (shear_s, gamma) = if shear {
+            pool.install(|| -> Result<(f64, Real)> {
+                let sp = ShearParams {
+                    changes: 1,
+                    ..Default::default()
+                };
+                let t = Instant::now();
+                let run = find_changes(&c.packing, &sp, &mut NoObserver)?;
+                let g = run.events.first().map_or(Real::NAN, |e| e.after.gamma);
+                Ok((t.elapsed().as_secs_f64(), g))
+            })?
+        } else {
+            (Real::NAN, Real::NAN)
+        };
+        let t = Instant::now();
+        let resp = pool.install(|| {
+            jamkit_sim::response::linear_response(
+                &c.packing,
+                &Harmonic::default(),
+                &Default::default(),
+            )
+        });
+        let resp_s = t.elapsed().as_secs_f64();
+        println!(
+            "{:<8} {:>6} {:>8.0e} {:>8} {:>10.2} {:>12} {:>8} {:>10.2} {:>12.4e} {:>10} {:>12.0}",
+            "large",
+            n,
+            p0,
+            args.threads,
+            secs,
+            format!("{}+{}", c.iterations(), c.newton_steps()),
+            c.relax.converged(),
+            shear_s,
+            gamma,
+            match resp {
+                Ok(_) => format!("{resp_s:.2}"),
+                Err(e) => format!("err: {e}"),
+            },
+            jamkit_sim::response::peak_rss_mib().unwrap_or(f64::NAN)
         );
     }
     Ok(())

@@ -47,9 +47,11 @@ pub struct Args {
     /// No progress bar or final message.
     #[arg(long)]
     pub quiet: bool,
-    /// How the free-box stage reaches P0: `direct` (the paper's protocol) or `ladder`
-    /// (first at --ladder-start, then a decade at a time down to P0: much faster at low
-    /// pressure, but a different protocol that gives denser packings).
+    /// How the free-box stage reaches P0: `direct` (the paper's protocol, FIRE only),
+    /// `newton` (the paper's protocol with a Newton tail on the enthalpy over particles and
+    /// box: the same minima, much faster near jamming) or `ladder` (first at --ladder-start,
+    /// then a decade at a time down to P0: much faster at low pressure, but a different
+    /// protocol that gives denser packings).
     #[arg(long, default_value = "direct")]
     pub protocol: String,
     /// First pressure of the ladder protocol (k).
@@ -62,10 +64,11 @@ impl Args {
     pub fn protocol(&self) -> Result<Protocol> {
         match self.protocol.as_str() {
             "direct" => Ok(Protocol::Direct),
+            "newton" => Ok(Protocol::Newton),
             "ladder" => Ok(Protocol::Ladder {
                 start: self.ladder_start,
             }),
-            other => bail!("--protocol must be `direct` or `ladder` (got {other:?})"),
+            other => bail!("--protocol must be `direct`, `newton` or `ladder` (got {other:?})"),
         }
     }
 }

@@ -12,7 +12,7 @@
 //! count = 8                # packings per (N, P0)
 //! changes = 3              # contact changes to find per packing (0: no shear)
 //! response = true          # linear-response predictions per packing
-//! protocol = "direct"      # creation: "direct" (the paper's) or "ladder" (faster at low P)
+//! protocol = "direct"      # creation: "direct" (the paper's), "newton" (same, Newton tail) or "ladder"
 //! ladder_start = 1e-4      # first pressure of the ladder
 //! ```
 //!
@@ -59,7 +59,8 @@ pub struct Study {
     /// Linear response per packing.
     #[serde(default)]
     pub response: bool,
-    /// Creation protocol: `direct` (the paper's, default) or `ladder` (see `jamkit create`).
+    /// Creation protocol: `direct` (the paper's, default), `newton` or `ladder` (see
+    /// `jamkit create`).
     #[serde(default = "direct")]
     pub protocol: String,
     /// First pressure of the ladder protocol (k).
@@ -115,9 +116,9 @@ impl Study {
         if self.count == 0 {
             bail!("`count` must be at least 1");
         }
-        if !["direct", "ladder"].contains(&self.protocol.as_str()) {
+        if !["direct", "newton", "ladder"].contains(&self.protocol.as_str()) {
             bail!(
-                "`protocol` must be \"direct\" or \"ladder\" (got {:?})",
+                "`protocol` must be \"direct\", \"newton\" or \"ladder\" (got {:?})",
                 self.protocol
             );
         }

@@ -121,31 +121,54 @@ pub fn hessian_entries<P: PairPotential>(
     active: Option<&[bool]>,
 ) -> HessianEntries {
     let cell = p.cell;
-    let mut contacts = Vec::new();
-    let mut strain = [[0.0; N_STRAIN]; N_STRAIN];
-    for q in nl.pairs() {
-        let (i, j) = (q.i as usize, q.j as usize);
-        if let Some(act) = active {
-            if !(act[i] && act[j]) {
+    // the contacts of a run of pairs and their strain–strain sums (upper triangle)
+    let sweep = |pairs: &[crate::Pair]| {
+        let mut contacts = Vec::new();
+        let mut strain = [[0.0; N_STRAIN]; N_STRAIN];
+        for q in pairs {
+            let (i, j) = (q.i as usize, q.j as usize);
+            if let Some(act) = active {
+                if !(act[i] && act[j]) {
+                    continue;
+                }
+            }
+            let (si, sj) = (p.frac[i], p.frac[j]);
+            let r = cell.to_cart([si[0] - sj[0] + q.shift()[0], si[1] - sj[1] + q.shift()[1]]);
+            let r2 = r[0] * r[0] + r[1] * r[1];
+            if r2 >= q.d * q.d {
                 continue;
             }
+            let rr = r2.sqrt();
+            let (_, du, ddu) = pot.eval(rr, q.d);
+            let b = block(q.i, q.j, r, q.shift(), rr, du, ddu);
+            for (s1, &(a, bb)) in STRAIN_AB.iter().enumerate() {
+                for (s2, &(c, d)) in STRAIN_AB.iter().enumerate().skip(s1) {
+                    strain[s1][s2] += b.k[a][c] * r[bb] * r[d];
+                }
+            }
+            contacts.push(b);
         }
-        let (si, sj) = (p.frac[i], p.frac[j]);
-        let r = cell.to_cart([si[0] - sj[0] + q.shift()[0], si[1] - sj[1] + q.shift()[1]]);
-        let r2 = r[0] * r[0] + r[1] * r[1];
-        if r2 >= q.d * q.d {
-            continue;
-        }
-        let rr = r2.sqrt();
-        let (_, du, ddu) = pot.eval(rr, q.d);
-        let b = block(q.i, q.j, r, q.shift(), rr, du, ddu);
-        for (s1, &(a, bb)) in STRAIN_AB.iter().enumerate() {
-            for (s2, &(c, d)) in STRAIN_AB.iter().enumerate().skip(s1) {
-                strain[s1][s2] += b.k[a][c] * r[bb] * r[d];
+        (contacts, strain)
+    };
+    let (contacts, mut strain) = if nl.pair_index().is_some() {
+        // large lists: fixed chunks in parallel, joined in order (the same contacts in the
+        // same order; the strain sums by chunks, the same bits for any number of threads)
+        use rayon::prelude::*;
+        let parts: Vec<_> = nl.pairs().par_chunks(4096).map(sweep).collect();
+        let mut contacts = Vec::with_capacity(parts.iter().map(|x| x.0.len()).sum());
+        let mut strain = [[0.0; N_STRAIN]; N_STRAIN];
+        for (c, s) in parts {
+            contacts.extend(c);
+            for a in 0..N_STRAIN {
+                for b in 0..N_STRAIN {
+                    strain[a][b] += s[a][b];
+                }
             }
         }
-        contacts.push(b);
-    }
+        (contacts, strain)
+    } else {
+        sweep(nl.pairs())
+    };
     strain[0][2] += p.p0 * cell.area();
     let upper = strain;
     for (s1, row) in strain.iter_mut().enumerate() {

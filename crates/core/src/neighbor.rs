@@ -65,7 +65,18 @@ pub struct NeighborList {
     // scratch for the cell list
     heads: Vec<u32>,
     next: Vec<u32>,
+    /// For large lists (see [`PARALLEL_MIN_PARTICLES`]): `row_start[i]..row_start[i+1]` are
+    /// the pairs with first index i, and `incoming[incoming_start[j]..incoming_start[j+1]]`
+    /// the indices of the pairs with second index j, in increasing order. Empty otherwise.
+    row_start: Vec<u32>,
+    incoming_start: Vec<u32>,
+    incoming: Vec<u32>,
 }
+
+/// Lists of at least this many particles carry the per-particle index of their pairs that
+/// the parallel force pass needs ([`crate::observables`]): 4 bytes per pair and 8 per
+/// particle. Below it every pass is serial.
+pub const PARALLEL_MIN_PARTICLES: usize = 4096;
 
 const NONE: u32 = u32::MAX;
 
@@ -83,6 +94,46 @@ impl NeighborList {
             builds: 0,
             heads: Vec::new(),
             next: Vec::new(),
+            row_start: Vec::new(),
+            incoming_start: Vec::new(),
+            incoming: Vec::new(),
+        }
+    }
+
+    /// The per-particle pair index of a large list: (row_start, incoming_start, incoming);
+    /// `None` for lists below [`PARALLEL_MIN_PARTICLES`] particles.
+    pub fn pair_index(&self) -> Option<(&[u32], &[u32], &[u32])> {
+        (!self.row_start.is_empty()).then_some((
+            &self.row_start[..],
+            &self.incoming_start[..],
+            &self.incoming[..],
+        ))
+    }
+
+    /// Build the per-particle pair index (see [`NeighborList::pair_index`]).
+    fn index_pairs(&mut self, n: usize) {
+        self.row_start.clear();
+        self.incoming_start.clear();
+        self.incoming.clear();
+        if n < PARALLEL_MIN_PARTICLES {
+            return;
+        }
+        self.row_start.resize(n + 1, 0);
+        self.incoming_start.resize(n + 1, 0);
+        for q in &self.pairs {
+            self.row_start[q.i as usize + 1] += 1;
+            self.incoming_start[q.j as usize + 1] += 1;
+        }
+        for k in 0..n {
+            self.row_start[k + 1] += self.row_start[k];
+            self.incoming_start[k + 1] += self.incoming_start[k];
+        }
+        self.incoming.resize(self.pairs.len(), 0);
+        let mut fill: Vec<u32> = self.incoming_start[..n].to_vec();
+        for (k, q) in self.pairs.iter().enumerate() {
+            let j = q.j as usize;
+            self.incoming[fill[j] as usize] = k as u32;
+            fill[j] += 1;
         }
     }
 
@@ -144,6 +195,7 @@ impl NeighborList {
         } else {
             self.build_all_pairs(p, range);
         }
+        self.index_pairs(n);
         self.ref_frac.clear();
         self.ref_frac.extend_from_slice(&p.frac);
         self.ref_cell = Some(c);

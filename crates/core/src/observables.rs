@@ -23,6 +23,9 @@ pub struct Evaluation {
     pub contacts: usize,
     /// Σ over contacts of |u'(r)| (k·R_s); mean contact force = this / contacts.
     pub force_sum: Real,
+    /// Scratch of the parallel pass: the force of each listed pair on its first particle
+    /// (k·R_s; zero for pairs not in contact). Filled only for large lists.
+    pub pair_forces: Vec<[Real; 2]>,
 }
 
 /// Evaluate energy, forces and virial into `out` (reusing its buffers).
@@ -64,9 +67,136 @@ pub fn evaluate_forces_with<P: PairPotential, F: FnMut(usize, [Real; 2])>(
     pass::<false, P, F>(p, nl, pot, out, finalize);
 }
 
-/// The pass behind both: `FULL` adds energy and virial.
+/// Pairs per task of the parallel pass. Fixed, so the partial sums, and hence the bits of
+/// energy, virial and Σ|u′|, do not depend on the number of threads.
+const PAIR_CHUNK: usize = 4096;
+
+/// Per-chunk partial sums of the parallel pass: energy, virial, Σ|u′|, contacts.
+type Partial = (Real, Real, Real, Real, Real, usize);
+
+/// The pass behind both: `FULL` adds energy and virial. Large lists (with a pair index, see
+/// [`NeighborList::pair_index`]) take the parallel route.
 #[inline(always)]
 fn pass<const FULL: bool, P: PairPotential, F: FnMut(usize, [Real; 2])>(
+    p: &Packing,
+    nl: &NeighborList,
+    pot: &P,
+    out: &mut Evaluation,
+    finalize: F,
+) {
+    if let Some(index) = nl.pair_index() {
+        if index.0.len() == p.n() + 1 {
+            return pass_parallel::<FULL, P, F>(p, nl, pot, out, finalize, index);
+        }
+    }
+    pass_serial::<FULL, P, F>(p, nl, pot, out, finalize)
+}
+
+/// The parallel pass (rayon), in two sweeps: pair forces by fixed chunks of pairs (with
+/// partial sums per chunk, added in chunk order), then each particle's net force from its own
+/// pairs. The force on particle k is summed in exactly the order of the serial pass (first
+/// −f over the pairs (i, k) in increasing i, then the sum of f over the pairs (k, j) in
+/// increasing j, added once), so forces are bit-identical to the serial pass; energy, virial
+/// and Σ|u′| are summed by chunks, identical for any number of threads.
+fn pass_parallel<const FULL: bool, P: PairPotential, F: FnMut(usize, [Real; 2])>(
+    p: &Packing,
+    nl: &NeighborList,
+    pot: &P,
+    out: &mut Evaluation,
+    mut finalize: F,
+    (row_start, incoming_start, incoming): (&[u32], &[u32], &[u32]),
+) {
+    use rayon::prelude::*;
+    let n = p.n();
+    let (lxx, lyx, lyy) = (p.cell.lxx, p.cell.lyx, p.cell.lyy);
+    let frac = &p.frac[..];
+    let pairs = nl.pairs();
+    let mut pf = std::mem::take(&mut out.pair_forces);
+    pf.clear();
+    pf.resize(pairs.len(), [0.0; 2]);
+    let partials: Vec<Partial> = pf
+        .par_chunks_mut(PAIR_CHUNK)
+        .zip(pairs.par_chunks(PAIR_CHUNK))
+        .map(|(fs, qs)| {
+            let (mut e, mut wxx, mut wxy, mut wyy, mut fsum, mut nc) =
+                (0.0, 0.0, 0.0, 0.0, 0.0, 0usize);
+            for (f, q) in fs.iter_mut().zip(qs) {
+                let (si, sj) = (frac[q.i as usize], frac[q.j as usize]);
+                let dsx = si[0] - sj[0] + q.shift()[0];
+                let dsy = si[1] - sj[1] + q.shift()[1];
+                let rx = lxx * dsx + lyx * dsy;
+                let ry = lyy * dsy;
+                let r2 = rx * rx + ry * ry;
+                if r2 >= q.d * q.d {
+                    *f = [0.0; 2];
+                    continue;
+                }
+                let r = r2.sqrt();
+                let (u, du, _) = pot.eval(r, q.d);
+                let g = du / r;
+                if FULL {
+                    e += u;
+                    wxx += g * rx * rx;
+                    wxy += g * rx * ry;
+                    wyy += g * ry * ry;
+                }
+                fsum -= du;
+                nc += 1;
+                *f = [-g * rx, -g * ry];
+            }
+            (e, wxx, wxy, wyy, fsum, nc)
+        })
+        .collect();
+    out.forces.clear();
+    out.forces.resize(n, [0.0; 2]);
+    let pf_ref = &pf[..];
+    out.forces
+        .par_chunks_mut(PAIR_CHUNK)
+        .enumerate()
+        .for_each(|(c, fs)| {
+            for (o, f) in fs.iter_mut().enumerate() {
+                let k = c * PAIR_CHUNK + o;
+                let (mut fx, mut fy) = (0.0, 0.0);
+                for &q in &incoming[incoming_start[k] as usize..incoming_start[k + 1] as usize] {
+                    let g = pf_ref[q as usize];
+                    fx -= g[0];
+                    fy -= g[1];
+                }
+                let (a, b) = (row_start[k] as usize, row_start[k + 1] as usize);
+                if a < b {
+                    let (mut sx, mut sy) = (0.0, 0.0);
+                    for g in &pf_ref[a..b] {
+                        sx += g[0];
+                        sy += g[1];
+                    }
+                    fx += sx;
+                    fy += sy;
+                }
+                *f = [fx, fy];
+            }
+        });
+    out.pair_forces = pf;
+    for (i, f) in out.forces.iter().enumerate() {
+        finalize(i, *f);
+    }
+    let (mut e, mut wxx, mut wxy, mut wyy, mut fsum, mut nc) = (0.0, 0.0, 0.0, 0.0, 0.0, 0usize);
+    for t in partials {
+        e += t.0;
+        wxx += t.1;
+        wxy += t.2;
+        wyy += t.3;
+        fsum += t.4;
+        nc += t.5;
+    }
+    out.energy = if FULL { e } else { 0.0 };
+    out.virial = if FULL { [wxx, wxy, wyy] } else { [0.0; 3] };
+    out.contacts = nc;
+    out.force_sum = fsum;
+}
+
+/// The serial pass.
+#[inline(always)]
+fn pass_serial<const FULL: bool, P: PairPotential, F: FnMut(usize, [Real; 2])>(
     p: &Packing,
     nl: &NeighborList,
     pot: &P,
@@ -365,6 +495,51 @@ mod tests {
             (full.contacts, full.force_sum)
         );
         assert_eq!((out.energy, out.virial), (0.0, [0.0; 3]));
+    }
+
+    #[test]
+    fn parallel_pass_matches_serial_and_ignores_thread_count() {
+        let n = crate::neighbor::PARALLEL_MIN_PARTICLES + 904;
+        let p = random_overlapping(n, 21);
+        let mut nl = NeighborList::new(0.3);
+        nl.build(&p).unwrap();
+        assert!(nl.pair_index().is_some());
+        let pot = Harmonic::default();
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut seen = Vec::new();
+                let mut out = Evaluation::default();
+                evaluate_with(&p, &nl, &pot, &mut out, |i, f| seen.push((i, f)));
+                (out, seen)
+            })
+        };
+        let (one, seen1) = run(1);
+        let (two, seen2) = run(2);
+        assert_eq!(one, two, "bits must not depend on the number of threads");
+        assert_eq!(seen1, seen2);
+        assert!(seen1
+            .iter()
+            .enumerate()
+            .all(|(k, &(i, f))| i == k && f == one.forces[k]));
+        let mut serial = Evaluation::default();
+        pass_serial::<true, _, _>(&p, &nl, &pot, &mut serial, |_, _| {});
+        assert_eq!(
+            serial.forces, one.forces,
+            "forces are summed in the serial order"
+        );
+        assert_eq!(serial.contacts, one.contacts);
+        assert!((serial.energy - one.energy).abs() <= 1e-12 * serial.energy);
+        assert!((serial.force_sum - one.force_sum).abs() <= 1e-12 * serial.force_sum);
+        for k in 0..3 {
+            assert!((serial.virial[k] - one.virial[k]).abs() <= 1e-12 * serial.energy.max(1.0));
+        }
+        // and the Hessian entries: the same contacts in the same order
+        let par = crate::hessian::hessian_entries(&p, &nl, &pot, None);
+        assert_eq!(par.contacts.len(), one.contacts);
     }
 
     #[test]

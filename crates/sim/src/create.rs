@@ -6,12 +6,17 @@
 //! 2. large overlaps are resolved at fixed box (FIRE until the mean overlap falls below
 //!    `resolve_overlap`, or no overlaps are left);
 //! 3. FIRE on the enthalpy H = U + P0·A with the box free (Lxx, Lyx, Lyy) until forces and
-//!    stresses meet the convergence criteria of [`crate::fire`].
+//!    stresses meet the convergence criteria of [`crate::fire`] ([`Protocol::Direct`]); or
+//!    ([`Protocol::Newton`]) FIRE until the residuals are small and then Newton steps on the
+//!    same enthalpy over particles and box, back to FIRE whenever the contact network
+//!    changes ([`crate::enthalpy_newton`]): the same minimum in the same criteria, at a cost
+//!    that barely grows as P0 → 0.
 //!
 //! Every member of an ensemble draws from its own random stream seeded by
 //! [`member_seed`]`(seed, N, P0, index)`, so a packing is reproducible bit for bit whatever the
 //! number of threads or the order in which members run.
 
+use crate::enthalpy_newton::{relax_hybrid, HybridParams, HybridReport};
 use crate::{fire, BoxMode, FireParams, Outcome, SimError};
 use jamkit_core::{Cell, Harmonic, NeighborList, Packing, Real, R_LARGE};
 use rand::{RngExt, SeedableRng};
@@ -54,13 +59,20 @@ pub enum Protocol {
         /// The first pressure (k).
         start: Real,
     },
+    /// The paper's protocol with a second-order tail: FIRE from the resolved random state
+    /// until the residuals fall below 1e-3, then Newton steps on H over particles and box
+    /// ([`crate::enthalpy_newton::relax_hybrid`]), returning to FIRE when the contact network
+    /// changes. Ends in the same minimum as [`Protocol::Direct`] for almost every member (see
+    /// the ignored test `hybrid_same_minimum` in `crates/sim/tests/create.rs`).
+    Newton,
 }
 
 impl Protocol {
-    /// A short name for records: `direct` or `ladder(START)`.
+    /// A short name for records: `direct`, `newton` or `ladder(START)`.
     pub fn name(&self) -> String {
         match self {
             Protocol::Direct => "direct".into(),
+            Protocol::Newton => "newton".into(),
             Protocol::Ladder { start } => format!("ladder({start:e})"),
         }
     }
@@ -177,16 +189,26 @@ pub struct Created {
     pub resolve: Outcome,
     /// Outcomes of the ladder's stages above P0 ([`Protocol::Ladder`]; empty otherwise).
     pub ladder: Vec<Outcome>,
-    /// Outcome of the free-box enthalpy minimisation at P0.
+    /// Outcome of the free-box enthalpy minimisation at P0 (for [`Protocol::Newton`], FIRE's
+    /// verdict on the final state: `iterations` counts only that last FIRE call).
     pub relax: Outcome,
+    /// What the Newton tail did ([`Protocol::Newton`] only).
+    pub hybrid: Option<HybridReport>,
 }
 
 impl Created {
     /// Total FIRE iterations of all stages.
     pub fn iterations(&self) -> usize {
-        self.resolve.iterations
-            + self.ladder.iter().map(|o| o.iterations).sum::<usize>()
-            + self.relax.iterations
+        let relax = match &self.hybrid {
+            Some(h) => h.fire_iterations,
+            None => self.relax.iterations,
+        };
+        self.resolve.iterations + self.ladder.iter().map(|o| o.iterations).sum::<usize>() + relax
+    }
+
+    /// Newton steps of the tail (0 unless [`Protocol::Newton`]).
+    pub fn newton_steps(&self) -> usize {
+        self.hybrid.map_or(0, |h| h.newton_steps)
     }
 }
 
@@ -229,12 +251,23 @@ pub fn create(params: &CreateParams) -> Result<Created, SimError> {
         }
         p.p0 = params.p0;
     }
-    let relax = fire::minimize(&mut p, &mut nl, &pot, BoxMode::Free, &params.fire)?;
+    let (relax, hybrid) = if params.protocol == Protocol::Newton {
+        let hp = HybridParams {
+            fire: params.fire.clone(),
+            ..HybridParams::default()
+        };
+        let (out, report) = relax_hybrid(&mut p, &mut nl, &pot, &hp)?;
+        (out, Some(report))
+    } else {
+        let out = fire::minimize(&mut p, &mut nl, &pot, BoxMode::Free, &params.fire)?;
+        (out, None)
+    };
     p.wrap();
     Ok(Created {
         packing: p,
         resolve,
         ladder,
         relax,
+        hybrid,
     })
 }

@@ -22,4 +22,7 @@ pub enum SimError {
     /// An observer could not record a result (e.g. a file write failed).
     #[error("output failed: {0}")]
     Output(String),
+    /// A sparse linear solver could not be set up (assembly or symbolic analysis).
+    #[error("linear solver failed: {0}")]
+    Solver(String),
 }

@@ -8,6 +8,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod create;
+pub mod enthalpy_newton;
 pub mod error;
 pub mod fire;
 pub mod newton;

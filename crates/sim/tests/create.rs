@@ -179,3 +179,187 @@ fn ladder_protocol_reaches_the_target_pressure() {
         assert_ne!(direct.packing.frac, c.packing.frac);
     }
 }
+
+#[test]
+fn newton_protocol_meets_the_criteria() {
+    use jamkit_sim::create::Protocol;
+    for (n, p0, k) in [
+        (16usize, 1e-2, 0u64),
+        (64, 1e-4, 1),
+        (64, 1e-6, 2),
+        (256, 1e-6, 3),
+    ] {
+        let mut params = CreateParams::new(n, p0, 9, k);
+        params.protocol = Protocol::Newton;
+        let c = create(&params).unwrap();
+        assert!(c.relax.converged(), "N={n} P={p0}: {:?}", c.relax);
+        let h = c.hybrid.expect("a Newton run reports its tail");
+        assert!(h.newton_phases >= 1, "N={n} P={p0}: {h:?}");
+        let p = &c.packing;
+        let mut nl = NeighborList::new(0.3);
+        nl.build(p).unwrap();
+        let e = evaluate(p, &nl, &Harmonic::default());
+        let obs = Observables::from_evaluation(p, &e);
+        let ra = rattler_analysis(n, &contacts(p, &nl));
+        let tol = c.relax.tolerance * 1.01;
+        let fmean = e.force_sum / e.contacts as f64;
+        assert!(ra.max_forces(&e.forces).0 / fmean < tol, "N={n} P={p0}");
+        assert!((obs.pressure - p0).abs() / p0 < tol, "N={n} P={p0}");
+        assert!(obs.stress[1].abs() / p0 < tol && obs.tau.abs() / p0 < tol);
+        assert!(ra.excess_contacts() >= 0);
+        let r = jamkit_sim::response::linear_response(p, &Harmonic::default(), &Default::default())
+            .unwrap();
+        assert!(r.stable, "N={n} P={p0}");
+        // reproducible bit for bit
+        assert_eq!(create(&params).unwrap().packing, c.packing);
+    }
+}
+
+/// Two-sample Kolmogorov–Smirnov statistic D and the asymptotic critical value at the 1%
+/// level, c(0.01)·√((n+m)/(n·m)) with c = 1.628.
+fn ks_two_sample(a: &[f64], b: &[f64]) -> (f64, f64) {
+    let mut a = a.to_vec();
+    let mut b = b.to_vec();
+    a.sort_by(f64::total_cmp);
+    b.sort_by(f64::total_cmp);
+    let (n, m) = (a.len() as f64, b.len() as f64);
+    let (mut i, mut j, mut d) = (0usize, 0usize, 0.0f64);
+    while i < a.len() && j < b.len() {
+        let x = a[i].min(b[j]);
+        while i < a.len() && a[i] <= x {
+            i += 1;
+        }
+        while j < b.len() && b[j] <= x {
+            j += 1;
+        }
+        d = d.max((i as f64 / n - j as f64 / m).abs());
+    }
+    (d, 1.628 * ((n + m) / (n * m)).sqrt())
+}
+
+/// What the ensemble check reads of one packing.
+struct Member {
+    packing: jamkit_core::Packing,
+    rattler: Vec<bool>,
+    phi: f64,
+    z: f64,
+    g: f64,
+    gamma: f64,
+    seconds: f64,
+}
+
+fn member(n: usize, p0: f64, k: u64, protocol: jamkit_sim::create::Protocol) -> Member {
+    let mut params = CreateParams::new(n, p0, 2026, k);
+    params.protocol = protocol;
+    let t = std::time::Instant::now();
+    let c = create(&params).unwrap();
+    let seconds = t.elapsed().as_secs_f64();
+    assert!(c.relax.converged(), "N={n} P={p0} k={k}: {:?}", c.relax);
+    let p = c.packing;
+    let mut nl = NeighborList::new(0.3);
+    nl.build(&p).unwrap();
+    let ra = rattler_analysis(n, &contacts(&p, &nl));
+    let r = jamkit_sim::response::linear_response(&p, &Harmonic::default(), &Default::default())
+        .unwrap();
+    Member {
+        phi: p.phi(),
+        z: ra.z(),
+        g: r.g,
+        gamma: r.first_change().map_or(f64::NAN, |e| e.strain),
+        rattler: ra.rattler,
+        packing: p,
+        seconds,
+    }
+}
+
+/// Largest distance between the non-rattlers of two packings after removing the mean
+/// translation (nearest image, Cartesian in the first box), and the relative box difference;
+/// infinite if the rattler sets differ.
+fn distance(a: &Member, b: &Member) -> (f64, f64) {
+    if a.rattler != b.rattler {
+        return (f64::INFINITY, f64::INFINITY);
+    }
+    let (pa, pb) = (&a.packing, &b.packing);
+    let ca = pa.cell;
+    let cb = pb.cell;
+    let dbox =
+        ((ca.lxx - cb.lxx).abs() + (ca.lyx - cb.lyx).abs() + (ca.lyy - cb.lyy).abs()) / ca.lxx;
+    let ds: Vec<[f64; 2]> = (0..pa.n())
+        .filter(|&i| !a.rattler[i])
+        .map(|i| {
+            let d = [pa.frac[i][0] - pb.frac[i][0], pa.frac[i][1] - pb.frac[i][1]];
+            let d = [d[0] - d[0].round(), d[1] - d[1].round()];
+            ca.to_cart(d)
+        })
+        .collect();
+    let k = ds.len() as f64;
+    let mean = ds
+        .iter()
+        .fold([0.0, 0.0], |m, d| [m[0] + d[0] / k, m[1] + d[1] / k]);
+    let worst = ds
+        .iter()
+        .map(|d| (d[0] - mean[0]).hypot(d[1] - mean[1]))
+        .fold(0.0, f64::max);
+    (worst, dbox)
+}
+
+/// The issue's ensemble check: at (N, P0) = (64, 1e-6), (256, 1e-5), (256, 1e-7), ≥ 50
+/// members each, the Newton tail ends in the same minimum as FIRE alone (non-rattler
+/// positions within 1e-8 after removing the translation) in ≥ 95% of members, and the
+/// ensembles agree in distribution (φ, Z, G, predicted first-change γ*; two-sample KS at 1%).
+/// Run with
+/// `cargo test --profile ci -p jamkit-sim --test create -- --ignored hybrid_same_minimum --nocapture`
+/// (`JAMKIT_MEMBERS` sets the number of members, default 50).
+#[test]
+#[ignore]
+fn hybrid_same_minimum() {
+    use jamkit_sim::create::Protocol;
+    use rayon::prelude::*;
+    let members: u64 = std::env::var("JAMKIT_MEMBERS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(50);
+    let mut failed = Vec::new();
+    for (n, p0) in [(64usize, 1e-6), (256, 1e-5), (256, 1e-7)] {
+        let pairs: Vec<(Member, Member)> = (0..members)
+            .into_par_iter()
+            .map(|k| {
+                (
+                    member(n, p0, k, Protocol::Direct),
+                    member(n, p0, k, Protocol::Newton),
+                )
+            })
+            .collect();
+        let dist: Vec<(f64, f64)> = pairs.iter().map(|(a, b)| distance(a, b)).collect();
+        let same = dist.iter().filter(|d| d.0 < 1e-8 && d.1 < 1e-8).count();
+        let frac = same as f64 / members as f64;
+        let t_fire: f64 = pairs.iter().map(|p| p.0.seconds).sum();
+        let t_newton: f64 = pairs.iter().map(|p| p.1.seconds).sum();
+        let mut sorted: Vec<f64> = dist.iter().map(|d| d.0).collect();
+        sorted.sort_by(f64::total_cmp);
+        println!(
+            "N={n} P0={p0:e}: same minimum {same}/{members} ({:.0}%), median distance {:.2e}, \
+             90% {:.2e}; CPU s FIRE {t_fire:.1}, Newton {t_newton:.1}",
+            100.0 * frac,
+            sorted[sorted.len() / 2],
+            sorted[(sorted.len() * 9) / 10],
+        );
+        let mut ks_ok = true;
+        for (name, get) in [
+            ("phi", (|m: &Member| m.phi) as fn(&Member) -> f64),
+            ("Z", |m| m.z),
+            ("G", |m| m.g),
+            ("gamma*", |m| m.gamma),
+        ] {
+            let a: Vec<f64> = pairs.iter().map(|p| get(&p.0)).collect();
+            let b: Vec<f64> = pairs.iter().map(|p| get(&p.1)).collect();
+            let (d, crit) = ks_two_sample(&a, &b);
+            println!("    KS {name}: D = {d:.3} (critical {crit:.3} at 1%)");
+            ks_ok &= d < crit;
+        }
+        if !(frac >= 0.95 && ks_ok) {
+            failed.push((n, p0));
+        }
+    }
+    assert!(failed.is_empty(), "ensembles differ at {failed:?}");
+}
