@@ -9,8 +9,8 @@
 //!    stresses meet the convergence criteria of [`crate::fire`] ([`Protocol::Direct`]); or
 //!    ([`Protocol::Newton`]) FIRE until the residuals are small and then Newton steps on the
 //!    same enthalpy over particles and box, back to FIRE whenever the contact network
-//!    changes ([`crate::enthalpy_newton`]): the same minimum in the same criteria, at a cost
-//!    that barely grows as P0 → 0.
+//!    changes ([`crate::enthalpy_newton`]): the same minimum and criteria; it saves the final
+//!    digits, not FIRE's densification creep, in which the contact network still changes.
 //!
 //! Every member of an ensemble draws from its own random stream seeded by
 //! [`member_seed`]`(seed, N, P0, index)`, so a packing is reproducible bit for bit whatever the

@@ -2,18 +2,24 @@
 //! the three box degrees of freedom, and the FIRE + Newton hybrid used to finish the creation
 //! of packings near jamming.
 //!
-//! # Why
+//! # What it gains, and what it cannot
 //!
-//! FIRE from random positions ([`crate::create::Protocol::Direct`], the paper's protocol)
-//! spends almost all of its iterations near P0 in a slow densification creep whose length
-//! grows like P0^−0.8: the softest modes of a nearly isostatic network have eigenvalues of
-//! order P0, and an inertial minimiser needs ~1/√λ_min steps to cross them. A Newton step
-//! solves that soft valley exactly. The hybrid ([`relax_hybrid`]) lets FIRE do the part far
-//! from the minimum, where contacts form and break and where FIRE's dynamics decides which
-//! basin the packing ends in, and hands the tail to Newton once the residuals are small. It
-//! returns to FIRE whenever the contact network changes during a Newton step (the step is
-//! undone) or a step fails, with a ten times stricter hand-over threshold, so in the worst
-//! case it is FIRE alone.
+//! FIRE converges linearly in the final digits, at a rate set by the softest modes of the
+//! nearly isostatic network (eigenvalues of order P0); Newton steps on a fixed contact network
+//! converge quadratically, in a handful of steps, from residuals of 1e-3 down to the
+//! round-off floor. The hybrid ([`relax_hybrid`]) lets FIRE do everything else and hands the
+//! tail to Newton once the residuals are small. It returns to FIRE whenever a Newton step
+//! changes the contact network (the step is undone), the matrix is not positive definite (an
+//! instability, which FIRE's dynamics must resolve) or a step fails, with a ten times stricter
+//! hand-over threshold, so in the worst case it is FIRE alone. The minimum is then FIRE's.
+//!
+//! Measured (N = 256, P0 = 1e-5 … 1e-7): most of FIRE's iterations go into a densification
+//! creep at P ≈ P0 *during which the contact network keeps changing* (tens of contacts made
+//! and broken while φ rises by ~0.01), and the network settles only in the last ~10% of the
+//! run. Newton cannot take that part over without choosing different rearrangements, i.e. a
+//! different minimum: with [`HybridParams::through_changes`] Newton goes on through network
+//! changes (trust region, Levenberg–Marquardt shift), but in our trials it ended in other
+//! minima and was not faster. The default keeps the paper's minima.
 //!
 //! # Coordinates and model
 //!
@@ -507,8 +513,8 @@ impl EnthalpyNewton {
         for (f, d) in self.eval.forces.iter().zip(&step.dy) {
             slope -= f[0] * d[0] + f[1] * d[1];
         }
-        for s in 0..N_STRAIN {
-            slope += g_box[s] / l * step.dxi[s];
+        for (g, x) in g_box.iter().zip(&step.dxi) {
+            slope += g / l * x;
         }
         if !(slope < 0.0) {
             return Ok(None);
