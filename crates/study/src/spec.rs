@@ -9,7 +9,7 @@
 //! count = 8                # packings per (N, P0), at most 1,000,000
 //! changes = 3              # contact changes to find per packing (0: no shear search)
 //! response = true          # linear response of each packing and of each post-change state
-//! protocol = "direct"      # creation: "direct" (the paper's) or "ladder" (faster at low P)
+//! protocol = "direct"      # creation: "direct" (the paper's), "newton" (same minima, Newton tail) or "ladder" (faster at low P, denser)
 //! ladder_start = 1e-4      # first pressure of the ladder (k)
 //! to_strain = 0.0          # fixed-strain stepping to this γ (0: none) ...
 //! steps = 0                # ... in this many steps
@@ -47,6 +47,8 @@ pub enum ProtocolName {
     Direct,
     /// First at `ladder_start`, then a decade at a time down to P0.
     Ladder,
+    /// The paper's protocol with a Newton tail on the enthalpy (the same minima).
+    Newton,
 }
 
 /// A study definition (see the module docs for the file format).
@@ -277,6 +279,7 @@ impl Study {
     pub fn protocol(&self) -> jamkit_sim::create::Protocol {
         match self.protocol {
             ProtocolName::Direct => jamkit_sim::create::Protocol::Direct,
+            ProtocolName::Newton => jamkit_sim::create::Protocol::Newton,
             ProtocolName::Ladder => jamkit_sim::create::Protocol::Ladder {
                 start: self.ladder_start,
             },
