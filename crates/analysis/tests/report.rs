@@ -129,27 +129,6 @@ fn headline_numbers_match_a_direct_computation() {
     assert!((upper.fit.exponent - 0.5).abs() < 0.15, "{upper:?}");
 }
 
-/// Benchmark (not a timed test): the report of a 20,000-member synthetic study.
-/// `cargo test --profile ci -p jamkit-analysis --test report -- --ignored --nocapture`
-#[test]
-#[ignore]
-fn bench_report_20000_members() {
-    let spec = SynthSpec::default_grid(308, 11); // 65 ensembles × 308 = 20,020 members
-    let t0 = std::time::Instant::now();
-    let data = synthetic_study(&spec);
-    let t1 = std::time::Instant::now();
-    let dir = out_dir("report-bench");
-    write_html_report(&dir, &data).unwrap();
-    let t2 = std::time::Instant::now();
-    println!(
-        "members {}, contacts rows {}: generate {:.2} s, report {:.2} s",
-        data.packings.len(),
-        data.contacts.len(),
-        (t1 - t0).as_secs_f64(),
-        (t2 - t1).as_secs_f64()
-    );
-}
-
 #[test]
 fn unwritable_report_directory_is_a_clear_error() {
     let dir = out_dir("report-blocked");

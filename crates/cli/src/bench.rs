@@ -22,6 +22,8 @@ pub enum Group {
     Shear,
     /// The full linear response.
     Response,
+    /// The HTML report of a synthetic 20,000-member study (target: under a minute).
+    Report,
     /// Creation, first contact change and response at N = 16384 (and 65536 with `--full`),
     /// with within-packing parallelism on `--threads` threads and peak memory.
     Large,
@@ -73,6 +75,9 @@ pub fn run(args: Args) -> Result<()> {
     }
     if wants(Group::Response) {
         bench_response(&args)?;
+    }
+    if wants(Group::Report) {
+        bench_report()?;
     }
     if args.only == Group::Large {
         bench_large(&args)?;
@@ -401,6 +406,28 @@ fn bench_shear(args: &Args) -> Result<()> {
 
 /// The full linear response (network, assembly, factorisation, three deformations, per-pair
 /// predictions) on one core, with peak memory; the packing's preparation is not timed.
+/// The report of a 20,020-member synthetic study (65 ensembles × 308 members, with every
+/// table the report reads, ~3.9 M contact rows): generation and rendering timed apart.
+fn bench_report() -> Result<()> {
+    use jamkit_analysis::synth::{synthetic_study, SynthSpec};
+    let spec = SynthSpec::default_grid(308, 11);
+    let t0 = Instant::now();
+    let data = synthetic_study(&spec);
+    let generate = t0.elapsed().as_secs_f64();
+    let dir = std::env::temp_dir().join(format!("jamkit-bench-report-{}", std::process::id()));
+    let t1 = Instant::now();
+    let page = jamkit_analysis::write_html_report(&dir, &data)?;
+    let render = t1.elapsed().as_secs_f64();
+    println!(
+        "report   members {:>6}  contact rows {:>8}  generate {generate:.2} s  render {render:.2} s  ({})",
+        data.packings.len(),
+        data.contacts.len(),
+        page.display()
+    );
+    std::fs::remove_dir_all(&dir).ok();
+    Ok(())
+}
+
 fn bench_response(args: &Args) -> Result<()> {
     println!(
         "{:<8} {:>6} {:>10} {:>10} {:>10} {:>10} {:>10} {:>12}",
