@@ -15,7 +15,7 @@
 use anyhow::{bail, Context, Result};
 use jamkit_core::Real;
 use jamkit_io::{read_jamkit, write_atomic, write_jamkit, CsvAppender, JamkitPacking, Metadata};
-use jamkit_sim::create::{create, CreateParams, Created, Protocol};
+use jamkit_sim::create::{create, CreateParams, Protocol};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -141,26 +141,6 @@ fn file_name(n: usize, p0: Real, seed: u64, index: u64) -> String {
     format!("N{n}-P{p0:e}-s{seed}-{index:05}.jamkit")
 }
 
-fn record(c: &Created, protocol: &Protocol, seconds: Real) -> Vec<(String, String)> {
-    let r = &c.relax.residuals;
-    vec![
-        ("iterations".into(), c.iterations().to_string()),
-        (
-            "resolve_iterations".into(),
-            c.resolve.iterations.to_string(),
-        ),
-        ("termination".into(), c.relax.reason.as_str().into()),
-        ("res_force".into(), format!("{:?}", r.force)),
-        ("res_pressure".into(), format!("{:?}", r.pressure)),
-        ("res_shear".into(), format!("{:?}", r.shear_stress)),
-        ("res_tau".into(), format!("{:?}", r.tau)),
-        ("tolerance".into(), format!("{:?}", c.relax.tolerance)),
-        ("floor".into(), format!("{:?}", c.relax.floor)),
-        ("protocol".into(), protocol.name()),
-        ("seconds".into(), format!("{seconds:.6}")),
-    ]
-}
-
 /// The summary row of a stored packing, from the packing itself and its creation record.
 pub fn summary_row(path: &Path, jp: &JamkitPacking) -> Result<SummaryRow> {
     let p = &jp.packing;
@@ -272,7 +252,7 @@ pub fn make_one(args: &Args, k: u64) -> Result<SummaryRow> {
             seed: Some(args.seed),
             index: Some(k),
             created_by: Some(format!("jamkit {} create", env!("CARGO_PKG_VERSION"))),
-            extra: record(&c, &params.protocol, secs),
+            extra: c.header_record(&params.protocol, secs),
         },
     };
     write_jamkit(&path, &jp)?;

@@ -236,6 +236,29 @@ impl Created {
     pub fn newton_steps(&self) -> usize {
         self.hybrid.map_or(0, |h| h.newton_steps)
     }
+
+    /// The creation record that `jamkit create` and studies store in a packing file's header:
+    /// iterations, termination, the four residuals, tolerance and floor used, protocol and
+    /// wall time `seconds` (s). Floats in Rust's shortest round-trip form.
+    pub fn header_record(&self, protocol: &Protocol, seconds: Real) -> Vec<(String, String)> {
+        let r = &self.relax.residuals;
+        vec![
+            ("iterations".into(), self.iterations().to_string()),
+            (
+                "resolve_iterations".into(),
+                self.resolve.iterations.to_string(),
+            ),
+            ("termination".into(), self.relax.reason.as_str().into()),
+            ("res_force".into(), format!("{:?}", r.force)),
+            ("res_pressure".into(), format!("{:?}", r.pressure)),
+            ("res_shear".into(), format!("{:?}", r.shear_stress)),
+            ("res_tau".into(), format!("{:?}", r.tau)),
+            ("tolerance".into(), format!("{:?}", self.relax.tolerance)),
+            ("floor".into(), format!("{:?}", self.relax.floor)),
+            ("protocol".into(), protocol.name()),
+            ("seconds".into(), format!("{seconds:.6}")),
+        ]
+    }
 }
 
 /// Create one shear-stabilised packing (see the module docs).

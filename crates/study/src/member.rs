@@ -13,7 +13,7 @@ use jamkit_core::{
 };
 use jamkit_io::tables::{ContactRow, EventRow, MemberRows, PackingRow, ResponseRow, StressRow};
 use jamkit_io::{read_jamkit, write_jamkit, JamkitPacking, Metadata};
-use jamkit_sim::create::{create, CreateParams, Created};
+use jamkit_sim::create::{create, CreateParams};
 use jamkit_sim::response::{first_root, linear_response, Response, ResponseParams};
 use jamkit_sim::shear::{
     find_changes, shear_steps, ChangeEvent, Phase, ShearObserver, ShearParams, StepRecord,
@@ -25,31 +25,6 @@ use std::time::Instant;
 
 /// FIRE iteration budget of the final creation stage.
 pub const CREATE_MAX_ITER: usize = 5_000_000;
-
-/// The creation record stored in a packing file's header (the keys `jamkit create` writes).
-fn creation_record(
-    c: &Created,
-    protocol: &jamkit_sim::create::Protocol,
-    seconds: f64,
-) -> Vec<(String, String)> {
-    let r = &c.relax.residuals;
-    vec![
-        ("iterations".into(), c.iterations().to_string()),
-        (
-            "resolve_iterations".into(),
-            c.resolve.iterations.to_string(),
-        ),
-        ("termination".into(), c.relax.reason.as_str().into()),
-        ("res_force".into(), format!("{:?}", r.force)),
-        ("res_pressure".into(), format!("{:?}", r.pressure)),
-        ("res_shear".into(), format!("{:?}", r.shear_stress)),
-        ("res_tau".into(), format!("{:?}", r.tau)),
-        ("tolerance".into(), format!("{:?}", c.relax.tolerance)),
-        ("floor".into(), format!("{:?}", c.relax.floor)),
-        ("protocol".into(), protocol.name()),
-        ("seconds".into(), format!("{seconds:.6}")),
-    ]
-}
 
 /// Create the packing of member `m` and return it with its file contents.
 pub fn create_packing(study: &Study, m: &MemberKey) -> Result<JamkitPacking, StudyError> {
@@ -68,7 +43,7 @@ pub fn create_packing(study: &Study, m: &MemberKey) -> Result<JamkitPacking, Stu
             seed: Some(study.seed),
             index: Some(m.index),
             created_by: Some(format!("jamkit {} study", env!("CARGO_PKG_VERSION"))),
-            extra: creation_record(&c, &params.protocol, secs),
+            extra: c.header_record(&params.protocol, secs),
         },
     })
 }
