@@ -116,7 +116,7 @@ pub struct MemberKey {
 
 impl Study {
     /// The built-in default study: both regimes N²P0 ≪ 1 and ≫ 1 (N = 16 … 256,
-    /// P0 = 1e-6 … 1e-2), first changes with linear response, about ten minutes on two cores.
+    /// P0 = 1e-6 … 1e-2), first changes with linear response, about four minutes on two cores (3 min 38 s measured).
     pub fn default_study() -> Self {
         Self {
             name: "jamkit default study".into(),
