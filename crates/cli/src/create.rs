@@ -152,19 +152,8 @@ pub fn summary_row(path: &Path, jp: &JamkitPacking) -> Result<SummaryRow> {
         meta: None,
     };
     let s = crate::info::summarise(path, &loaded)?;
-    let extra = |k: &str| {
-        jp.meta
-            .extra
-            .iter()
-            .find(|(key, _)| key == k)
-            .map(|(_, v)| v.as_str())
-    };
-    let num = |k: &str| -> Result<Real> {
-        let v =
-            extra(k).with_context(|| format!("{}: creation record lacks `{k}`", path.display()))?;
-        v.parse()
-            .with_context(|| format!("{}: `{k} = {v}` is not a number", path.display()))
-    };
+    let rec = jamkit_io::CreationRecord::from_metadata(&jp.meta)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     Ok(SummaryRow {
         file: path
             .file_name()
@@ -185,16 +174,16 @@ pub fn summary_row(path: &Path, jp: &JamkitPacking) -> Result<SummaryRow> {
         sigma_xy: s.sigma_xy,
         energy: s.energy,
         enthalpy: s.enthalpy,
-        iterations: num("iterations")? as u64,
-        termination: extra("termination").unwrap_or("unknown").to_string(),
-        res_force: num("res_force")?,
-        res_pressure: num("res_pressure")?,
-        res_shear: num("res_shear")?,
-        res_tau: num("res_tau")?,
-        tolerance: num("tolerance")?,
-        floor: num("floor")?,
-        seconds: num("seconds")?,
-        protocol: extra("protocol").unwrap_or("direct").to_string(),
+        iterations: rec.iterations,
+        termination: rec.termination,
+        res_force: rec.res_force,
+        res_pressure: rec.res_pressure,
+        res_shear: rec.res_shear,
+        res_tau: rec.res_tau,
+        tolerance: rec.tolerance,
+        floor: rec.floor,
+        seconds: rec.seconds,
+        protocol: rec.protocol,
     })
 }
 

@@ -31,7 +31,9 @@ pub mod tables;
 mod text;
 
 pub use error::IoError;
-pub use native::{format_jamkit, parse_jamkit, read_jamkit, write_jamkit, JamkitPacking, Metadata};
+pub use native::{
+    format_jamkit, parse_jamkit, read_jamkit, write_jamkit, CreationRecord, JamkitPacking, Metadata,
+};
 pub use reference::{
     format_reference_block, parse_reference, parse_reference_all, read_reference,
     read_reference_all, write_reference, write_reference_all, ReferenceBlocks, ReferencePacking,

@@ -262,31 +262,14 @@ fn contact_rows(
 fn packing_row(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<PackingRow, StudyError> {
     let p = &jp.packing;
     let file = format!("{}/{}.jamkit", crate::PACKINGS_DIR, study.member_name(m));
-    let extra = |k: &str| {
-        jp.meta
-            .extra
-            .iter()
-            .find(|(key, _)| key == k)
-            .map(|(_, v)| v.as_str())
-    };
-    let num = |k: &str| -> Result<f64, StudyError> {
-        let v = extra(k)
-            .ok_or_else(|| StudyError::Conflict(format!("{file}: creation record lacks `{k}`")))?;
-        v.parse()
-            .map_err(|_| StudyError::Conflict(format!("{file}: `{k} = {v}` is not a number")))
-    };
+    let rec = jamkit_io::CreationRecord::from_metadata(&jp.meta)
+        .map_err(|e| StudyError::Conflict(format!("{file}: {e}")))?;
     let mut nl = NeighborList::new(0.3);
     nl.build(p)
         .map_err(|e| StudyError::Conflict(format!("{file}: {e}")))?;
     let pot = Harmonic::default();
     let obs = Observables::from_evaluation(p, &evaluate(p, &nl, &pot));
     let ra = rattler_analysis(p.n(), &contacts(p, &nl));
-    let termination = extra("termination").unwrap_or("unknown").to_owned();
-    let iterations: u64 = extra("iterations")
-        .and_then(|v| v.parse().ok())
-        .ok_or_else(|| {
-            StudyError::Conflict(format!("{file}: creation record lacks `iterations`"))
-        })?;
     Ok(PackingRow {
         n: m.n as u32,
         p0: m.p0,
@@ -307,17 +290,17 @@ fn packing_row(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Packi
         lxx: p.cell.lxx,
         lyx: p.cell.lyx,
         lyy: p.cell.lyy,
-        iterations,
-        converged: termination == "converged",
-        termination,
-        res_force: num("res_force")?,
-        res_pressure: num("res_pressure")?,
-        res_shear: num("res_shear")?,
-        res_tau: num("res_tau")?,
-        tolerance: num("tolerance")?,
-        floor: num("floor")?,
-        protocol: extra("protocol").unwrap_or("direct").to_owned(),
-        create_seconds: num("seconds")?,
+        iterations: rec.iterations,
+        converged: rec.converged(),
+        res_force: rec.res_force,
+        res_pressure: rec.res_pressure,
+        res_shear: rec.res_shear,
+        res_tau: rec.res_tau,
+        tolerance: rec.tolerance,
+        floor: rec.floor,
+        create_seconds: rec.seconds,
+        termination: rec.termination,
+        protocol: rec.protocol,
         g0: None,
         g2: None,
         lambda: None,
