@@ -62,25 +62,6 @@ fn fractions(seed: u64, count: usize) -> Vec<f64> {
         .collect()
 }
 
-/// The host tag jamkit's temporary files carry (see jamkit_io::write_atomic).
-fn host_tag() -> String {
-    let name = std::fs::read_to_string("/proc/sys/kernel/hostname")
-        .ok()
-        .or_else(|| std::env::var("HOSTNAME").ok())
-        .unwrap_or_default();
-    let tag: String = name
-        .trim()
-        .chars()
-        .filter(|c| c.is_ascii_alphanumeric())
-        .take(32)
-        .collect();
-    if tag.is_empty() {
-        "host".into()
-    } else {
-        tag
-    }
-}
-
 fn temporaries(dir: &Path) -> Vec<PathBuf> {
     std::fs::read_dir(dir)
         .unwrap()
@@ -189,7 +170,7 @@ fn create_killed_and_resumed_equals_an_uninterrupted_run() {
     // another machine, which is not ours to remove
     let ours = killed.join(format!(
         ".N32-P1e-2-s9-00003.jamkit.jamkit-tmp-{}-{last_pid}-0",
-        host_tag()
+        jamkit_io::host_tag()
     ));
     let foreign = killed.join(".N32-P1e-2-s9-00004.jamkit.jamkit-tmp-elsewhere-1-0");
     std::fs::write(&ours, "partial").unwrap();
@@ -231,7 +212,7 @@ fn shear_killed_and_resumed_equals_an_uninterrupted_run() {
     let _ = std::fs::create_dir_all(&killed);
     let ours = killed.join(format!(
         ".change_002.jamkit.jamkit-tmp-{}-{last_pid}-0",
-        host_tag()
+        jamkit_io::host_tag()
     ));
     std::fs::write(&ours, "partial").unwrap();
     let (_, resumed_stdout) = run(&["shear", file, "--changes", "3", "--out", k]);

@@ -15,8 +15,9 @@ const TMP_TAG: &str = ".jamkit-tmp-";
 /// A temporary file older than this is stale whoever wrote it (a write takes milliseconds).
 const STALE_AGE: std::time::Duration = std::time::Duration::from_secs(3600);
 
-/// This machine's host name, reduced to characters safe in a file name (`host` if unknown).
-fn host_tag() -> String {
+/// This machine's host name, reduced to characters safe in a file name (`host` if unknown):
+/// the tag that [`write_atomic`]'s temporary files carry.
+pub fn host_tag() -> String {
     let name = std::fs::read_to_string("/proc/sys/kernel/hostname")
         .ok()
         .or_else(|| std::env::var("HOSTNAME").ok())
