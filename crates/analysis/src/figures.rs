@@ -5,7 +5,7 @@
 //! packings, and which estimator is used.
 
 use crate::data::EventKind;
-use crate::plot::{colors, palette, Figure, Marker, Panel, Series, Style};
+use crate::plot::{colors, palette, Corner, Figure, Marker, Panel, Series, Style};
 use crate::stats::{self, Ecdf, SyntheticKind};
 use crate::summary::EnsembleSummary;
 
@@ -145,7 +145,7 @@ pub fn fig03(s: &[EnsembleSummary]) -> FigResult {
         x_log: true,
         y_range: Some((0.0, 1.0)),
         series: cdfs,
-        legend_upper_left: true,
+        legend: Corner::UpperLeft,
         ..Default::default()
     };
     // stacked probabilities vs P
@@ -186,7 +186,7 @@ pub fn fig03(s: &[EnsembleSummary]) -> FigResult {
         series: per_n(s, Style::Points(Marker::Dot, 4), |e| {
             Some((e.n2p(), e.p_make))
         }),
-        legend_upper_left: true,
+        legend: Corner::UpperLeft,
         ..Default::default()
     };
     Ok(Figure {
@@ -313,7 +313,7 @@ pub fn fig04(s: &[EnsembleSummary]) -> FigResult {
             ),
             Series::new("N²P·log10(N)^−0.7 = 1", colors::BLUE, Style::Line, line),
         ],
-        legend_upper_left: true,
+        legend: Corner::UpperLeft,
         ..Default::default()
     };
     Ok(Figure {
@@ -411,7 +411,7 @@ pub fn fig05(s: &[EnsembleSummary]) -> FigResult {
             x_log: true,
             y_log: true,
             series,
-            legend_upper_left: false,
+            legend: Corner::LowerRight,
             ..Default::default()
         }
     };
@@ -425,13 +425,20 @@ pub fn fig05(s: &[EnsembleSummary]) -> FigResult {
         y_label: "Pr(mk)".into(),
         x_log: true,
         y_range: Some((0.0, 0.6)),
+        // colours as in the main legend: no second legend over the data
         series: per_n(s, Style::Points(Marker::Dot, 3), |e| {
             Some((e.n2p_log(), e.p_make))
-        }),
+        })
+        .into_iter()
+        .map(|mut se| {
+            se.label.clear();
+            se
+        })
+        .collect(),
         ..Default::default()
     }));
     b.inset_upper_left = true;
-    b.legend_upper_left = false;
+    b.legend = Corner::LowerRight;
     Ok(Figure {
         name: "fig05-gammacc-collapse".into(),
         paper_label: "gammamed-collapse, gammamed-collapse-log".into(),
@@ -482,7 +489,7 @@ pub fn fig06(s: &[EnsembleSummary]) -> FigResult {
             x_log: true,
             y_log: true,
             series,
-            legend_upper_left: true,
+            legend: Corner::UpperLeft,
             ..Default::default()
         }],
         cols: 1,
@@ -523,7 +530,7 @@ pub fn fig07(s: &[EnsembleSummary]) -> FigResult {
             x_log: true,
             y_log: true,
             series,
-            legend_upper_left: true,
+            legend: Corner::UpperLeft,
             ..Default::default()
         }],
         cols: 1,
@@ -582,7 +589,7 @@ pub fn fig09(s: &[EnsembleSummary]) -> FigResult {
             x_label: "γ*_LR / γ*_DNS".into(),
             y_label: "PDF".into(),
             series,
-            legend_upper_left: true,
+            legend: Corner::UpperLeft,
             ..Default::default()
         }
     };
@@ -660,12 +667,12 @@ pub fn fig13(s: &[EnsembleSummary]) -> (FigResult, Option<stats::RangeFit>) {
                 )
             })
             .collect(),
-        legend_upper_left: true,
+        legend: Corner::UpperLeft,
         ..Default::default()
     };
     let neg = Panel {
         title: "(b) fraction G1 < 0".into(),
-        legend_upper_left: true,
+        legend: Corner::UpperLeft,
         x_label: "N²P·log10(N)^−0.7".into(),
         y_label: "Pr(G1 < 0)".into(),
         x_log: true,
@@ -711,7 +718,7 @@ pub fn fig13(s: &[EnsembleSummary]) -> (FigResult, Option<stats::RangeFit>) {
     };
     let width = Panel {
         title: "(c) robust width of G1/G0".into(),
-        legend_upper_left: true,
+        legend: Corner::UpperLeft,
         x_label: "x = N²P·log10(N)^−0.7".into(),
         y_label: "S(G1/G0)".into(),
         x_log: true,
@@ -954,7 +961,7 @@ pub fn fig11(s: &[EnsembleSummary]) -> FigResult {
                 y_range: Some((0.0, 1.6 * grid.iter().map(|g| g.2).fold(1e-3, f64::max))),
                 y_label: "ℵ (decades²)".into(),
                 series: lines,
-                legend_upper_left: true,
+                legend: Corner::UpperLeft,
                 ..Default::default()
             },
             Panel {
@@ -964,7 +971,7 @@ pub fn fig11(s: &[EnsembleSummary]) -> FigResult {
                 x_log: true,
                 y_log: true,
                 series: bestser,
-                legend_upper_left: true,
+                legend: Corner::UpperLeft,
                 ..Default::default()
             },
         ],
@@ -1003,7 +1010,7 @@ pub fn fig10(s: &[EnsembleSummary]) -> FigResult {
             x_log: true,
             y_log: true,
             series,
-            legend_upper_left: false,
+            legend: Corner::LowerRight,
             ..Default::default()
         }
     };
@@ -1012,7 +1019,7 @@ pub fn fig10(s: &[EnsembleSummary]) -> FigResult {
         "(b) with log correction",
         "N²P·log10(N)^−0.7",
     );
-    b.legend_upper_left = true;
+    b.legend = Corner::UpperLeft;
     b.series.iter_mut().for_each(|x| x.label.clear());
     b.inset = Some(Box::new(Panel {
         x_label: "N²P·log10(N)^−0.7".into(),
@@ -1075,7 +1082,7 @@ pub fn fig08(s: &[EnsembleSummary], groups: &[crate::data::Ensemble<'_>]) -> Fig
                 x_log: true,
                 y_log: true,
                 series: sq,
-                legend_upper_left: true,
+                legend: Corner::UpperLeft,
                 ..Default::default()
             },
             Panel {
@@ -1180,7 +1187,7 @@ fn stress_example(groups: &[crate::data::Ensemble<'_>], extreme: bool) -> Panel 
             Series::new("G_LR·γ", colors::GREEN, Style::Dashed, lr),
             Series::new("", colors::GREY, Style::Line, vec![(gs, ymin), (gs, ymax)]),
         ],
-        legend_upper_left: true,
+        legend: Corner::UpperLeft,
         ..Default::default()
     }
 }
@@ -1243,7 +1250,7 @@ pub fn fig15(s: &[EnsembleSummary]) -> FigResult {
                 ],
             ),
         ],
-        legend_upper_left: true,
+        legend: Corner::UpperLeft,
         ..Default::default()
     };
     let ratio = Panel {
@@ -1281,7 +1288,7 @@ pub fn fig15(s: &[EnsembleSummary]) -> FigResult {
         x_log: true,
         y_log: true,
         series: sc,
-        legend_upper_left: true,
+        legend: Corner::UpperLeft,
         ..Default::default()
     };
     // synthetic ensembles from the showcase pool
@@ -1450,7 +1457,11 @@ fn u_pdf(s: &[EnsembleSummary], par: bool) -> Panel {
         y_label: "PDF".into(),
         y_log: true,
         series,
-        legend_upper_left: !par,
+        legend: if par {
+            Corner::LowerRight
+        } else {
+            Corner::UpperRight
+        },
         ..Default::default()
     }
 }
@@ -1484,7 +1495,7 @@ pub fn fig16(s: &[EnsembleSummary]) -> FigResult {
                 series: per_n(s, Style::Points(Marker::Dot, 4), |e| {
                     (e.contacts > 1).then(|| (e.n2p(), e.n.sqrt() * e.sigma_par))
                 }),
-                legend_upper_left: true,
+                legend: Corner::UpperLeft,
                 ..Default::default()
             },
             Panel {
@@ -1532,7 +1543,7 @@ pub fn fig17(s: &[EnsembleSummary]) -> FigResult {
         x_log: true,
         y_log: true,
         series,
-        legend_upper_left: true,
+        legend: Corner::UpperLeft,
         ..Default::default()
     };
     Ok(Figure {
@@ -1623,7 +1634,7 @@ pub fn fig01(groups: &[crate::data::Ensemble<'_>]) -> FigResult {
                 Series::new("G1 (after)", colors::GREEN, Style::Line, after),
                 Series::new("γ*", colors::GREY, Style::Dashed, vec![(gs, ymin), (gs, ymax)]),
             ],
-            legend_upper_left: true,
+            legend: Corner::UpperLeft,
             ..Default::default()
         }],
         cols: 1,
@@ -1717,7 +1728,7 @@ pub fn fig14(groups: &[crate::data::Ensemble<'_>]) -> FigResult {
             x_label: "number of contact changes".into(),
             y_label: "N_c".into(),
             series,
-            legend_upper_left: false,
+            legend: Corner::LowerRight,
             ..Default::default()
         }],
         cols: 1,

@@ -96,6 +96,20 @@ pub struct Note {
     pub text: String,
 }
 
+/// A corner of a panel's axes (where its legend goes).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Corner {
+    /// Upper left.
+    UpperLeft,
+    /// Upper right.
+    UpperRight,
+    /// Lower left.
+    LowerLeft,
+    /// Lower right (the default).
+    #[default]
+    LowerRight,
+}
+
 /// One set of axes.
 #[derive(Clone, Debug, PartialEq, Default)]
 pub struct Panel {
@@ -117,8 +131,8 @@ pub struct Panel {
     pub series: Vec<Series>,
     /// Text annotations.
     pub notes: Vec<Note>,
-    /// Legend position: true for the upper left, false for the lower right.
-    pub legend_upper_left: bool,
+    /// Legend position (inside the axes).
+    pub legend: Corner,
     /// An inset panel, drawn in the upper-left or lower-right quarter (see `inset_upper_left`).
     pub inset: Option<Box<Panel>>,
     /// Whether the inset sits in the upper left (else lower right).
@@ -306,7 +320,7 @@ impl Figure {
             draw_panel(a, p, 15).map_err(|e| self.err(e))?;
             if let Some(ins) = &p.inset {
                 let (w, h) = a.dim_in_pixel();
-                let (iw, ih) = (w * 40 / 100, h * 36 / 100);
+                let (iw, ih) = (w * 34 / 100, h * 32 / 100);
                 let (x0, y0) = if p.inset_upper_left {
                     (w * 19 / 100, h * 6 / 100)
                 } else {
@@ -387,11 +401,14 @@ fn auto_range(p: &Panel, x: bool) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
-/// Tick label: a power of ten on log axes, a short number otherwise.
-fn tick_label(v: f64, log: bool) -> String {
+/// Tick label. On a log axis spanning two or more decades (`decades`, ticks on integer
+/// exponents) a power of ten; on a narrower log axis every tick as a decimal with two
+/// significant digits, so that one axis never mixes "10⁻¹" with "0.16"; a short number on a
+/// linear axis.
+fn tick_label(v: f64, log: bool, decades: bool) -> String {
     if log {
         let r = v.round();
-        if (v - r).abs() < 1e-6 {
+        if decades && (v - r).abs() < 1e-6 {
             return format!("10{}", superscript(r as i64));
         }
         return sig2(10f64.powf(v));
@@ -462,6 +479,8 @@ fn draw_panel<DB: DrawingBackend>(
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     let (x0, x1) = auto_range(p, true);
     let (y0, y1) = auto_range(p, false);
+    // a label is about four font sizes wide: a narrow panel (an inset) gets fewer of them
+    let max_x_labels = (area.dim_in_pixel().0 / (4 * font.max(1))).max(2) as usize;
     let mut b = ChartBuilder::on(area);
     b.margin(8)
         .x_label_area_size(font * 3)
@@ -473,15 +492,16 @@ fn draw_panel<DB: DrawingBackend>(
     let (xl, yl) = (p.x_log, p.y_log);
     // a tick at zero computed as ±1e-20 prints as 0
     let (xs, ys) = (x1 - x0, y1 - y0);
-    let xf = move |v: &f64| tick_label(if v.abs() < 1e-9 * xs { 0.0 } else { *v }, xl);
-    let yf = move |v: &f64| tick_label(if v.abs() < 1e-9 * ys { 0.0 } else { *v }, yl);
+    let (xd, yd) = (xs >= 2.0, ys >= 2.0);
+    let xf = move |v: &f64| tick_label(if v.abs() < 1e-9 * xs { 0.0 } else { *v }, xl, xd);
+    let yf = move |v: &f64| tick_label(if v.abs() < 1e-9 * ys { 0.0 } else { *v }, yl, yd);
     chart
         .configure_mesh()
         .x_desc(p.x_label.as_str())
         .y_desc(p.y_label.as_str())
         .x_label_formatter(&xf)
         .y_label_formatter(&yf)
-        .x_labels(label_count(x0, x1, xl))
+        .x_labels(label_count(x0, x1, xl).min(max_x_labels))
         .y_labels(label_count(y0, y1, yl))
         .label_style(("sans-serif", font))
         .axis_desc_style(("sans-serif", font + 1))
@@ -603,10 +623,11 @@ fn draw_panel<DB: DrawingBackend>(
     if any_label {
         chart
             .configure_series_labels()
-            .position(if p.legend_upper_left {
-                SeriesLabelPosition::UpperLeft
-            } else {
-                SeriesLabelPosition::LowerRight
+            .position(match p.legend {
+                Corner::UpperLeft => SeriesLabelPosition::UpperLeft,
+                Corner::UpperRight => SeriesLabelPosition::UpperRight,
+                Corner::LowerLeft => SeriesLabelPosition::LowerLeft,
+                Corner::LowerRight => SeriesLabelPosition::LowerRight,
             })
             .label_font(("sans-serif", font.saturating_sub(2).max(9)))
             .background_style(WHITE.mix(0.85))
@@ -633,9 +654,12 @@ mod tests {
 
     #[test]
     fn tick_labels() {
-        assert_eq!(tick_label(-7.0, true), "10⁻⁷");
-        assert_eq!(tick_label(2.0, true), "10²");
-        assert_eq!(tick_label(0.5, false), "0.5");
+        assert_eq!(tick_label(-7.0, true, true), "10⁻⁷");
+        assert_eq!(tick_label(2.0, true, true), "10²");
+        assert_eq!(tick_label(0.5, false, false), "0.5");
+        // a log axis narrower than two decades labels its decade ticks as decimals too
+        assert_eq!(tick_label(-1.0, true, false), "0.1");
+        assert_eq!(tick_label(-0.8, true, false), "0.16");
         assert_eq!(short_num(1.26e-5), "1.3e-5");
         assert_eq!(short_num(12.0), "12");
     }

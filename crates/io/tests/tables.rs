@@ -4,11 +4,27 @@
 use jamkit_io::tables::*;
 use std::path::PathBuf;
 
-fn scratch(name: &str) -> PathBuf {
+/// A scratch directory, removed when the test ends (also on failure).
+struct Scratch(PathBuf);
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+impl std::ops::Deref for Scratch {
+    type Target = PathBuf;
+    fn deref(&self) -> &PathBuf {
+        &self.0
+    }
+}
+
+fn scratch(name: &str) -> Scratch {
     let d = std::env::temp_dir().join(format!("jamkit-io-tables-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
-    d
+    Scratch(d)
 }
 
 fn event(n: u32, index: u64, event: u32) -> EventRow {
