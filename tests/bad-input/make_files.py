@@ -169,6 +169,8 @@ files["study_seed_negative.toml"] = ok.replace("seed = 1", "seed = -1")
 files["study_changes_negative.toml"] = ok + "changes = -1\n"
 files["study_response_string.toml"] = ok + 'response = "yes"\n'
 files["study_duplicate_key.toml"] = ok + "n = [32]\n"
+files["study_potential.toml"] = ok + 'potential = "lennard-jones"\n'
+files["nat_potential_unknown.jamkit"] = nat(nat_head(extra="potential = lj\n"))
 
 os.makedirs(OUT, exist_ok=True)
 for name, content in files.items():

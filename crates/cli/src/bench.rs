@@ -220,10 +220,10 @@ fn same_minimum(a: &Packing, b: &Packing) -> Result<Real> {
         .iter()
         .map(|x| (x[0] - mean[0]).hypot(x[1] - mean[1]))
         .fold(0.0, Real::max);
-    let dbox = (a.cell.lxx - b.cell.lxx)
+    let dbox = (a.cell.lxx() - b.cell.lxx())
         .abs()
-        .max((a.cell.lyx - b.cell.lyx).abs())
-        .max((a.cell.lyy - b.cell.lyy).abs());
+        .max((a.cell.lyx() - b.cell.lyx()).abs())
+        .max((a.cell.lyy() - b.cell.lyy()).abs());
     Ok(worst.max(dbox))
 }
 
@@ -321,8 +321,8 @@ fn bench_fire() -> Result<()> {
             // deterministic perturbation of about 0.01 R_s
             let a = (k as Real * 0.618_034).fract() - 0.5;
             let b = (k as Real * 0.414_214).fract() - 0.5;
-            s[0] += 0.02 * a / p.cell.lxx;
-            s[1] += 0.02 * b / p.cell.lyy;
+            s[0] += 0.02 * a / p.cell.lxx();
+            s[1] += 0.02 * b / p.cell.lyy();
         }
         let iterations = 20_000_000 / n;
         let params = FireParams {

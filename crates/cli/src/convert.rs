@@ -5,7 +5,7 @@
 //! format the source file and block are recorded as provenance. Output is written atomically.
 
 use crate::info::{load, neighbours};
-use jamkit_core::{evaluate, Harmonic, Observables};
+use jamkit_core::{evaluate, Observables};
 use jamkit_io::{write_jamkit, write_reference, JamkitPacking, Metadata, ReferencePacking};
 use std::path::PathBuf;
 
@@ -41,8 +41,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     match args.to {
         Target::Reference => {
             let p = &loaded.packing;
-            let pressure =
-                Observables::from_evaluation(p, &evaluate(p, &nl, &Harmonic::default())).pressure;
+            let pot = loaded.potential(&args.input, None)?;
+            let pressure = Observables::from_evaluation(p, &evaluate(p, &nl, &pot)).pressure;
             write_reference(
                 &args.output,
                 &ReferencePacking::new(loaded.packing, pressure),

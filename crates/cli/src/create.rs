@@ -64,6 +64,10 @@ pub struct Args {
     /// First pressure of the ladder protocol (k; positive).
     #[arg(long, default_value_t = 1e-4, allow_hyphen_values = true, value_parser = crate::values::positive)]
     pub ladder_start: f64,
+    /// Pair potential: `harmonic` (U = ½δ², the paper's model) or `hertzian` (U = (2/5)δ^{5/2});
+    /// recorded in each packing's header.
+    #[arg(long, default_value = "harmonic", value_parser = crate::values::potential)]
+    pub potential: jamkit_core::Potential,
 }
 
 impl Args {
@@ -137,8 +141,15 @@ pub struct SummaryRow {
     pub protocol: String,
 }
 
-fn file_name(n: usize, p0: Real, seed: u64, index: u64) -> String {
-    format!("N{n}-P{p0:e}-s{seed}-{index:05}.jamkit")
+/// `N{N}-P{P0}-s{seed}-{index:05}.jamkit`; packings of a potential other than the model's
+/// harmonic one carry its name before the index (`…-s1-hertzian-00000.jamkit`), so that
+/// ensembles of both potentials can share a folder.
+fn file_name(args: &Args, index: u64) -> String {
+    let (n, p0, seed) = (args.n, args.pressure, args.seed);
+    match args.potential {
+        jamkit_core::Potential::Harmonic => format!("N{n}-P{p0:e}-s{seed}-{index:05}.jamkit"),
+        other => format!("N{n}-P{p0:e}-s{seed}-{}-{index:05}.jamkit", other.name()),
+    }
 }
 
 /// The summary row of a stored packing, from the packing itself and its creation record.
@@ -149,7 +160,7 @@ pub fn summary_row(path: &Path, jp: &JamkitPacking) -> Result<SummaryRow> {
         format: jamkit_io::Format::Jamkit,
         block: None,
         header_pressure: None,
-        meta: None,
+        meta: Some(jp.meta.clone()),
     };
     let s = crate::info::summarise(path, &loaded)?;
     let rec = jamkit_io::CreationRecord::from_metadata(&jp.meta)
@@ -202,6 +213,7 @@ pub struct Report {
 fn validate(args: &Args) -> Result<()> {
     let mut params = CreateParams::new(args.n, args.pressure, args.seed, 0);
     params.protocol = args.protocol()?;
+    params.potential = args.potential;
     params.validate().context("bad --n or --pressure")?;
     if args.count == 0 {
         bail!("--count must be at least 1");
@@ -229,12 +241,11 @@ pub fn make_one(args: &Args, k: u64) -> Result<SummaryRow> {
     let mut params = CreateParams::new(args.n, args.pressure, args.seed, k);
     params.fire.max_iter = args.max_iter;
     params.protocol = args.protocol()?;
+    params.potential = args.potential;
     let t = Instant::now();
     let c = create(&params)?;
     let secs = t.elapsed().as_secs_f64();
-    let path = args
-        .out
-        .join(file_name(args.n, args.pressure, args.seed, k));
+    let path = args.out.join(file_name(args, k));
     let jp = JamkitPacking {
         packing: c.packing.clone(),
         meta: Metadata {
@@ -259,10 +270,7 @@ pub fn run_ensemble(args: &Args) -> Result<Report> {
         }
     }
     let indices: Vec<u64> = (args.first_index..args.first_index + args.count).collect();
-    let path_of = |k: u64| {
-        args.out
-            .join(file_name(args.n, args.pressure, args.seed, k))
-    };
+    let path_of = |k: u64| args.out.join(file_name(args, k));
     let todo: Vec<u64> = indices
         .iter()
         .copied()

@@ -8,9 +8,7 @@
 //! net force on a non-rattler (k·R_s). `--json` prints exactly one JSON object.
 
 use anyhow::{bail, Context};
-use jamkit_core::{
-    contacts, evaluate, rattler_analysis, Harmonic, NeighborList, Observables, Packing,
-};
+use jamkit_core::{contacts, evaluate, rattler_analysis, NeighborList, Observables, Packing};
 use jamkit_io::{read_packing_file, Format, Metadata, PackingFile};
 use serde::Serialize;
 use std::io::Write;
@@ -40,6 +38,26 @@ pub(crate) struct Loaded {
     pub header_pressure: Option<f64>,
     /// Provenance of a jamkit file.
     pub meta: Option<Metadata>,
+}
+
+impl Loaded {
+    /// The pair potential: `chosen` if given, else the one the file's header records
+    /// (harmonic, the model's, for reference files and jamkit files without the key).
+    pub fn potential(
+        &self,
+        file: &Path,
+        chosen: Option<jamkit_core::Potential>,
+    ) -> anyhow::Result<jamkit_core::Potential> {
+        if let Some(p) = chosen {
+            return Ok(p);
+        }
+        match &self.meta {
+            Some(m) => {
+                jamkit_io::potential_of(m).map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))
+            }
+            None => Ok(jamkit_core::Potential::Harmonic),
+        }
+    }
 }
 
 /// Read `path` and select one packing (`block` for multi-block reference files).
@@ -130,12 +148,12 @@ const MIN_PHI: f64 = 1e-3;
 /// A neighbour list for `p` (skin 0.3 R_s), with a readable error for unusable boxes.
 pub(crate) fn neighbours(file: &Path, p: &Packing) -> anyhow::Result<NeighborList> {
     let c = p.cell;
-    if c.lyx.abs() > MAX_TILT * c.lyy {
+    if c.lyx().abs() > MAX_TILT * c.lyy() {
         bail!(
             "{}: box tilt Lyx = {:e} is beyond {MAX_TILT}·Lyy (Lyy = {:e}); not a box this tool evaluates or shears",
             file.display(),
-            c.lyx,
-            c.lyy
+            c.lyx(),
+            c.lyy()
         );
     }
     if let Some(i) = p
@@ -191,7 +209,7 @@ const MIN_DISTANCE: f64 = 1e-9;
 pub(crate) fn summarise(file: &Path, l: &Loaded) -> anyhow::Result<Summary> {
     let p = &l.packing;
     let nl = neighbours(file, p)?;
-    let e = evaluate(p, &nl, &Harmonic::default());
+    let e = evaluate(p, &nl, &l.potential(file, None)?);
     let obs = Observables::from_evaluation(p, &e);
     let ra = rattler_analysis(p.n(), &contacts(p, &nl));
     let max_force_nonrattler = ra.max_forces(&e.forces).0;
@@ -219,9 +237,9 @@ pub(crate) fn summarise(file: &Path, l: &Loaded) -> anyhow::Result<Summary> {
         tau: obs.tau,
         energy: obs.energy,
         enthalpy: obs.enthalpy,
-        lxx: c.lxx,
-        lyx: c.lyx,
-        lyy: c.lyy,
+        lxx: c.lxx(),
+        lyx: c.lyx(),
+        lyy: c.lyy(),
         l: c.l(),
         alpha: c.alpha(),
         delta: c.delta(),

@@ -24,7 +24,7 @@ use std::io::Write;
 use std::path::PathBuf;
 
 use anyhow::{bail, Context};
-use jamkit_core::{Harmonic, Packing, Real};
+use jamkit_core::{Packing, Potential, Real};
 use jamkit_sim::response::{
     dense_modes, linear_response, refine_event, Event, RefinedEvent, Response, ResponseParams,
 };
@@ -55,6 +55,10 @@ pub struct Args {
     /// the strain where the pair's gap vanishes (a few fixed-box Newton relaxations).
     #[arg(long)]
     refine: bool,
+    /// Pair potential: `harmonic` or `hertzian` [default: the one each packing's header
+    /// records; harmonic for reference files].
+    #[arg(long, value_parser = crate::values::potential)]
+    potential: Option<jamkit_core::Potential>,
 }
 
 /// A predicted event in both strain conventions.
@@ -155,20 +159,30 @@ fn summarise(
 }
 
 /// The packings of one file with their block numbers.
-fn read_packings(path: &PathBuf) -> anyhow::Result<Vec<Packing>> {
+/// The packings of `path` and their pair potential (`chosen`, else the one a jamkit
+/// header records; harmonic for reference files).
+fn read_packings(
+    path: &PathBuf,
+    chosen: Option<Potential>,
+) -> anyhow::Result<(Vec<Packing>, Potential)> {
     let file = jamkit_io::read_packing_file(path)?;
-    let packings: Vec<Packing> = match file {
-        jamkit_io::PackingFile::Jamkit(j) => vec![j.packing],
-        jamkit_io::PackingFile::Reference(blocks) => {
-            blocks.into_iter().map(|b| b.packing).collect()
+    let (packings, recorded): (Vec<Packing>, Potential) = match file {
+        jamkit_io::PackingFile::Jamkit(j) => {
+            let pot = jamkit_io::potential_of(&j.meta)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            (vec![j.packing], pot)
         }
+        jamkit_io::PackingFile::Reference(blocks) => (
+            blocks.into_iter().map(|b| b.packing).collect(),
+            Potential::Harmonic,
+        ),
     };
     // the checks every command applies before evaluating a packing (box size, coincident
     // particles)
     for p in &packings {
         crate::info::neighbours(path, p)?;
     }
-    Ok(packings)
+    Ok((packings, chosen.unwrap_or(recorded)))
 }
 
 fn fmt_event(e: &Option<EventOut>) -> String {
@@ -254,7 +268,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let (mut done, mut failed) = (0usize, 0usize);
     for path in &args.files {
         let name = path.display().to_string();
-        let packings = match read_packings(path) {
+        let (packings, pot) = match read_packings(path, args.potential) {
             Ok(v) => v,
             Err(e) => {
                 // most messages name the file already
@@ -269,7 +283,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             }
         };
         for (block, p) in packings.iter().enumerate() {
-            let r = match linear_response(p, &Harmonic::default(), &params) {
+            let r = match linear_response(p, &pot, &params) {
                 Ok(r) => r,
                 Err(e) => {
                     eprintln!("error: {name}[{block}]: {e}");
@@ -278,7 +292,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 }
             };
             let modes = if args.modes {
-                match dense_modes(p, &Harmonic::default(), 4096) {
+                match dense_modes(p, &pot, 4096) {
                     Ok(m) => Some(ModesOut {
                         zero_modes: m.zero_modes,
                         extended_zero_modes: m.extended_zero_modes,
@@ -299,15 +313,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 None
             };
             let refined = match (args.refine, r.first_change()) {
-                (true, Some(ev)) => {
-                    match refine_event(p, &Harmonic::default(), &params, &r, ev, 40) {
-                        Ok(x) => Some(x),
-                        Err(e) => {
-                            eprintln!("warning: {name}[{block}]: refinement failed: {e}");
-                            None
-                        }
+                (true, Some(ev)) => match refine_event(p, &pot, &params, &r, ev, 40) {
+                    Ok(x) => Some(x),
+                    Err(e) => {
+                        eprintln!("warning: {name}[{block}]: refinement failed: {e}");
+                        None
                     }
-                }
+                },
                 _ => None,
             };
             let s = summarise(&name, block, p, &r, modes, refined);

@@ -26,10 +26,10 @@ use anyhow::{bail, Context};
 use jamkit_io::{write_jamkit, CsvAppender, JamkitPacking, Metadata};
 use jamkit_sim::response::{linear_response, ResponseParams};
 use jamkit_sim::shear::{
-    find_changes, shear_steps, ChangeEvent, Schedule, ShearObserver, ShearParams, StateSummary,
-    StepRecord, StopReason, StrainUnits,
+    find_changes, shear_steps, ChangeEvent, ChangeKind, Phase, Schedule, ShearObserver,
+    ShearParams, StateSummary, StepRecord, StopReason, StrainUnits,
 };
-use jamkit_sim::SimError;
+use jamkit_sim::{SimError, Termination};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
@@ -78,6 +78,10 @@ pub struct Args {
     /// Print one JSON object with the results.
     #[arg(long)]
     pub json: bool,
+    /// Pair potential: `harmonic` or `hertzian` [default: the one the packing's header
+    /// records; harmonic for reference files].
+    #[arg(long, value_parser = crate::values::potential)]
+    pub potential: Option<jamkit_core::Potential>,
     /// Next to each change, the linear-response prediction made at the start of its search
     /// (the unstrained packing, then the packing just after the previous change).
     #[arg(long)]
@@ -114,15 +118,11 @@ struct PredictionJson {
 /// the state has no linear response (e.g. it is not rigid).
 fn predict(
     p: &jamkit_core::Packing,
+    pot: jamkit_core::Potential,
     from_gamma: f64,
     one_plus_delta: f64,
 ) -> Result<PredictionJson, String> {
-    let r = linear_response(
-        p,
-        &jamkit_core::Harmonic::default(),
-        &ResponseParams::default(),
-    )
-    .map_err(|e| e.to_string())?;
+    let r = linear_response(p, &pot, &ResponseParams::default()).map_err(|e| e.to_string())?;
     let candidates = [("break", r.first_break), ("make", r.first_make)];
     let (kind, ev) = candidates
         .into_iter()
@@ -143,7 +143,7 @@ fn predict(
 #[derive(Serialize)]
 struct StepRow {
     search: usize,
-    phase: &'static str,
+    phase: Phase,
     gamma: f64,
     dalpha: f64,
     sigma_xx: f64,
@@ -156,7 +156,7 @@ struct StepRow {
     rattlers: usize,
     made: usize,
     broken: usize,
-    termination: &'static str,
+    termination: Termination,
     iterations: usize,
     cg_iterations: usize,
     fire_fallback: bool,
@@ -200,7 +200,7 @@ impl From<&StateSummary> for Side {
 #[derive(Serialize)]
 struct EventJson {
     index: usize,
-    kind: &'static str,
+    kind: ChangeKind,
     strain_before: f64,
     strain_after: f64,
     dalpha_before: f64,
@@ -223,7 +223,7 @@ impl From<&ChangeEvent> for EventJson {
         let pairs = |v: &[(u32, u32)]| v.iter().map(|&(i, j)| [i, j]).collect();
         Self {
             index: e.index,
-            kind: e.change.kind.as_str(),
+            kind: e.change.kind,
             strain_before: e.before.gamma,
             strain_after: e.after.gamma,
             dalpha_before: e.before.dalpha,
@@ -245,7 +245,7 @@ impl From<&ChangeEvent> for EventJson {
 #[derive(Serialize)]
 struct EventRow {
     index: usize,
-    kind: &'static str,
+    kind: ChangeKind,
     gamma_before: f64,
     gamma_after: f64,
     dalpha_before: f64,
@@ -292,7 +292,7 @@ impl From<&ChangeEvent> for EventRow {
         let (b, a) = (&e.before, &e.after);
         Self {
             index: e.index,
-            kind: e.change.kind.as_str(),
+            kind: e.change.kind,
             gamma_before: b.gamma,
             gamma_after: a.gamma,
             dalpha_before: b.dalpha,
@@ -334,6 +334,8 @@ struct Writer {
     quiet: bool,
     /// 1 + δ of the unstrained box (Δα = (1 + δ)·γ).
     one_plus_delta: f64,
+    /// The pair potential of the run.
+    potential: jamkit_core::Potential,
     /// With `--predict`: the prediction for the next change, and those of the changes so far.
     pending: Option<Result<PredictionJson, String>>,
     predictions: Vec<Result<PredictionJson, String>>,
@@ -351,7 +353,7 @@ impl ShearObserver for Writer {
         let (st, o) = (&s.state, &s.relaxation.outcome);
         t.write(&StepRow {
             search: s.search,
-            phase: s.phase.as_str(),
+            phase: s.phase,
             gamma: st.gamma,
             dalpha: st.dalpha,
             sigma_xx: st.stress[0],
@@ -364,7 +366,7 @@ impl ShearObserver for Writer {
             rattlers: st.rattlers,
             made: s.made,
             broken: s.broken,
-            termination: o.reason.as_str(),
+            termination: o.reason,
             iterations: o.iterations,
             cg_iterations: s.relaxation.cg_iterations,
             fire_fallback: s.relaxation.fire_fallback,
@@ -397,22 +399,31 @@ impl ShearObserver for Writer {
                 }
             }
             self.predictions.push(pred);
-            self.pending = Some(predict(after, e.after.gamma, self.one_plus_delta));
+            self.pending = Some(predict(
+                after,
+                self.potential,
+                e.after.gamma,
+                self.one_plus_delta,
+            ));
         }
         // the change's packing first, then its row: a row never names a missing file
         let stored = self.events.as_ref().is_some_and(|t| t.is_stored_next());
         if let Some(dir) = &self.dir {
             let path = dir.join(format!("change_{:03}.jamkit", e.index));
             if !(stored && path.exists()) {
+                let mut extra = vec![
+                    ("source".into(), self.source.clone()),
+                    ("change".into(), e.index.to_string()),
+                    ("kind".into(), e.change.kind.as_str().into()),
+                    ("gamma".into(), format!("{:?}", e.after.gamma)),
+                    ("dalpha".into(), format!("{:?}", e.after.dalpha)),
+                ];
+                if self.potential != jamkit_core::Potential::Harmonic {
+                    extra.push(("potential".into(), self.potential.name().into()));
+                }
                 let meta = Metadata {
                     created_by: Some(format!("jamkit {} shear", env!("CARGO_PKG_VERSION"))),
-                    extra: vec![
-                        ("source".into(), self.source.clone()),
-                        ("change".into(), e.index.to_string()),
-                        ("kind".into(), e.change.kind.as_str().into()),
-                        ("gamma".into(), format!("{:?}", e.after.gamma)),
-                        ("dalpha".into(), format!("{:?}", e.after.dalpha)),
-                    ],
+                    extra,
                     ..Default::default()
                 };
                 let file = JamkitPacking {
@@ -541,6 +552,9 @@ struct Manifest {
     bracket_tol: f64,
     max_strain: f64,
     force_tol: f64,
+    /// The pair potential's name; absent for harmonic (manifests from before the key).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    potential: Option<String>,
 }
 
 /// The manifest file's contents: the input's name (not compared) and the manifest.
@@ -558,7 +572,7 @@ fn fingerprint(p: &jamkit_core::Packing) -> String {
             h = h.wrapping_mul(0x0100_0000_01b3);
         }
     };
-    for x in [p.cell.lxx, p.cell.lyx, p.cell.lyy, p.p0] {
+    for x in [p.cell.lxx(), p.cell.lyx(), p.cell.lyy(), p.p0] {
         eat(x);
     }
     for (s, r) in p.frac.iter().zip(&p.radii) {
@@ -569,7 +583,7 @@ fn fingerprint(p: &jamkit_core::Packing) -> String {
     format!("{h:016x}")
 }
 
-fn manifest(a: &Args, p: &jamkit_core::Packing) -> Manifest {
+fn manifest(a: &Args, p: &jamkit_core::Packing, pot: jamkit_core::Potential) -> Manifest {
     Manifest {
         jamkit: env!("CARGO_PKG_VERSION").into(),
         fingerprint: fingerprint(p),
@@ -585,6 +599,7 @@ fn manifest(a: &Args, p: &jamkit_core::Packing) -> Manifest {
         bracket_tol: a.bracket_tol,
         max_strain: a.max_strain,
         force_tol: a.force_tol,
+        potential: (pot != jamkit_core::Potential::Harmonic).then(|| pot.name().to_owned()),
     }
 }
 
@@ -699,7 +714,7 @@ struct SearchJson {
     p0: f64,
     g0: f64,
     fit: Option<FitJson>,
-    stop: &'static str,
+    stop: StopReason,
     relaxations: usize,
     start: Side,
     events: Vec<EventJson>,
@@ -710,14 +725,15 @@ struct StepsJson {
     file: String,
     n: usize,
     p0: f64,
-    stop: &'static str,
+    stop: StopReason,
     steps: Vec<Side>,
 }
 
 /// Run `jamkit shear`.
 pub fn run(a: Args) -> anyhow::Result<()> {
-    let params = parse_params(&a)?;
+    let mut params = parse_params(&a)?;
     let loaded = load(&a.file, a.block)?;
+    params.potential = loaded.potential(&a.file, a.potential)?;
     let p = loaded.packing;
     // the neighbour list needs a box wider than twice the interaction range
     crate::info::neighbours(&a.file, &p)?;
@@ -725,7 +741,13 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let source = a.file.display().to_string();
     let (steps, events) = match &a.out {
         Some(dir) => {
-            let (s, e) = open_outputs(dir, search, &source, manifest(&a, &p), a.json)?;
+            let (s, e) = open_outputs(
+                dir,
+                search,
+                &source,
+                manifest(&a, &p, params.potential),
+                a.json,
+            )?;
             (Some(s), e)
         }
         None => (None, None),
@@ -738,7 +760,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         source: source.clone(),
         quiet: a.json,
         one_plus_delta,
-        pending: (a.predict && search).then(|| predict(&p, 0.0, one_plus_delta)),
+        potential: params.potential,
+        pending: (a.predict && search).then(|| predict(&p, params.potential, 0.0, one_plus_delta)),
         predictions: Vec::new(),
     };
     if let (Some(x), Some(m)) = (a.to_strain, a.steps) {
@@ -750,7 +773,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 file: source.clone(),
                 n: p.n(),
                 p0: p.p0,
-                stop: run.stop.as_str(),
+                stop: run.stop,
                 steps: run.states.iter().map(Side::from).collect(),
             };
             println!("{}", serde_json::to_string(&out)?);
@@ -793,7 +816,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 q: f.q,
                 points: f.points,
             }),
-            stop: run.stop.as_str(),
+            stop: run.stop,
             relaxations: run.relaxations,
             start: (&run.start).into(),
             events: run

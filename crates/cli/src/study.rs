@@ -163,14 +163,37 @@ pub fn run(args: Args) -> Result<()> {
         let report = write_report(&args.out, &study.name, &tables)?;
         if !args.quiet {
             eprintln!("report: {}", report.display());
-            let problems = tables
-                .packings
-                .iter()
-                .filter(|r| r.problems.is_some())
-                .count();
-            if problems > 0 {
-                eprintln!("{problems} member(s) have stages without a result: see the report and the `problems` column of the packings table");
-            }
+        }
+        // a member whose creation or shear did not converge: results written, exit 3 (a
+        // response that fails on a floppy post-change state is physics, not a failure)
+        let not_converged =
+            jamkit_sim::shear::StopReason::NotConverged(jamkit_sim::Termination::MaxIterations)
+                .as_str();
+        let problems: Vec<String> = tables
+            .packings
+            .iter()
+            .filter(|r| !r.converged || r.shear_stop.as_deref() == Some(not_converged))
+            .map(|r| {
+                format!(
+                    "  {} (N = {}, P0 = {:e}, index {}): {}",
+                    r.file,
+                    r.n,
+                    r.p0,
+                    r.index,
+                    r.problems.as_deref().unwrap_or("did not converge")
+                )
+            })
+            .collect();
+        if !problems.is_empty() {
+            const SHOWN: usize = 20;
+            let more = problems.len().saturating_sub(SHOWN);
+            return Err(crate::NotConverged(format!(
+                "{} member(s) did not converge (see the report and the `problems` column of the packings table):\n{}{}",
+                problems.len(),
+                problems[..problems.len().min(SHOWN)].join("\n"),
+                if more > 0 { format!("\n  … and {more} more") } else { String::new() }
+            ))
+            .into());
         }
     } else if !args.quiet {
         eprintln!(

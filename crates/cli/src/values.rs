@@ -25,6 +25,12 @@ pub const THREADS_MAX: usize = 4096;
 /// Largest FIRE iteration budget.
 pub const MAX_ITER_MAX: usize = 1_000_000_000;
 
+/// `--potential`: the pair potential by name (`harmonic` or `hertzian`).
+pub fn potential(s: &str) -> Result<jamkit_core::Potential, String> {
+    jamkit_core::Potential::from_name(s.trim())
+        .ok_or_else(|| format!("`{s}` is not a pair potential: harmonic or hertzian"))
+}
+
 fn integer(s: &str) -> Result<u128, String> {
     let t = s.trim();
     if t.starts_with('-') {

@@ -1,4 +1,5 @@
-//! Kill -9 and resume: `create` and `shear --out` killed at pseudo-random moments, then rerun
+//! Kill -9 and resume: `create` and `shear --out` killed at pseudo-random points of their own
+//! progress (files and rows written, plus a random few milliseconds), then rerun
 //! to completion, end exactly as an uninterrupted run (every field except timings) and leave
 //! no temporary file behind. A stale temporary of a dead writer planted in the directory is
 //! removed on resume; one of another machine is left alone.
@@ -15,36 +16,70 @@ fn spawn(args: &[&str]) -> Child {
         .args(args)
         .env_remove("SLURM_ARRAY_TASK_ID")
         .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
         .spawn()
         .expect("start jamkit")
 }
 
-/// Run to completion; (seconds, stdout).
-fn run(args: &[&str]) -> (f64, String) {
-    let t = Instant::now();
+/// Run to completion; stdout.
+fn run(args: &[&str]) -> String {
     let out = jamkit(args);
     assert!(
         out.status.success(),
         "{args:?}: {}",
         String::from_utf8_lossy(&out.stderr)
     );
-    (
-        t.elapsed().as_secs_f64(),
-        String::from_utf8(out.stdout).unwrap(),
-    )
+    String::from_utf8(out.stdout).unwrap()
 }
 
-/// Start `args`, SIGKILL it after `delay`; the pid of the killed process.
-fn kill_after(args: &[&str], delay: Duration) -> u32 {
+/// Start `args` and SIGKILL it `extra` after `progress()` first reaches `at` (polled every
+/// millisecond). Kills are placed by the run's own progress, not by a time measured on
+/// another run, so they land before the end however fast or slow the machine is at the
+/// moment (a first run right after a rebuild, or one beside other tests, is slower).
+/// Returns the pid and whether the process was still running when it was killed.
+fn kill_at(args: &[&str], progress: impl Fn() -> usize, at: usize, extra: Duration) -> (u32, bool) {
     let mut child = spawn(args);
     let pid = child.id();
-    std::thread::sleep(delay);
+    let deadline = Instant::now() + Duration::from_secs(300);
+    let running = loop {
+        if child.try_wait().expect("poll jamkit").is_some() {
+            break false;
+        }
+        if progress() >= at {
+            std::thread::sleep(extra);
+            break child.try_wait().expect("poll jamkit").is_none();
+        }
+        assert!(Instant::now() < deadline, "{args:?}: no progress to {at}");
+        std::thread::sleep(Duration::from_millis(1));
+    };
     // kill() sends SIGKILL on Unix; the run may have finished already
     let _ = child.kill();
     let _ = child.wait();
-    pid
+    (pid, running)
+}
+
+/// Lines of `path` (0 if it does not exist yet).
+fn lines(path: &Path) -> usize {
+    std::fs::read_to_string(path).map_or(0, |t| t.lines().count())
+}
+
+/// Finished packings (`N*.jamkit`) in `dir`.
+fn packings(dir: &Path) -> usize {
+    std::fs::read_dir(dir).map_or(0, |d| {
+        d.filter(|e| {
+            let name = e.as_ref().unwrap().file_name();
+            let name = name.to_string_lossy();
+            name.starts_with('N') && name.ends_with(".jamkit")
+        })
+        .count()
+    })
+}
+
+/// A progress target between `now` (exclusive) and `total` (exclusive) at fraction `f`.
+fn target(now: usize, total: usize, f: f64) -> usize {
+    let room = total.saturating_sub(now + 1).max(1);
+    now + 1 + ((f * room as f64) as usize).min(room - 1)
 }
 
 /// Pseudo-random fractions in (0.05, 0.95) from a fixed seed (SplitMix64).
@@ -147,23 +182,23 @@ fn create_killed_and_resumed_equals_an_uninterrupted_run() {
     };
     let whole_args = args(&whole);
     let whole_args: Vec<&str> = whole_args.iter().map(String::as_str).collect();
-    let (secs, _) = run(&whole_args);
+    run(&whole_args);
     let killed_args = args(&killed);
     let killed_args: Vec<&str> = killed_args.iter().map(String::as_str).collect();
     std::fs::create_dir_all(&killed).unwrap();
     let mut last_pid = 0;
     let mut interrupted = false;
     for f in fractions(7, 4) {
-        last_pid = kill_after(&killed_args, Duration::from_secs_f64(f * secs));
-        let made = std::fs::read_dir(&killed)
-            .unwrap()
-            .filter(|e| {
-                let name = e.as_ref().unwrap().file_name();
-                let name = name.to_string_lossy();
-                name.starts_with('N') && name.ends_with(".jamkit")
-            })
-            .count();
-        interrupted |= made < 10;
+        let now = packings(&killed);
+        if now >= 10 {
+            break;
+        }
+        // kill after the packing at `at` is written, a few ms into the next ones
+        let at = target(now, 10, f);
+        let extra = Duration::from_secs_f64(0.02 * f);
+        let (pid, running) = kill_at(&killed_args, || packings(&killed), at, extra);
+        last_pid = pid;
+        interrupted |= running && packings(&killed) < 10;
     }
     assert!(interrupted, "no kill landed before the end of the run");
     // a temporary of the killed writer (as if it died between write and rename), and one of
@@ -197,16 +232,26 @@ fn shear_killed_and_resumed_equals_an_uninterrupted_run() {
     let file = file.to_str().unwrap();
     let (whole, killed) = (base.join("whole"), base.join("killed"));
     let (w, k) = (whole.to_str().unwrap(), killed.to_str().unwrap());
-    let (secs, whole_stdout) = run(&["shear", file, "--changes", "3", "--out", w]);
+    let whole_stdout = run(&["shear", file, "--changes", "3", "--out", w]);
+    let total = lines(&whole.join("steps.csv"));
+    let steps = killed.join("steps.csv");
     let mut last_pid = 0;
     let mut interrupted = false;
     for f in fractions(11, 5) {
-        last_pid = kill_after(
+        let now = lines(&steps);
+        if now >= total {
+            break;
+        }
+        let at = target(now, total, f);
+        let extra = Duration::from_secs_f64(0.005 * f);
+        let (pid, running) = kill_at(
             &["shear", file, "--changes", "3", "--out", k],
-            Duration::from_secs_f64(f * secs),
+            || lines(&steps),
+            at,
+            extra,
         );
-        interrupted |= std::fs::read_to_string(killed.join("events.csv"))
-            .map_or(true, |t| t.lines().count() < 4);
+        last_pid = pid;
+        interrupted |= running && lines(&killed.join("events.csv")) < 4;
     }
     assert!(interrupted, "no kill landed before the end of the run");
     let _ = std::fs::create_dir_all(&killed);
@@ -215,7 +260,7 @@ fn shear_killed_and_resumed_equals_an_uninterrupted_run() {
         jamkit_io::host_tag()
     ));
     std::fs::write(&ours, "partial").unwrap();
-    let (_, resumed_stdout) = run(&["shear", file, "--changes", "3", "--out", k]);
+    let resumed_stdout = run(&["shear", file, "--changes", "3", "--out", k]);
     assert!(!ours.exists(), "the dead writer's temporary is removed");
     assert_eq!(temporaries(&killed), Vec::<PathBuf>::new());
     assert_eq!(resumed_stdout, whole_stdout, "the printed results");

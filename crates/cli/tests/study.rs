@@ -154,6 +154,7 @@ fn one_process_array_tasks_and_kills_give_the_same_tables() {
     // kill -9 at several moments, then resume
     let killed = dir.join("killed");
     let o = killed.to_str().unwrap();
+    let mut last_pid = 0;
     for wait_ms in [150, 400, 900] {
         let mut child = Command::new(env!("CARGO_BIN_EXE_jamkit"))
             .args(["study", s, "--out", o, "--threads", "2", "--quiet"])
@@ -169,8 +170,31 @@ fn one_process_array_tasks_and_kills_give_the_same_tables() {
             }
             std::thread::sleep(Duration::from_millis(10));
         }
+        last_pid = child.id();
         let _ = child.kill();
         let _ = child.wait();
+    }
+    // temporaries of the killed writer (as if it died between write and rename): removed on
+    // resume, in every directory of the study
+    let _ = std::fs::create_dir_all(killed.join("parts"));
+    let _ = std::fs::create_dir_all(killed.join("tables"));
+    let host = jamkit_io::host_tag();
+    let planted = [
+        killed.join(format!(".study.toml.jamkit-tmp-{host}-{last_pid}-0")),
+        killed.join(format!(
+            "parts/.x.packings.parquet.jamkit-tmp-{host}-{last_pid}-1"
+        )),
+        killed.join(format!(
+            "tables/.packings.t00000of00001.parquet.jamkit-tmp-{host}-{last_pid}-2"
+        )),
+        killed.join(format!(
+            "packings/.N16-x.jamkit.jamkit-tmp-{host}-{last_pid}-3"
+        )),
+    ];
+    for t in &planted {
+        if t.parent().unwrap().exists() {
+            std::fs::write(t, "partial").unwrap();
+        }
     }
     ok(&jamkit(&[
         "study",
@@ -197,6 +221,16 @@ fn one_process_array_tasks_and_kills_give_the_same_tables() {
         })
         .count();
     assert_eq!(parts, 0, "parts are removed once assembled");
+    let mut temps = Vec::new();
+    for sub in ["", "parts", "tables", "packings"] {
+        if let Ok(d) = std::fs::read_dir(killed.join(sub)) {
+            temps.extend(
+                d.map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+                    .filter(|n| n.contains(".jamkit-tmp-")),
+            );
+        }
+    }
+    assert_eq!(temps, Vec::<String>::new(), "no temporary file is left");
 
     // a different study in the same directory is refused
     std::fs::write(&spec, STUDY.replace("count = 3", "count = 4")).unwrap();

@@ -10,14 +10,38 @@
 use crate::{CoreError, Real};
 
 /// A lower-triangular periodic box. All lengths in units of the small radius R_s.
+///
+/// The fields are private so that every `Cell` holds its invariant: all entries finite,
+/// Lxx > 0 and Lyy > 0. [`Cell::new`] checks it; [`Cell::deformed`] checks it again;
+/// [`Cell::sheared`] keeps it for any finite strain.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Cell {
     /// Length of L1 along x (R_s).
-    pub lxx: Real,
+    lxx: Real,
     /// x-component of L2, the tilt (R_s).
-    pub lyx: Real,
+    lyx: Real,
     /// y-component of L2 (R_s).
-    pub lyy: Real,
+    lyy: Real,
+}
+
+/// The inverse box matrix h⁻¹ = [[1/Lxx, −Lyx/(Lxx·Lyy)], [0, 1/Lyy]] (1/R_s), which maps
+/// Cartesian displacements to fractional ones; made by [`Cell::inverse`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CellInverse {
+    ixx: Real,
+    ixy: Real,
+    iyy: Real,
+}
+
+impl CellInverse {
+    /// The fractional displacement of the Cartesian displacement t·v (t dimensionless or a
+    /// time step, v in R_s or R_s per unit t): [t·(v_x/Lxx − v_y·Lyx/(Lxx·Lyy)), t·v_y/Lyy].
+    /// The arithmetic is fixed (t multiplies last in x, first in y), so minimisers that step
+    /// with it are reproducible bit for bit.
+    #[inline]
+    pub fn frac_step(&self, t: Real, v: [Real; 2]) -> [Real; 2] {
+        [t * (self.ixx * v[0] + self.ixy * v[1]), t * self.iyy * v[1]]
+    }
 }
 
 impl Cell {
@@ -34,6 +58,36 @@ impl Cell {
             )));
         }
         Ok(Self { lxx, lyx, lyy })
+    }
+
+    /// Length of L1 along x, Lxx (R_s; positive).
+    #[inline]
+    pub fn lxx(&self) -> Real {
+        self.lxx
+    }
+
+    /// x-component of L2, the tilt Lyx (R_s; finite).
+    #[inline]
+    pub fn lyx(&self) -> Real {
+        self.lyx
+    }
+
+    /// y-component of L2, Lyy (R_s; positive).
+    #[inline]
+    pub fn lyy(&self) -> Real {
+        self.lyy
+    }
+
+    /// The inverse box matrix h⁻¹, for stepping fractional coordinates by Cartesian
+    /// displacements (see [`CellInverse::frac_step`]).
+    #[inline]
+    pub fn inverse(&self) -> CellInverse {
+        let (ixx, iyy) = (1.0 / self.lxx, 1.0 / self.lyy);
+        CellInverse {
+            ixx,
+            ixy: -self.lyx * ixx * iyy,
+            iyy,
+        }
     }
 
     /// A square box of edge `l`.
@@ -97,22 +151,28 @@ impl Cell {
         self.to_cart([ds[0] + n[0], ds[1] + n[1]])
     }
 
-    /// The box after simple shear by geometric strain γ: Lyx → Lyx + γ·Lyy.
+    /// The box after simple shear by geometric strain γ: Lyx → Lyx + γ·Lyy. γ must be
+    /// finite (every caller passes a validated strain; checked in debug builds), which keeps
+    /// the box's invariant.
     pub fn sheared(&self, gamma: Real) -> Self {
-        Self {
-            lyx: self.lyx + gamma * self.lyy,
-            ..*self
-        }
+        let lyx = self.lyx + gamma * self.lyy;
+        debug_assert!(
+            lyx.is_finite(),
+            "shear strain {gamma} gives a non-finite tilt"
+        );
+        Self { lyx, ..*self }
     }
 
     /// The box (I + ε)·h for a small upper-triangular strain ε = [[exx, exy], [0, eyy]],
-    /// which keeps the cell lower-triangular. `eps = [exx, exy, eyy]`.
-    pub fn deformed(&self, eps: [Real; 3]) -> Self {
-        Self {
-            lxx: (1.0 + eps[0]) * self.lxx,
-            lyx: (1.0 + eps[0]) * self.lyx + eps[1] * self.lyy,
-            lyy: (1.0 + eps[2]) * self.lyy,
-        }
+    /// which keeps the cell lower-triangular. `eps = [exx, exy, eyy]`. An error if the result
+    /// is not a valid box (a non-finite entry, or Lxx or Lyy not positive: a minimiser's step
+    /// that went too far).
+    pub fn deformed(&self, eps: [Real; 3]) -> Result<Self, CoreError> {
+        Self::new(
+            (1.0 + eps[0]) * self.lxx,
+            (1.0 + eps[0]) * self.lyx + eps[1] * self.lyy,
+            (1.0 + eps[2]) * self.lyy,
+        )
     }
 
     /// Smallest singular value of the deformation F = h·h_ref⁻¹ taking `reference` to `self`.
@@ -167,6 +227,23 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn inverse_undoes_the_box_and_bad_boxes_are_refused() {
+        let c = Cell::new(8.0, -2.5, 9.5).unwrap();
+        let v = [1.25, -3.5];
+        let s = c.inverse().frac_step(0.5, v);
+        let x = c.to_cart(s);
+        assert!((x[0] - 0.5 * v[0]).abs() < 1e-15 && (x[1] - 0.5 * v[1]).abs() < 1e-15);
+        let t = c.to_frac([0.5 * v[0], 0.5 * v[1]]);
+        assert!((s[0] - t[0]).abs() < 1e-16 && (s[1] - t[1]).abs() < 1e-16);
+        assert!(Cell::new(0.0, 0.0, 1.0).is_err());
+        assert!(Cell::new(1.0, f64::NAN, 1.0).is_err());
+        assert!(c.deformed([-1.0, 0.0, 0.0]).is_err());
+        assert!(c.deformed([0.0, f64::INFINITY, 0.0]).is_err());
+        let d = c.deformed([1e-3, 2e-3, -1e-3]).unwrap();
+        assert_eq!((d.lxx(), d.lyy()), (8.0 * 1.001, 9.5 * 0.999));
     }
 
     #[test]

@@ -297,7 +297,7 @@ mod tests {
         let h0 = p.cell;
         let mut q = p.clone();
         q.frac = y.iter().map(|&yi| h0.to_frac(yi)).collect();
-        q.cell = h0.deformed(eps);
+        q.cell = h0.deformed(eps).unwrap();
         let mut nl = NeighborList::new(0.3);
         nl.build(&q).unwrap();
         let e = evaluate(&q, &nl, pot);

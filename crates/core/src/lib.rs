@@ -33,7 +33,7 @@ pub mod observables;
 pub mod packing;
 pub mod potential;
 
-pub use cell::Cell;
+pub use cell::{Cell, CellInverse};
 pub use contacts::{contacts, rattler_analysis, Contact, RattlerAnalysis};
 pub use error::CoreError;
 pub use hessian::{dof_map, hessian_entries, ContactBlock, HessianEntries, N_STRAIN};
@@ -42,7 +42,7 @@ pub use observables::{
     evaluate, evaluate_forces_with, evaluate_into, evaluate_with, Evaluation, Observables,
 };
 pub use packing::Packing;
-pub use potential::{Harmonic, Hertzian, PairPotential};
+pub use potential::{Harmonic, Hertzian, PairPotential, Potential};
 
 /// The scalar type of all physics. Kept in one place so that an extended-precision build
 /// remains possible.

@@ -162,7 +162,7 @@ impl NeighborList {
         let n = p.n();
         let c = p.cell;
         let d_max = 2.0 * p.max_radius();
-        let half = 0.5 * c.lxx.min(c.lyy);
+        let half = 0.5 * c.lxx().min(c.lyy());
         if !(d_max < half) {
             return Err(CoreError::BoxTooSmall {
                 range: d_max,
@@ -181,8 +181,9 @@ impl NeighborList {
         // cells at least as large as the list range; in a dilute box, coarser cells so that
         // there are at most about 2N of them (memory stays O(N))
         let cap = (2 * n).max(9);
-        let mut ny = ((c.lyy / range).floor() as usize).min(cap);
-        let mut nx = ((c.lxx / (range * (1.0 + (c.lyx / c.lyy).abs()))).floor() as usize).min(cap);
+        let mut ny = ((c.lyy() / range).floor() as usize).min(cap);
+        let mut nx =
+            ((c.lxx() / (range * (1.0 + (c.lyx() / c.lyy()).abs()))).floor() as usize).min(cap);
         while nx * ny > cap {
             if nx >= ny {
                 nx /= 2;
@@ -433,9 +434,9 @@ mod tests {
         let mut nl = NeighborList::new(0.3);
         nl.build(&p).unwrap();
         assert!(nl.is_valid(&p));
-        p.frac[5][0] += 0.1 / p.cell.lxx;
+        p.frac[5][0] += 0.1 / p.cell.lxx();
         assert!(nl.is_valid(&p), "a move of 0.1 < skin/2 keeps the list");
-        p.frac[5][0] += 0.1 / p.cell.lxx;
+        p.frac[5][0] += 0.1 / p.cell.lxx();
         assert!(!nl.is_valid(&p), "a move of 0.2 > skin/2 invalidates it");
         nl.build(&p).unwrap();
         p.cell = p.cell.sheared(0.01);

@@ -108,7 +108,7 @@ fn pass_parallel<const FULL: bool, P: PairPotential, F: FnMut(usize, [Real; 2])>
 ) {
     use rayon::prelude::*;
     let n = p.n();
-    let (lxx, lyx, lyy) = (p.cell.lxx, p.cell.lyx, p.cell.lyy);
+    let (lxx, lyx, lyy) = (p.cell.lxx(), p.cell.lyx(), p.cell.lyy());
     let frac = &p.frac[..];
     let pairs = nl.pairs();
     let mut pf = std::mem::take(&mut out.pair_forces);
@@ -206,7 +206,7 @@ fn pass_serial<const FULL: bool, P: PairPotential, F: FnMut(usize, [Real; 2])>(
     let n = p.n();
     out.forces.clear();
     out.forces.resize(n, [0.0; 2]);
-    let (lxx, lyx, lyy) = (p.cell.lxx, p.cell.lyx, p.cell.lyy);
+    let (lxx, lyx, lyy) = (p.cell.lxx(), p.cell.lyx(), p.cell.lyy());
     let frac = &p.frac[..];
     let forces = &mut out.forces[..];
     let (mut e, mut wxx, mut wxy, mut wyy, mut fsum) = (0.0, 0.0, 0.0, 0.0, 0.0);
@@ -335,9 +335,9 @@ pub fn box_gradient(p: &Packing, virial: [Real; 3]) -> [Real; 3] {
     let pa = p.p0 * c.area();
     let (mxx, mxy, myy) = (virial[0] + pa, virial[1], virial[2] + pa);
     [
-        mxx / c.lxx - mxy * c.lyx / (c.lxx * c.lyy),
-        mxy / c.lyy,
-        myy / c.lyy,
+        mxx / c.lxx() - mxy * c.lyx() / (c.lxx() * c.lyy()),
+        mxy / c.lyy(),
+        myy / c.lyy(),
     ]
 }
 
@@ -408,10 +408,10 @@ mod tests {
         for k in 0..3 {
             let mut up = p.clone();
             let mut dn = p.clone();
-            let bump = |c: &mut Cell, v: Real| match k {
-                0 => c.lxx += v,
-                1 => c.lyx += v,
-                _ => c.lyy += v,
+            let bump = |c: &mut Cell, v: Real| {
+                let mut e = [c.lxx(), c.lyx(), c.lyy()];
+                e[k] += v;
+                *c = Cell::new(e[0], e[1], e[2]).unwrap();
             };
             bump(&mut up.cell, h);
             bump(&mut dn.cell, -h);
@@ -426,8 +426,8 @@ mod tests {
         let strain_fd = |eps: [Real; 3]| {
             let mut up = p.clone();
             let mut dn = p.clone();
-            up.cell = p.cell.deformed(eps);
-            dn.cell = p.cell.deformed([-eps[0], -eps[1], -eps[2]]);
+            up.cell = p.cell.deformed(eps).unwrap();
+            dn.cell = p.cell.deformed([-eps[0], -eps[1], -eps[2]]).unwrap();
             (energy_at(&up, pot) - energy_at(&dn, pot)) / (2.0 * h) / p.cell.area()
         };
         let a = p.cell.area();

@@ -39,7 +39,7 @@ impl Packing {
 
     /// Checks the invariants listed at [`Packing::new`].
     pub fn validate(&self) -> Result<(), CoreError> {
-        Cell::new(self.cell.lxx, self.cell.lyx, self.cell.lyy)?;
+        // the box holds its own invariant (`Cell`'s fields are private)
         if self.frac.len() != self.radii.len() {
             return Err(CoreError::InvalidPacking(format!(
                 "{} positions but {} radii",

@@ -61,6 +61,60 @@ impl PairPotential for Hertzian {
     }
 }
 
+/// The model's pair potential chosen at run time (k = 1 in both cases): harmonic, the paper's
+/// model, or Hertzian. Dispatches with one `match` per pair, which the branch predictor
+/// makes free; the harmonic results are bit-identical to [`Harmonic`]'s.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Potential {
+    /// U = ½ δ² ([`Harmonic`] with k = 1).
+    #[default]
+    Harmonic,
+    /// U = (2/5) δ^{5/2} ([`Hertzian`] with k = 1).
+    Hertzian,
+}
+
+impl Potential {
+    /// Every potential, in the order of [`Potential::name`]'s list.
+    pub const ALL: [Potential; 2] = [Potential::Harmonic, Potential::Hertzian];
+
+    /// The name used in files and on the command line: `harmonic` or `hertzian`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Potential::Harmonic => "harmonic",
+            Potential::Hertzian => "hertzian",
+        }
+    }
+
+    /// The potential called `name` (see [`Potential::name`]).
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|p| p.name() == name)
+    }
+
+    /// The exponent a of U ∝ δ^a (2 harmonic, 5/2 Hertzian): the force grows as δ^(a−1).
+    pub fn exponent(&self) -> Real {
+        match self {
+            Potential::Harmonic => 2.0,
+            Potential::Hertzian => 2.5,
+        }
+    }
+}
+
+impl std::fmt::Display for Potential {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl PairPotential for Potential {
+    #[inline(always)]
+    fn eval(&self, r: Real, d: Real) -> (Real, Real, Real) {
+        match self {
+            Potential::Harmonic => Harmonic { k: 1.0 }.eval(r, d),
+            Potential::Hertzian => Hertzian { k: 1.0 }.eval(r, d),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -84,5 +138,23 @@ mod tests {
     fn derivatives_match_finite_differences() {
         check_derivatives(&Harmonic::default());
         check_derivatives(&Hertzian { k: 2.0 });
+        check_derivatives(&Potential::Hertzian);
+    }
+
+    #[test]
+    fn potentials_by_name_dispatch_to_their_kernels() {
+        for p in Potential::ALL {
+            assert_eq!(Potential::from_name(p.name()), Some(p));
+        }
+        assert_eq!(Potential::from_name("lj"), None);
+        let (r, d) = (2.1, 2.4);
+        assert_eq!(
+            Potential::Harmonic.eval(r, d),
+            Harmonic::default().eval(r, d)
+        );
+        assert_eq!(
+            Potential::Hertzian.eval(r, d),
+            Hertzian::default().eval(r, d)
+        );
     }
 }

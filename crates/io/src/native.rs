@@ -224,9 +224,9 @@ pub fn format_jamkit(p: &JamkitPacking) -> Result<String, IoError> {
         "n = {}\np0 = {:?}\nlxx = {:?}\nlyx = {:?}\nlyy = {:?}",
         q.n(),
         q.p0,
-        q.cell.lxx,
-        q.cell.lyx,
-        q.cell.lyy
+        q.cell.lxx(),
+        q.cell.lyx(),
+        q.cell.lyy()
     );
     let m = &p.meta;
     if let Some(s) = m.seed {
@@ -393,6 +393,8 @@ pub struct CreationRecord {
     pub protocol: String,
     /// Wall time of the creation (s).
     pub seconds: Real,
+    /// The pair potential (`harmonic` when absent).
+    pub potential: jamkit_core::Potential,
 }
 
 impl CreationRecord {
@@ -421,12 +423,24 @@ impl CreationRecord {
             floor: parse("floor", extra("floor"))?,
             protocol: extra("protocol").unwrap_or("direct").to_owned(),
             seconds: parse("seconds", extra("seconds"))?,
+            potential: potential_of(meta)?,
         })
     }
 
     /// Whether the final minimisation met its criteria.
     pub fn converged(&self) -> bool {
         self.termination == "converged"
+    }
+}
+
+/// The pair potential a header records (`potential = harmonic|hertzian`; harmonic, the
+/// model's, when the key is absent); the error names an unknown value.
+pub fn potential_of(meta: &Metadata) -> Result<jamkit_core::Potential, String> {
+    match meta.extra.iter().find(|(k, _)| k == "potential") {
+        None => Ok(jamkit_core::Potential::Harmonic),
+        Some((_, v)) => jamkit_core::Potential::from_name(v).ok_or_else(|| {
+            format!("`potential = {v}` is not a known pair potential (harmonic or hertzian)")
+        }),
     }
 }
 
@@ -464,6 +478,20 @@ mod creation_record_tests {
         assert!(r.converged());
         assert_eq!((r.res_force, r.res_tau, r.floor), (1e-13, 4e-16, 5e-13));
         assert_eq!((r.protocol.as_str(), r.seconds), ("newton", 0.25));
+        // no `potential` key: the model's harmonic potential
+        assert_eq!(r.potential, jamkit_core::Potential::Harmonic);
+        let mut hertz = FULL.to_vec();
+        hertz.push(("potential", "hertzian"));
+        let r = CreationRecord::from_metadata(&meta(&hertz)).unwrap();
+        assert_eq!(r.potential, jamkit_core::Potential::Hertzian);
+        hertz.push(("potential", "lj"));
+        let e = CreationRecord::from_metadata(&meta(&hertz[..]))
+            .map(|r| r.potential)
+            .unwrap();
+        // the first `potential` line counts
+        assert_eq!(e, jamkit_core::Potential::Hertzian);
+        let e = potential_of(&meta(&[("potential", "lj")])).unwrap_err();
+        assert!(e.contains("potential = lj"), "{e}");
     }
 
     #[test]

@@ -407,10 +407,10 @@ pub fn format_reference_block(block: &ReferencePacking, out: &mut String) -> Res
         "N = {} ,L = {} ,L1= {{ {} , {} }}  ,L2= {{ {} , {} }}  ,P = {} ,P0= {} ,",
         p.n(),
         fixed(c.l()),
-        fixed(c.lxx),
+        fixed(c.lxx()),
         fixed(0.0),
-        fixed(c.lyx),
-        fixed(c.lyy),
+        fixed(c.lyx()),
+        fixed(c.lyy()),
         fixed(block.pressure),
         fixed(p.p0)
     );

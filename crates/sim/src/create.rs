@@ -18,7 +18,7 @@
 
 use crate::enthalpy_newton::{relax_hybrid, HybridParams, HybridReport};
 use crate::{fire, BoxMode, FireParams, Outcome, SimError};
-use jamkit_core::{Cell, Harmonic, NeighborList, Packing, Real, R_LARGE};
+use jamkit_core::{Cell, NeighborList, Packing, Potential, Real, R_LARGE};
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
@@ -47,7 +47,8 @@ pub struct CreateParams {
     pub index: u64,
     /// Initial packing fraction φ_init (the paper: 0.8, well below φ_J ≈ 0.84).
     pub phi_init: Real,
-    /// Stage 2 ends when the mean overlap is below this (R_s).
+    /// Stage 2 ends when the mean overlap is below this (R_s; watched as the mean contact
+    /// force of an overlap this size).
     pub resolve_overlap: Real,
     /// Verlet skin (R_s).
     pub skin: Real,
@@ -55,6 +56,8 @@ pub struct CreateParams {
     pub fire: FireParams,
     /// How the free-box stage reaches P0.
     pub protocol: Protocol,
+    /// The pair potential (harmonic, the paper's model, by default).
+    pub potential: Potential,
 }
 
 /// How the free-box stage reaches the target pressure P0.
@@ -103,6 +106,7 @@ impl CreateParams {
             skin: 0.3,
             fire: FireParams::default(),
             protocol: Protocol::Direct,
+            potential: Potential::Harmonic,
         }
     }
 
@@ -220,6 +224,8 @@ pub struct Created {
     pub relax: Outcome,
     /// What the Newton tail did ([`Protocol::Newton`] only).
     pub hybrid: Option<HybridReport>,
+    /// The pair potential the packing was made with.
+    pub potential: Potential,
 }
 
 impl Created {
@@ -238,11 +244,12 @@ impl Created {
     }
 
     /// The creation record that `jamkit create` and studies store in a packing file's header:
-    /// iterations, termination, the four residuals, tolerance and floor used, protocol and
-    /// wall time `seconds` (s). Floats in Rust's shortest round-trip form.
+    /// iterations, termination, the four residuals, tolerance and floor used, protocol,
+    /// wall time `seconds` (s) and, unless harmonic, the `potential`. Floats in Rust's
+    /// shortest round-trip form.
     pub fn header_record(&self, protocol: &Protocol, seconds: Real) -> Vec<(String, String)> {
         let r = &self.relax.residuals;
-        vec![
+        let mut record = vec![
             ("iterations".into(), self.iterations().to_string()),
             (
                 "resolve_iterations".into(),
@@ -257,7 +264,13 @@ impl Created {
             ("floor".into(), format!("{:?}", self.relax.floor)),
             ("protocol".into(), protocol.name()),
             ("seconds".into(), format!("{seconds:.6}")),
-        ]
+        ];
+        // harmonic, the model's potential, is implied when absent (so harmonic records stay
+        // as they were before the key existed)
+        if self.potential != Potential::Harmonic {
+            record.push(("potential".into(), self.potential.name().into()));
+        }
+        record
     }
 }
 
@@ -272,8 +285,13 @@ pub fn create(params: &CreateParams) -> Result<Created, SimError> {
     ));
     let mut p = random_packing(params.n, params.phi_init, params.p0, &mut rng)?;
     let mut nl = NeighborList::new(params.skin);
-    let pot = Harmonic::default();
-    let limit = params.resolve_overlap;
+    let pot = params.potential;
+    // the stage watches the mean contact force: the mean overlap δ for harmonic disks,
+    // δ^{3/2} for Hertzian ones
+    let limit = match pot {
+        Potential::Harmonic => params.resolve_overlap,
+        Potential::Hertzian => params.resolve_overlap.powf(1.5),
+    };
     let resolve_params = FireParams {
         max_iter: 100_000,
         ..params.fire.clone()
@@ -318,5 +336,6 @@ pub fn create(params: &CreateParams) -> Result<Created, SimError> {
         ladder,
         relax,
         hybrid,
+        potential: pot,
     })
 }

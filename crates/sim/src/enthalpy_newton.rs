@@ -522,7 +522,7 @@ impl EnthalpyNewton {
         let h0 = self.eval.energy + p.p0 * p.cell.area();
         let noise = 4.0
             * Real::EPSILON
-            * (p.cell.lxx.max(p.cell.lyy) * self.eval.force_sum + p.p0 * p.cell.area());
+            * (p.cell.lxx().max(p.cell.lyy()) * self.eval.force_sum + p.p0 * p.cell.area());
         let g0 = grad_norm2(p, &self.eval);
         let (frac0, cell0) = (p.frac.clone(), p.cell);
         let _ = model;
@@ -531,14 +531,17 @@ impl EnthalpyNewton {
                 let x = cell0.to_cart(*s0);
                 *s = cell0.to_frac([x[0] + alpha * d[0], x[1] + alpha * d[1]]);
             }
-            p.cell = cell0.deformed([
+            match cell0.deformed([
                 alpha * step.dxi[0] / l,
                 alpha * step.dxi[1] / l,
                 alpha * step.dxi[2] / l,
-            ]);
-            if !(p.cell.lxx > 0.0 && p.cell.lyy > 0.0 && p.cell.lyx.is_finite()) {
-                alpha *= 0.5;
-                continue;
+            ]) {
+                Ok(cell) => p.cell = cell,
+                Err(_) => {
+                    // the step would invert or break the box: shorten it
+                    alpha *= 0.5;
+                    continue;
+                }
             }
             nl.update(p)?;
             evaluate_into(p, nl, pot, &mut self.trial);

@@ -128,8 +128,9 @@ impl FireParams {
     }
 }
 
-/// Why a minimisation stopped.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Why a minimisation stopped (serialised by its [`Termination::as_str`] name).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Termination {
     /// Force (and stress) criteria met.
     Converged,
@@ -412,29 +413,26 @@ pub fn minimize_until<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>
         };
         let keep = 1.0 - alpha;
         let c = p.cell;
-        let (ixx, iyy) = (1.0 / c.lxx, 1.0 / c.lyy);
-        let ixy = -c.lyx * ixx * iyy;
+        let inv = c.inverse();
         let mut vmax2: Real = 0.0;
         for ((v, f), s) in vel.iter_mut().zip(&e.forces).zip(p.frac.iter_mut()) {
             let vx = keep * (v[0] + dt * f[0]) + scale * f[0];
             let vy = keep * (v[1] + dt * f[1]) + scale * f[1];
             *v = [vx, vy];
             vmax2 = vmax2.max(vx * vx + vy * vy);
-            // s += dt·h⁻¹v, h⁻¹ = [[1/Lxx, −Lyx/(Lxx·Lyy)], [0, 1/Lyy]]
-            s[0] += dt * (ixx * vx + ixy * vy);
-            s[1] += dt * iyy * vy;
+            // s += dt·h⁻¹v
+            let ds = inv.frac_step(dt, [vx, vy]);
+            s[0] += ds[0];
+            s[1] += ds[1];
         }
         if free {
             for k in 0..3 {
                 wbox[k] = keep * (wbox[k] + dt * fbox[k]) + scale * fbox[k];
             }
-            p.cell = c.deformed([dt * wbox[0] / l, dt * wbox[1] / l, dt * wbox[2] / l]);
-            if !(p.cell.lxx.is_finite()
-                && p.cell.lyy.is_finite()
-                && p.cell.lyx.is_finite()
-                && p.cell.lxx > 0.0
-                && p.cell.lyy > 0.0)
-            {
+            let deformed = c.deformed([dt * wbox[0] / l, dt * wbox[1] / l, dt * wbox[2] / l]);
+            if let Ok(cell) = deformed {
+                p.cell = cell;
+            } else {
                 return Ok(finish(
                     p,
                     nl,
@@ -504,7 +502,7 @@ fn stress_residuals(p: &Packing, e: &Evaluation, mode: BoxMode, r: &mut Residual
 /// error ε·L, and overlaps δ̄ = f̄/k with the mean contact force f̄ and unit stiffness.
 pub(crate) fn round_off_floor(p: &Packing, fmean: Real) -> Real {
     if fmean > 0.0 {
-        Real::EPSILON * p.cell.lxx.max(p.cell.lyy) / fmean
+        Real::EPSILON * p.cell.lxx().max(p.cell.lyy()) / fmean
     } else {
         Real::INFINITY
     }
@@ -514,16 +512,20 @@ pub(crate) fn round_off_floor(p: &Packing, fmean: Real) -> Real {
 /// Returns the largest |v_i|.
 fn step_positions(p: &mut Packing, vel: &[[Real; 2]], wbox: [Real; 3], tau: Real, l: Real) -> Real {
     let c = p.cell;
-    let (ixx, iyy) = (1.0 / c.lxx, 1.0 / c.lyy);
-    let ixy = -c.lyx * ixx * iyy;
+    let inv = c.inverse();
     let mut vmax2: Real = 0.0;
     for (s, v) in p.frac.iter_mut().zip(vel) {
-        s[0] += tau * (ixx * v[0] + ixy * v[1]);
-        s[1] += tau * iyy * v[1];
+        let ds = inv.frac_step(tau, *v);
+        s[0] += ds[0];
+        s[1] += ds[1];
         vmax2 = vmax2.max(v[0] * v[0] + v[1] * v[1]);
     }
     if wbox != [0.0; 3] {
-        p.cell = c.deformed([tau * wbox[0] / l, tau * wbox[1] / l, tau * wbox[2] / l]);
+        // a step back towards a box this run already had: valid in practice; were it not,
+        // the box stays where it is and the next step goes on from there
+        if let Ok(cell) = c.deformed([tau * wbox[0] / l, tau * wbox[1] / l, tau * wbox[2] / l]) {
+            p.cell = cell;
+        }
     }
     vmax2.sqrt()
 }

@@ -448,16 +448,16 @@ impl Newton {
         self.saved.clear();
         self.saved.extend_from_slice(&p.frac);
         let c = p.cell;
-        let (ixx, iyy) = (1.0 / c.lxx, 1.0 / c.lyy);
-        let ixy = -c.lyx * ixx * iyy;
+        let inv = c.inverse();
         // Rounding error of U: every overlap carries an absolute error of about ε·L (positions
         // are O(L) numbers), so U = Σ ½δ² is uncertain by about ε·L·Σδ = ε·L·Σ|u'| — far more
         // than ε·U at small overlaps.
-        let round_off = 4.0 * Real::EPSILON * c.lxx.max(c.lyy) * self.eval.force_sum;
+        let round_off = 4.0 * Real::EPSILON * c.lxx().max(c.lyy()) * self.eval.force_sum;
         for _ in 0..30 {
             for ((s, s0), v) in p.frac.iter_mut().zip(&self.saved).zip(&self.dx) {
-                s[0] = s0[0] + alpha * (ixx * v[0] + ixy * v[1]);
-                s[1] = s0[1] + alpha * iyy * v[1];
+                let ds = inv.frac_step(alpha, *v);
+                s[0] = s0[0] + ds[0];
+                s[1] = s0[1] + ds[1];
             }
             nl.update(p)?;
             evaluate_into(p, nl, pot, &mut self.trial);
@@ -768,7 +768,7 @@ mod tests {
         let load = rattler_load(&pot, &cs, &ra) / fmean;
         assert!(load < r.outcome.tolerance, "rattler load {load:e}");
         // X tipped away from W, into the lattice below, and joined the network
-        let dy = p.cell.min_image([0.0, (p.pos(x)[1] - y0) / p.cell.lyy])[1];
+        let dy = p.cell.min_image([0.0, (p.pos(x)[1] - y0) / p.cell.lyy()])[1];
         assert!(dy.abs() > 0.05 && (!weak || dy < 0.0), "X moved by {dy}");
         assert!(!ra.rattler[x], "X is held by four contacts now");
         // a true minimum: relaxing again changes nothing and needs no nudge

@@ -59,7 +59,7 @@
 use crate::newton::{Newton, NewtonParams, Relaxation};
 use crate::{SimError, Termination};
 use jamkit_core::{
-    contacts, evaluate, rattler_analysis, Cell, Harmonic, NeighborList, Observables, Packing,
+    contacts, evaluate, rattler_analysis, Cell, NeighborList, Observables, Packing, Potential,
     RattlerAnalysis, Real,
 };
 
@@ -155,6 +155,8 @@ pub struct ShearParams {
     pub relax: NewtonParams,
     /// Verlet skin (R_s).
     pub skin: Real,
+    /// The pair potential (harmonic, the paper's model, by default).
+    pub potential: Potential,
 }
 
 impl Default for ShearParams {
@@ -164,6 +166,7 @@ impl Default for ShearParams {
             changes: 3,
             relax: NewtonParams::default(),
             skin: 0.3,
+            potential: Potential::Harmonic,
         }
     }
 }
@@ -190,7 +193,8 @@ pub struct StateSummary {
 }
 
 /// What a relaxed step was for.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Phase {
     /// The starting packing relaxed at γ = 0.
     Start,
@@ -238,8 +242,9 @@ pub struct StepRecord {
     pub relaxation: Relaxation,
 }
 
-/// Class of a contact change.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Class of a contact change (serialised by its [`ChangeKind::as_str`] name).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum ChangeKind {
     /// Contacts lost only (including a particle turning rattler).
     Break,
@@ -358,6 +363,14 @@ pub enum StopReason {
     NotConverged(Termination),
 }
 
+/// Serialised by its [`StopReason::as_str`] name (the termination of `not_converged` is not
+/// part of it).
+impl serde::Serialize for StopReason {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.as_str())
+    }
+}
+
 impl StopReason {
     /// Lower-case name for tables and JSON.
     pub fn as_str(&self) -> &'static str {
@@ -464,7 +477,7 @@ impl<'a> ShearPath<'a> {
         let gamma = x / self.scale;
         let mut p = base.clone();
         p.set_cell_affine(self.cell0.sheared(gamma));
-        let pot = Harmonic::default();
+        let pot = self.params.potential;
         let relaxation = self
             .newton
             .relax(&mut p, &mut self.nl, &pot, &self.params.relax)?;
@@ -758,6 +771,62 @@ pub fn shear_steps(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn serialised_names_are_the_table_names() {
+        let json = |v: &dyn erased::Name| v.json();
+        for k in [
+            ChangeKind::Break,
+            ChangeKind::Make,
+            ChangeKind::MakeRattler,
+            ChangeKind::Mixed,
+        ] {
+            assert_eq!(json(&k), format!("\"{}\"", k.as_str()));
+            let back: ChangeKind = serde_json::from_str(&json(&k)).unwrap();
+            assert_eq!(back, k);
+        }
+        for ph in [
+            Phase::Start,
+            Phase::G0,
+            Phase::Step,
+            Phase::Bisect,
+            Phase::Modulus,
+            Phase::Fixed,
+        ] {
+            assert_eq!(json(&ph), format!("\"{}\"", ph.as_str()));
+        }
+        for t in [
+            Termination::Converged,
+            Termination::MaxIterations,
+            Termination::NoContacts,
+            Termination::NonFinite,
+            Termination::Stopped,
+        ] {
+            assert_eq!(json(&t), format!("\"{}\"", t.as_str()));
+            let back: Termination = serde_json::from_str(&json(&t)).unwrap();
+            assert_eq!(back, t);
+        }
+        for st in [
+            StopReason::Completed,
+            StopReason::MaxStrain,
+            StopReason::LostRigidity,
+            StopReason::NotConverged(Termination::MaxIterations),
+        ] {
+            assert_eq!(json(&st), format!("\"{}\"", st.as_str()));
+        }
+    }
+
+    /// JSON of any of the enums above.
+    mod erased {
+        pub trait Name {
+            fn json(&self) -> String;
+        }
+        impl<T: serde::Serialize> Name for T {
+            fn json(&self) -> String {
+                serde_json::to_string(self).unwrap()
+            }
+        }
+    }
     use crate::create::{create, CreateParams};
     use jamkit_core::Contact;
 

@@ -283,7 +283,8 @@ fn distance(a: &Member, b: &Member) -> (f64, f64) {
     let ca = pa.cell;
     let cb = pb.cell;
     let dbox =
-        ((ca.lxx - cb.lxx).abs() + (ca.lyx - cb.lyx).abs() + (ca.lyy - cb.lyy).abs()) / ca.lxx;
+        ((ca.lxx() - cb.lxx()).abs() + (ca.lyx() - cb.lyx()).abs() + (ca.lyy() - cb.lyy()).abs())
+            / ca.lxx();
     let ds: Vec<[f64; 2]> = (0..pa.n())
         .filter(|&i| !a.rattler[i])
         .map(|i| {

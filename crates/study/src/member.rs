@@ -8,8 +8,8 @@
 use crate::spec::{MemberKey, Study};
 use crate::StudyError;
 use jamkit_core::{
-    contacts, evaluate, rattler_analysis, Harmonic, NeighborList, Observables, Packing,
-    PairPotential,
+    contacts, evaluate, rattler_analysis, NeighborList, Observables, Packing, PairPotential,
+    Potential,
 };
 use jamkit_io::tables::{ContactRow, EventRow, MemberRows, PackingRow, ResponseRow, StressRow};
 use jamkit_io::{read_jamkit, write_jamkit, JamkitPacking, Metadata};
@@ -17,7 +17,7 @@ use jamkit_sim::create::{create, CreateParams};
 use jamkit_sim::response::{first_root, linear_response, Response, ResponseParams};
 use jamkit_sim::shear::{
     find_changes, shear_steps, ChangeEvent, Phase, ShearObserver, ShearParams, StepRecord,
-    StrainUnits,
+    StopReason, StrainUnits,
 };
 use jamkit_sim::SimError;
 use std::path::Path;
@@ -31,6 +31,7 @@ pub fn create_packing(study: &Study, m: &MemberKey) -> Result<JamkitPacking, Stu
     let mut params = CreateParams::new(m.n, m.p0, study.seed, m.index);
     params.fire.max_iter = CREATE_MAX_ITER;
     params.protocol = study.protocol();
+    params.potential = study.potential.potential();
     let t = Instant::now();
     let c = create(&params).map_err(|e| StudyError::Sim {
         stage: "creation",
@@ -148,9 +149,10 @@ fn response_row(
     state: u32,
     gamma: f64,
     p: &Packing,
+    pot: Potential,
 ) -> (ResponseRow, Option<Response>) {
     let t = Instant::now();
-    let r = linear_response(p, &Harmonic::default(), &ResponseParams::default());
+    let r = linear_response(p, &pot, &ResponseParams::default());
     let seconds = t.elapsed().as_secs_f64();
     let mut row = ResponseRow {
         n: key.0,
@@ -211,8 +213,8 @@ fn contact_rows(
     p: &Packing,
     r: &Response,
     first_sim: Option<&EventRow>,
+    pot: Potential,
 ) -> Vec<ContactRow> {
-    let pot = Harmonic::default();
     let lr_first = r.first_change().map(|e| e.pair);
     let in_first = |i: u32, j: u32| {
         first_sim.is_some_and(|e| {
@@ -260,14 +262,20 @@ fn contact_rows(
 
 /// The creation part of the member's `packings` row, from its stored file.
 fn packing_row(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<PackingRow, StudyError> {
+    let pot = study.potential.potential();
     let p = &jp.packing;
     let file = format!("{}/{}.jamkit", crate::PACKINGS_DIR, study.member_name(m));
     let rec = jamkit_io::CreationRecord::from_metadata(&jp.meta)
         .map_err(|e| StudyError::Conflict(format!("{file}: {e}")))?;
+    if rec.potential != pot {
+        return Err(StudyError::Conflict(format!(
+            "{file} was made with the {} potential, but the study's is {}",
+            rec.potential, pot
+        )));
+    }
     let mut nl = NeighborList::new(0.3);
     nl.build(p)
         .map_err(|e| StudyError::Conflict(format!("{file}: {e}")))?;
-    let pot = Harmonic::default();
     let obs = Observables::from_evaluation(p, &evaluate(p, &nl, &pot));
     let ra = rattler_analysis(p.n(), &contacts(p, &nl));
     Ok(PackingRow {
@@ -287,9 +295,9 @@ fn packing_row(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Packi
         sigma_xy: obs.stress[1],
         energy: obs.energy,
         enthalpy: obs.enthalpy,
-        lxx: p.cell.lxx,
-        lyx: p.cell.lyx,
-        lyy: p.cell.lyy,
+        lxx: p.cell.lxx(),
+        lyx: p.cell.lyx(),
+        lyy: p.cell.lyy(),
         iterations: rec.iterations,
         converged: rec.converged(),
         res_force: rec.res_force,
@@ -329,6 +337,7 @@ pub fn run_on(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Member
     if study.changes > 0 {
         let params = ShearParams {
             changes: study.changes,
+            potential: study.potential.potential(),
             ..Default::default()
         };
         let mut obs = Collector::new("fit", key);
@@ -343,7 +352,7 @@ pub fn run_on(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Member
         packing.changes_found = run.events.len() as u32;
         packing.shear_stop = Some(run.stop.as_str().into());
         packing.relaxations = run.relaxations as u64;
-        if run.stop.as_str() == "not_converged" {
+        if matches!(run.stop, StopReason::NotConverged(_)) {
             problems.push(format!(
                 "shear: stopped not converged after {} change(s)",
                 run.events.len()
@@ -386,7 +395,10 @@ pub fn run_on(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Member
         }
     }
     if study.steps > 0 {
-        let mut params = ShearParams::default();
+        let mut params = ShearParams {
+            potential: study.potential.potential(),
+            ..Default::default()
+        };
         params.schedule.units = StrainUnits::Gamma;
         let mut obs = Collector::new("steps", key);
         let run = shear_steps(p, study.to_strain, study.steps, &params, &mut obs).map_err(|e| {
@@ -395,7 +407,7 @@ pub fn run_on(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Member
                 cause: e,
             }
         })?;
-        if run.stop.as_str() == "not_converged" {
+        if matches!(run.stop, StopReason::NotConverged(_)) {
             problems.push("fixed-strain steps: stopped not converged".into());
         }
         stress.extend(obs.stress);
@@ -406,16 +418,22 @@ pub fn run_on(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Member
     let mut response = Vec::new();
     let mut contact = Vec::new();
     if study.response {
-        let (row, r) = response_row(key, 0, 0.0, p);
+        let (row, r) = response_row(key, 0, 0.0, p, study.potential.potential());
         if let Some(e) = &row.error {
             problems.push(format!("linear response: {e}"));
         }
         if let Some(r) = r {
-            contact = contact_rows(key, p, &r, events.first());
+            contact = contact_rows(key, p, &r, events.first(), study.potential.potential());
         }
         response.push(row);
         for (k, (ev, q)) in events.iter_mut().zip(&after).enumerate() {
-            let (row, _) = response_row(key, k as u32 + 1, ev.gamma_after, q);
+            let (row, _) = response_row(
+                key,
+                k as u32 + 1,
+                ev.gamma_after,
+                q,
+                study.potential.potential(),
+            );
             if let Some(e) = &row.error {
                 problems.push(format!("linear response after change {}: {e}", k + 1));
             }

@@ -97,6 +97,7 @@ pub fn provenance(study: &Study) -> Provenance {
         "jamkit_sim::create::member_seed(seed, N, P0, index): SplitMix64 over (seed, N, bits of P0, index), then Xoshiro256++",
     );
     p.set("jamkit.protocol", study.protocol().name());
+    p.set("jamkit.potential", study.potential.potential().name());
     p.set(
         "jamkit.schedule",
         format!("{:?}", jamkit_sim::shear::Schedule::default()),
@@ -115,8 +116,8 @@ pub fn provenance(study: &Study) -> Provenance {
     p
 }
 
-/// Create the directory layout and write `study.toml`, or check that the directory holds
-/// this study.
+/// Create the directory layout and write `study.toml` (or check that the directory holds
+/// this study), and remove the stale temporaries of killed writers in it.
 pub fn prepare(dir: &Path, study: &Study) -> Result<(), StudyError> {
     let mkdir = |d: PathBuf| {
         std::fs::create_dir_all(&d).map_err(|cause| jamkit_io::IoError::Write { path: d, cause })
@@ -148,6 +149,16 @@ pub fn prepare(dir: &Path, study: &Study) -> Result<(), StudyError> {
     }
     for sub in [PACKINGS_DIR, PARTS_DIR, TABLES_DIR] {
         mkdir(dir.join(sub))?;
+    }
+    // temporaries of writers killed between writing and renaming (this machine's dead
+    // processes, or older than an hour; see `jamkit_io::remove_stale_temps`)
+    for d in [
+        dir.to_owned(),
+        dir.join(PACKINGS_DIR),
+        dir.join(PARTS_DIR),
+        dir.join(TABLES_DIR),
+    ] {
+        jamkit_io::remove_stale_temps(&d)?;
     }
     Ok(())
 }

@@ -11,6 +11,7 @@
 //! response = true          # linear response of each packing and of each post-change state
 //! protocol = "direct"      # creation: "direct" (the paper's), "newton" (same minima, Newton tail) or "ladder" (faster at low P, denser)
 //! ladder_start = 1e-4      # first pressure of the ladder (k)
+//! potential = "harmonic"   # pair potential: "harmonic" (the paper's) or "hertzian"
 //! to_strain = 0.0          # fixed-strain stepping to this γ (0: none) ...
 //! steps = 0                # ... in this many steps
 //! ```
@@ -51,6 +52,31 @@ pub enum ProtocolName {
     Newton,
 }
 
+/// The pair potential of a study (see `jamkit_core::Potential`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PotentialName {
+    /// U = ½δ², the paper's model.
+    #[default]
+    Harmonic,
+    /// U = (2/5)δ^{5/2}.
+    Hertzian,
+}
+
+impl PotentialName {
+    /// The potential itself.
+    pub fn potential(self) -> jamkit_core::Potential {
+        match self {
+            PotentialName::Harmonic => jamkit_core::Potential::Harmonic,
+            PotentialName::Hertzian => jamkit_core::Potential::Hertzian,
+        }
+    }
+
+    fn is_harmonic(&self) -> bool {
+        *self == PotentialName::Harmonic
+    }
+}
+
 /// A study definition (see the module docs for the file format).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -83,6 +109,10 @@ pub struct Study {
     /// First pressure of the ladder protocol (k).
     #[serde(default = "ladder_start")]
     pub ladder_start: f64,
+    /// Pair potential of creation, shear and response (absent: harmonic, and not written, so
+    /// harmonic studies' files stay as before the key).
+    #[serde(default, skip_serializing_if = "PotentialName::is_harmonic")]
+    pub potential: PotentialName,
     /// Fixed-strain stepping up to this geometric strain γ (0: none).
     #[serde(default)]
     pub to_strain: f64,
@@ -129,6 +159,7 @@ impl Study {
             response: true,
             protocol: ProtocolName::Direct,
             ladder_start: ladder_start(),
+            potential: PotentialName::Harmonic,
             to_strain: 0.0,
             steps: 0,
         }

@@ -21,7 +21,7 @@ pub fn linear_response<P: PairPotential>(
     p.validate()?;
     let t0 = Instant::now();
     let d_max = 2.0 * p.max_radius();
-    let half = 0.5 * p.cell.lxx.min(p.cell.lyy);
+    let half = 0.5 * p.cell.lxx().min(p.cell.lyy());
     // keep the list range below half the box, with a margin against round-off
     let gap_cutoff = params.gap_cutoff.min(0.999 * (half - d_max)).max(0.0);
     let mut nl = NeighborList::new(gap_cutoff);

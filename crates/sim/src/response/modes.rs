@@ -37,7 +37,7 @@ pub fn dense_modes<P: PairPotential>(
 ) -> Result<Modes, ResponseError> {
     p.validate()?;
     let d_max = 2.0 * p.max_radius();
-    let half = 0.5 * p.cell.lxx.min(p.cell.lyy);
+    let half = 0.5 * p.cell.lxx().min(p.cell.lyy());
     let mut nl = NeighborList::new((0.999 * (half - d_max)).clamp(0.0, 0.3));
     nl.build(p)?;
     let ra = rattler_analysis(p.n(), &contacts(p, &nl));
