@@ -71,10 +71,7 @@ fn hertzian_creation_meets_the_criteria_and_scales_as_hertz() {
                 Observables::from_evaluation(p, &evaluate(p, &nl, &Potential::Harmonic)).pressure;
             assert!((harm - p0).abs() > 1e-3 * p0, "harmonic P = {harm}");
             let ra = rattler_analysis(p.n(), &contacts(p, &nl));
-            assert!(
-                ra.contacts >= 2 * ra.n_nonrattlers() + 1,
-                "shear-stabilised"
-            );
+            assert!(ra.contacts > 2 * ra.n_nonrattlers(), "shear-stabilised");
             *acc += u_pa / count as f64;
         }
     }
