@@ -30,6 +30,19 @@
 //!    the previous change with f = 10^(1/16), x = x_after·10^(k/16), k = 1, 2, …);
 //! 2. bisect in log x, x_mid = √(x_lo·x_hi), until x_hi/x_lo ≤ 1 + 1e-6.
 //!
+//! **Event-driven search** ([`SearchMode::Event`], module [`event`]). Instead of stepping, each
+//! search probes around the strain at which the linear response of the current relaxed state
+//! predicts the next change (the earliest of all pairs, within the prediction's completeness
+//! bound), predicting again from every new unchanged state, and bisects whenever a probe
+//! already shows a change. Every probe is still relaxed from the lower end of the bracket and
+//! the bracket ends at the same x_hi/x_lo ≤ 1 + bracket_tol, so the changes, their classes and
+//! their brackets are the stepping search's (differences in rare cases come from the stepping
+//! search jumping over a change that comes and goes within one step, see the `event_compare`
+//! example); it takes far fewer relaxations. Its steps are streamed with [`Phase::Predict`]
+//! (bisection probes [`Phase::Bisect`], fallback steps [`Phase::Step`]). G0 and the modulus
+//! probes are the same; the G2/λ fit uses the first search's unchanged states as in stepping,
+//! which are fewer here (typically two or three besides the G0 probe).
+//!
 //! By default x is Δα, as in the reference code (its schedule is in its own strain variable);
 //! [`StrainUnits::Gamma`] runs the same schedule in γ. The change is reported between the
 //! states at x_lo (before) and x_hi (after). Its class ([`ChangeKind`]): *break* (contacts
@@ -55,6 +68,8 @@
 //!
 //! Results stream to a [`ShearObserver`] as they are produced, so that a killed run keeps what
 //! it had written.
+
+pub mod event;
 
 use crate::newton::{Newton, NewtonParams, Relaxation};
 use crate::{SimError, Termination};
@@ -144,11 +159,35 @@ impl Schedule {
     }
 }
 
+/// How a search moves through strain towards the next contact change.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum SearchMode {
+    /// Step through the schedule (×`first_factor`, then ×`later_factor`) and bisect: the
+    /// reference code's search.
+    #[default]
+    Step,
+    /// Jump from change to change on the linear-response prediction of the next one, with
+    /// bisection as the fallback (see the module docs and [`event`]).
+    Event,
+}
+
+impl SearchMode {
+    /// Lower-case name for metadata and JSON ("step", "event").
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            SearchMode::Step => "step",
+            SearchMode::Event => "event",
+        }
+    }
+}
+
 /// Parameters of a shear run.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ShearParams {
     /// Search schedule.
     pub schedule: Schedule,
+    /// How each search approaches the next change (default: the schedule's stepping).
+    pub search: SearchMode,
     /// Number of successive contact changes to find (the paper: up to 25).
     pub changes: usize,
     /// Relaxation settings.
@@ -161,6 +200,7 @@ impl Default for ShearParams {
     fn default() -> Self {
         Self {
             schedule: Schedule::default(),
+            search: SearchMode::Step,
             changes: 3,
             relax: NewtonParams::default(),
             skin: 0.3,
@@ -200,6 +240,8 @@ pub enum Phase {
     Step,
     /// A bisection probe.
     Bisect,
+    /// A probe placed by the linear-response prediction of the next change (event search).
+    Predict,
     /// The modulus probe after a change.
     Modulus,
     /// A step of fixed-strain stepping.
@@ -214,6 +256,7 @@ impl Phase {
             Phase::G0 => "g0",
             Phase::Step => "step",
             Phase::Bisect => "bisect",
+            Phase::Predict => "predict",
             Phase::Modulus => "modulus",
             Phase::Fixed => "fixed",
         }
@@ -406,6 +449,9 @@ pub struct ChangeRun {
     pub stop: StopReason,
     /// Number of relaxations.
     pub relaxations: usize,
+    /// Number of linear-response predictions of the next change (the event search; 0 for
+    /// stepping).
+    pub predictions: usize,
 }
 
 /// A relaxed state on the shear path.
@@ -508,6 +554,129 @@ fn record(
     })
 }
 
+/// How one search ended.
+enum SearchEnd {
+    /// The change is bracketed: `lo` has the reference network, `hi` (relaxed from `lo`, at
+    /// x_hi ≤ x_lo·(1 + bracket_tol)) does not.
+    Bracket {
+        /// The last relaxed state without the change.
+        lo: RelaxedState,
+        /// The first relaxed state with it.
+        hi: RelaxedState,
+    },
+    /// The run stops here.
+    Stop(StopReason),
+}
+
+/// The strain–stress points of the first search's unchanged states (for the G2/λ fit).
+struct FitPoints {
+    points: Vec<(Real, Real)>,
+    /// σxy of the start (k).
+    sxy0: Real,
+}
+
+/// One search in progress: the path, where results go, and the network it is referenced to.
+struct Search<'s, 'p> {
+    path: &'s mut ShearPath<'p>,
+    schedule: &'s Schedule,
+    observer: &'s mut dyn ShearObserver,
+    /// Index of the search (0-based).
+    k: usize,
+    /// The network at the search's start.
+    reference: &'s RattlerAnalysis,
+    fit: &'s mut FitPoints,
+}
+
+impl Search<'_, '_> {
+    /// Relax at `x` from `base`, record the step; `Err(reason)` if the state is unusable.
+    fn probe(
+        &mut self,
+        base: &RelaxedState,
+        x: Real,
+        phase: Phase,
+    ) -> Result<Result<RelaxedState, StopReason>, SimError> {
+        let s = self.path.relax_at(&base.packing, x)?;
+        record(self.observer, self.k, phase, &s, self.reference)?;
+        if !usable(&s.relaxation) {
+            return Ok(Err(not_converged(&s.relaxation)));
+        }
+        Ok(Ok(s))
+    }
+
+    /// Whether `s`'s network differs from the reference.
+    fn changed(&self, s: &RelaxedState) -> bool {
+        s.analysis.network != self.reference.network
+    }
+
+    /// Keep an unchanged state of the first search as a fit point.
+    fn fit_point(&mut self, s: &RelaxedState) {
+        if self.k == 0 {
+            let ds = s.summary.stress[1] - self.fit.sxy0;
+            self.fit.points.push((s.summary.gamma, ds));
+        }
+    }
+
+    /// The stepping search from `last` (the start, or the state just after the previous
+    /// change): step x → x·f until the network differs, then bisect.
+    fn step(&mut self, last: RelaxedState) -> Result<SearchEnd, SimError> {
+        let sch = self.schedule;
+        let (mut x, factor) = if self.k == 0 {
+            (sch.first_strain, sch.first_factor)
+        } else {
+            (last.x * sch.later_factor, sch.later_factor)
+        };
+        let mut lo = last;
+        let hi = loop {
+            if x > sch.max_strain {
+                return Ok(SearchEnd::Stop(StopReason::MaxStrain));
+            }
+            let s = match self.probe(&lo, x, Phase::Step)? {
+                Ok(s) => s,
+                Err(reason) => return Ok(SearchEnd::Stop(reason)),
+            };
+            if self.changed(&s) {
+                break s;
+            }
+            self.fit_point(&s);
+            lo = s;
+            x *= factor;
+        };
+        self.bisect(lo, hi)
+    }
+
+    /// Bisect the bracket (`lo` unchanged, `hi` changed) in log strain (arithmetically while
+    /// the lower end is γ = 0) until x_hi/x_lo ≤ 1 + bracket_tol.
+    fn bisect(
+        &mut self,
+        mut lo: RelaxedState,
+        mut hi: RelaxedState,
+    ) -> Result<SearchEnd, SimError> {
+        while hi.x > lo.x * (1.0 + self.schedule.bracket_tol) {
+            let mid = midpoint(lo.x, hi.x);
+            let s = match self.probe(&lo, mid, Phase::Bisect)? {
+                Ok(s) => s,
+                Err(reason) => return Ok(SearchEnd::Stop(reason)),
+            };
+            if self.changed(&s) {
+                hi = s;
+            } else {
+                self.fit_point(&s);
+                lo = s;
+            }
+        }
+        Ok(SearchEnd::Bracket { lo, hi })
+    }
+}
+
+/// The bisection point of a bracket: √(lo·hi), or hi/2 while lo = 0.
+fn midpoint(lo: Real, hi: Real) -> Real {
+    if lo > 0.0 {
+        (lo * hi).sqrt()
+    } else {
+        0.5 * hi
+    }
+}
+
 /// How often the G0 probe strain is divided by 10 when the network changes below it.
 const G0_RETRIES: usize = 6;
 
@@ -584,6 +753,7 @@ pub fn find_changes(
         events: Vec::new(),
         stop: StopReason::Completed,
         relaxations: 0,
+        predictions: 0,
     };
     record(observer, 0, Phase::Start, &start, &start.analysis)?;
     if !start.relaxation.outcome.converged() {
@@ -616,60 +786,38 @@ pub fn find_changes(
     }
     let mut reference = start.analysis.clone();
     let mut last = start;
-    'searches: for k in 0..params.changes {
-        let (mut x, factor) = if k == 0 {
-            (sch.first_strain, sch.first_factor)
-        } else {
-            (last.x * sch.later_factor, sch.later_factor)
+    let mut fit = FitPoints {
+        points: fit_points,
+        sxy0: run.start.stress[1],
+    };
+    let mut event_search = match params.search {
+        SearchMode::Step => None,
+        SearchMode::Event => Some(event::EventSearch::new(params)),
+    };
+    for k in 0..params.changes {
+        let mut search = Search {
+            path: &mut path,
+            schedule: sch,
+            observer: &mut *observer,
+            k,
+            reference: &reference,
+            fit: &mut fit,
         };
-        let mut lo = last;
-        // 1. step up until the network differs from the reference
-        let mut hi = loop {
-            if x > sch.max_strain {
-                run.stop = StopReason::MaxStrain;
-                break 'searches;
-            }
-            let s = path.relax_at(&lo.packing, x)?;
-            record(observer, k, Phase::Step, &s, &reference)?;
-            if !usable(&s.relaxation) {
-                run.stop = not_converged(&s.relaxation);
-                break 'searches;
-            }
-            if s.analysis.network != reference.network {
-                break s;
-            }
-            if k == 0 {
-                fit_points.push((s.summary.gamma, s.summary.stress[1] - run.start.stress[1]));
-            }
-            lo = s;
-            x *= factor;
+        let end = match event_search.as_mut() {
+            None => search.step(last)?,
+            Some(ev) => ev.search(&mut search, last)?,
         };
-        // 2. bisect in log strain (arithmetically while the lower end is γ = 0)
-        while hi.x > lo.x * (1.0 + sch.bracket_tol) {
-            let mid = if lo.x > 0.0 {
-                (lo.x * hi.x).sqrt()
-            } else {
-                0.5 * hi.x
-            };
-            let s = path.relax_at(&lo.packing, mid)?;
-            record(observer, k, Phase::Bisect, &s, &reference)?;
-            if !usable(&s.relaxation) {
-                run.stop = not_converged(&s.relaxation);
-                break 'searches;
+        let (lo, hi) = match end {
+            SearchEnd::Bracket { lo, hi } => (lo, hi),
+            SearchEnd::Stop(reason) => {
+                run.stop = reason;
+                break;
             }
-            if s.analysis.network != reference.network {
-                hi = s;
-            } else {
-                if k == 0 {
-                    fit_points.push((s.summary.gamma, s.summary.stress[1] - run.start.stress[1]));
-                }
-                lo = s;
-            }
-        }
+        };
         let change = classify(&reference, &hi.analysis)
             .expect("the upper end of the bracket differs from the reference network");
         if k == 0 {
-            run.fit = fit_quadratic(&fit_points, lo.summary.gamma);
+            run.fit = fit_quadratic(&fit.points, lo.summary.gamma);
         }
         // 3. modulus just after the change
         let probe_x = hi.x * (1.0 + sch.modulus_step);
@@ -700,6 +848,7 @@ pub fn find_changes(
         last = hi;
     }
     run.relaxations = path.relaxations;
+    run.predictions = event_search.map_or(0, |e| e.predictions);
     Ok(run)
 }
 

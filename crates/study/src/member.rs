@@ -102,7 +102,7 @@ impl ShearObserver for Collector {
         let keep = match s.phase {
             // before the first change: the states of the first search whose network is the
             // start's (what the G2/λ fit uses)
-            Phase::Start | Phase::G0 | Phase::Step | Phase::Bisect => {
+            Phase::Start | Phase::G0 | Phase::Step | Phase::Bisect | Phase::Predict => {
                 self.series == "fit" && s.search == 0 && s.made == 0 && s.broken == 0
             }
             Phase::Fixed => self.series == "steps",

@@ -1,0 +1,183 @@
+//! The event-driven search ([`SearchMode::Event`]) against the stepping search: on every
+//! reference packing both find the same changes (class, pairs, overlapping brackets at the
+//! schedule's tolerance), the event search with far fewer relaxations.
+//!
+//! Where they differ, the difference is checked for what it is: a multi-contact change across
+//! a bistable window (as N16~P1e-1~0001 #1 against the reference code, see
+//! `shear_reference.rs`), where the new branch already exists below the strain at which the
+//! forward path from just below leaves the old one. The stepping search, jumping from farther
+//! below, lands on the new branch early; the event search, whose last probes come from just
+//! below, follows the old branch until it ends — the quasistatic path.
+//!
+//! The larger comparison (100 created packings over N = 16 … 256 and P0 = 1e-6 … 1e-2, ten
+//! changes each) is the example `event_compare`:
+//!
+//! ```text
+//! cargo run --profile ci -p jamkit-sim --example event_compare -- --count 100 --changes 10
+//! ```
+
+mod common;
+
+use common::event_compare::compare;
+use jamkit_core::{Packing, Real};
+use jamkit_sim::shear::{
+    find_changes, ChangeEvent, Phase, SearchMode, ShearObserver, ShearParams, ShearPath, StepRecord,
+};
+use jamkit_sim::SimError;
+use std::path::{Path, PathBuf};
+
+fn data_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/reference")
+}
+
+fn reference_packings() -> Vec<(String, Packing)> {
+    let mut names: Vec<String> = std::fs::read_dir(data_dir().join("packings"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|f| f.starts_with('N'))
+        .collect();
+    names.sort();
+    names
+        .into_iter()
+        .map(|f| {
+            let p = jamkit_io::read_reference(data_dir().join("packings").join(&f))
+                .unwrap()
+                .packing;
+            (f, p)
+        })
+        .collect()
+}
+
+/// Counts the relaxed steps by phase.
+#[derive(Default)]
+struct Phases {
+    predict: usize,
+    bisect: usize,
+    step: usize,
+}
+
+impl ShearObserver for Phases {
+    fn step(&mut self, s: &StepRecord) -> Result<(), SimError> {
+        match s.phase {
+            Phase::Predict => self.predict += 1,
+            Phase::Bisect => self.bisect += 1,
+            Phase::Step => self.step += 1,
+            _ => {}
+        }
+        Ok(())
+    }
+    fn event(&mut self, _: &ChangeEvent, _: &Packing) -> Result<(), SimError> {
+        Ok(())
+    }
+}
+
+/// Keeps the relaxed packing just after each change.
+struct AfterStates(Vec<Packing>);
+
+impl ShearObserver for AfterStates {
+    fn step(&mut self, _: &StepRecord) -> Result<(), SimError> {
+        Ok(())
+    }
+    fn event(&mut self, _: &ChangeEvent, after: &Packing) -> Result<(), SimError> {
+        self.0.push(after.clone());
+        Ok(())
+    }
+}
+
+/// Whether the state just after a change (`changed`, at strain `own_x`), relaxed at the
+/// strain `x` (Δα), keeps its network: the changed branch exists at `x` too.
+fn persists(p: &Packing, params: &ShearParams, changed: &Packing, own_x: Real, x: Real) -> bool {
+    let mut path = ShearPath::new(p, params);
+    let at = path.relax_at(changed, x).unwrap();
+    let own = path.relax_at(changed, own_x).unwrap();
+    at.relaxation.outcome.converged() && at.analysis.network == own.analysis.network
+}
+
+#[test]
+fn event_search_finds_the_stepping_searchs_changes_on_the_reference_packings() {
+    let changes = 5;
+    let (mut agreed, mut compared) = (0, 0);
+    let (mut relax_step, mut relax_event, mut found) = (0, 0, 0);
+    let mut failures = Vec::new();
+    let mut explained = Vec::new();
+    for (name, p) in reference_packings() {
+        let step = ShearParams {
+            changes,
+            ..Default::default()
+        };
+        let event = ShearParams {
+            search: SearchMode::Event,
+            ..step.clone()
+        };
+        let mut phases = Phases::default();
+        let a = find_changes(&p, &event, &mut phases).unwrap();
+        let mut after = AfterStates(Vec::new());
+        let b = find_changes(&p, &step, &mut after).unwrap();
+        let c = compare(&a.events, &b.events, step.schedule.bracket_tol);
+        println!(
+            "{name}: {} of {}/{} agree; relaxations event {} ({} predictions; probes predict {} bisect {} step {}), step {}; stops {} / {}{}",
+            c.agreed,
+            a.events.len(),
+            b.events.len(),
+            a.relaxations,
+            a.predictions,
+            phases.predict,
+            phases.bisect,
+            phases.step,
+            b.relaxations,
+            a.stop.as_str(),
+            b.stop.as_str(),
+            c.difference.as_deref().map(|d| format!("\n  {d}")).unwrap_or_default()
+        );
+        agreed += c.agreed;
+        compared += a.events.len().min(b.events.len());
+        if let Some(k) = c.at {
+            // the same change (class and pairs), found by the stepping search below the event
+            // search's last unchanged state: is it a bistable window?
+            let (e, s) = (&a.events[k], &b.events[k]);
+            let same = e.change.kind == s.change.kind
+                && e.change.made == s.change.made
+                && e.change.broken == s.change.broken;
+            if same
+                && s.after.dalpha < e.before.dalpha
+                && persists(&p, &step, &after.0[k], s.after.dalpha, e.before.dalpha)
+            {
+                explained.push(format!(
+                    "{name} change {}: bistable window: the stepping search's new branch (from Δα {:.10e}) persists at Δα {:.10e}, where the event search, approaching from just below, is still on the old one (it leaves it at {:.10e})",
+                    k + 1,
+                    s.after.dalpha,
+                    e.before.dalpha,
+                    e.after.dalpha
+                ));
+            } else {
+                failures.push(name.clone());
+            }
+        } else if a.events.len() != b.events.len() || a.stop != b.stop {
+            failures.push(name.clone());
+        }
+        // the same G0 (same probe) and a fit over the first search's unchanged states
+        assert_eq!(a.g0.to_bits(), b.g0.to_bits(), "{name}: G0");
+        assert_eq!(a.fit.is_some(), b.fit.is_some(), "{name}: fit");
+        relax_step += b.relaxations;
+        relax_event += a.relaxations;
+        found += a.events.len();
+    }
+    let per = |r: usize| r as Real / found as Real;
+    println!(
+        "{agreed} of {compared} changes agree; relaxations per change: event {:.2}, step {:.2}, ratio {:.2}",
+        per(relax_event),
+        per(relax_step),
+        relax_step as Real / relax_event as Real
+    );
+    println!("explained: {explained:#?}");
+    assert!(compared >= 90, "only {compared} changes compared");
+    assert!(failures.is_empty(), "differences: {failures:?}");
+    assert!(
+        explained.len() <= 2,
+        "more differences than investigated: {explained:#?}"
+    );
+    assert!(
+        relax_step >= 3 * relax_event,
+        "event search: {relax_event} relaxations, stepping {relax_step}"
+    );
+}
