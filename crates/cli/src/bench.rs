@@ -5,7 +5,7 @@
 use anyhow::Result;
 use jamkit_core::{contacts, rattler_analysis, Harmonic, NeighborList, Packing, Real};
 use jamkit_sim::create::{create, CreateParams, Created, Protocol};
-use jamkit_sim::shear::{find_changes, NoObserver, ShearParams};
+use jamkit_sim::shear::{find_changes, NoObserver, SearchMode, ShearParams};
 use jamkit_sim::{minimize, BoxMode, FireParams};
 use std::time::Instant;
 
@@ -20,6 +20,9 @@ pub enum Group {
     Fire,
     /// The contact-change search.
     Shear,
+    /// The contact-change search both ways on the same packings: stepping and event-driven
+    /// (`--search event`), relaxations per change and times of each, and their ratios.
+    Event,
     /// The full linear response.
     Response,
     /// The HTML report of a synthetic 20,000-member study (target: under a minute).
@@ -39,7 +42,8 @@ pub struct Args {
     #[arg(long, default_value_t = 3, allow_hyphen_values = true, value_parser = crate::values::repeat)]
     repeat: u64,
     /// Also run the slow cases (creation at N = 1024, P = 1e-5 … 1e-7 and N = 256, P = 1e-7 side
-    /// by side with FIRE alone; shear at N = 256, P = 1e-4 and N = 1024; response at
+    /// by side with FIRE alone; shear at N = 256, P = 1e-4 and N = 1024; event at N = 256,
+    /// P = 1e-5 and N = 1024; response at
     /// N = 65536; with `--only large` creation, first contact change and response at
     /// N = 16384 and 65536).
     #[arg(long)]
@@ -72,6 +76,9 @@ pub fn run(args: Args) -> Result<()> {
     }
     if wants(Group::Shear) {
         bench_shear(&args)?;
+    }
+    if wants(Group::Event) {
+        bench_event(&args)?;
     }
     if wants(Group::Response) {
         bench_response(&args)?;
@@ -399,6 +406,98 @@ fn bench_shear(args: &Args) -> Result<()> {
             changes,
             secs / r,
             relax as f64 / r
+        );
+    }
+    Ok(())
+}
+
+/// The stepping and the event-driven search on the same packings (`--repeat` per case, seeds
+/// 0, 1, …): relaxations per change (every relaxation of the run: start, G0 probe, search
+/// probes, modulus probes, over the changes found), mean wall and CPU time per packing of each, and the
+/// step/event ratios; the last column counts the members whose changes agree (pairs, class,
+/// overlapping brackets) out of the members run.
+fn bench_event(args: &Args) -> Result<()> {
+    println!(
+        "{:<8} {:>6} {:>8} {:>8} {:>11} {:>11} {:>9} {:>9} {:>9} {:>9} {:>7} {:>7} {:>6}",
+        "case",
+        "N",
+        "P0",
+        "changes",
+        "step r/cc",
+        "event r/cc",
+        "step s",
+        "event s",
+        "step cpu",
+        "event cpu",
+        "r ratio",
+        "t ratio",
+        "agree"
+    );
+    let mut cases: Vec<(usize, Real, usize)> = vec![
+        (16, 1e-3, 10),
+        (64, 1e-3, 10),
+        (64, 1e-5, 10),
+        (256, 1e-3, 3),
+    ];
+    if args.full {
+        cases.extend([(256, 1e-5, 10), (1024, 1e-3, 3)]);
+    }
+    let cpu = || thread_cpu_seconds().unwrap_or(f64::NAN);
+    for (n, p0, changes) in cases {
+        // [step, event]: relaxations, changes found, wall s, cpu s
+        let mut relax = [0usize; 2];
+        let mut found = [0usize; 2];
+        let mut wall = [0.0; 2];
+        let mut cpus = [0.0; 2];
+        let mut agree = 0;
+        for k in 0..args.repeat {
+            let made = create(&CreateParams::new(n, p0, 1, k))?;
+            let mut runs = Vec::new();
+            for (m, search) in [SearchMode::Step, SearchMode::Event]
+                .into_iter()
+                .enumerate()
+            {
+                let params = ShearParams {
+                    changes,
+                    search,
+                    ..Default::default()
+                };
+                let (t, c0) = (Instant::now(), cpu());
+                let run = find_changes(&made.packing, &params, &mut NoObserver)?;
+                wall[m] += t.elapsed().as_secs_f64();
+                cpus[m] += cpu() - c0;
+                relax[m] += run.relaxations;
+                found[m] += run.events.len();
+                runs.push(run);
+            }
+            let (a, b) = (&runs[0], &runs[1]);
+            let same = a.events.len() == b.events.len()
+                && a.events.iter().zip(&b.events).all(|(x, y)| {
+                    x.change.made == y.change.made
+                        && x.change.broken == y.change.broken
+                        && x.change.kind == y.change.kind
+                        && x.before.dalpha.max(y.before.dalpha)
+                            <= x.after.dalpha.min(y.after.dalpha) * (1.0 + 1e-6)
+                });
+            agree += same as u64;
+        }
+        let per = |m: usize| relax[m] as f64 / found[m].max(1) as f64;
+        let r = args.repeat as f64;
+        println!(
+            "{:<8} {:>6} {:>8.0e} {:>8} {:>11.2} {:>11.2} {:>9.3} {:>9.3} {:>9.2} {:>9.2} {:>7.2} {:>7.2} {:>6}",
+            "event",
+            n,
+            p0,
+            changes,
+            per(0),
+            per(1),
+            wall[0] / r,
+            wall[1] / r,
+            cpus[0] / r,
+            cpus[1] / r,
+            per(0) / per(1),
+            wall[0] / wall[1],
+            format!("{agree}/{}", args.repeat)
         );
     }
     Ok(())

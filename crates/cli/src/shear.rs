@@ -5,6 +5,9 @@
 //! * contact-change search (default): `--changes K` successive changes with the reference
 //!   code's schedule (Δα = 1e-9·10^ζ, then log bisection to a bracket ratio 1 + 1e-6, later
 //!   searches stepping by 10^(1/16)); prints each change, G0 and the fit σ = G2·γ + λ·γ²;
+//!   `--search event` jumps from change to change on the linear-response prediction of the
+//!   next one instead (bisection as fallback; the same changes, brackets and outputs, with
+//!   far fewer relaxations; the G2/λ fit then has fewer points);
 //! * fixed-strain stepping: `--to-strain X --steps M` relaxes at X·m/M, m = 1 … M.
 //!
 //! With `--out DIR` results are written as they are produced: `DIR/steps.csv` (every relaxed
@@ -26,8 +29,8 @@ use anyhow::{bail, Context};
 use jamkit_io::{write_jamkit, CsvAppender, JamkitPacking, Metadata};
 use jamkit_sim::response::{linear_response, ResponseParams};
 use jamkit_sim::shear::{
-    find_changes, shear_steps, ChangeEvent, Schedule, ShearObserver, ShearParams, StateSummary,
-    StepRecord, StopReason, StrainUnits,
+    find_changes, shear_steps, ChangeEvent, Schedule, SearchMode, ShearObserver, ShearParams,
+    StateSummary, StepRecord, StopReason, StrainUnits,
 };
 use jamkit_sim::SimError;
 use serde::Serialize;
@@ -54,6 +57,12 @@ pub struct Args {
     /// Strain variable of the schedule and of --to-strain.
     #[arg(long, value_enum, default_value_t = Units::Dalpha)]
     pub units: Units,
+    /// How each search approaches the next change: `step` (the schedule's steps, then
+    /// bisection: the reference code's search) or `event` (jump to the linear-response
+    /// prediction of the next change, bisection as fallback; the same changes with far fewer
+    /// relaxations).
+    #[arg(long, value_enum, default_value_t = Search::Step)]
+    pub search: Search,
     /// First strain of the first search (positive, at most 10).
     #[arg(long, default_value = "1e-8", allow_hyphen_values = true, value_parser = crate::values::strain)]
     pub first_strain: f64,
@@ -82,6 +91,19 @@ pub struct Args {
     /// (the unstrained packing, then the packing just after the previous change).
     #[arg(long)]
     pub predict: bool,
+}
+
+/// The search of `--search`.
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum, Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum Search {
+    /// Step through the schedule, then bisect (the reference code's search).
+    #[default]
+    Step,
+    /// Jump to the linear-response prediction of the next change.
+    Event,
 }
 
 /// The strain variable of `--units`.
@@ -535,6 +557,9 @@ struct Manifest {
     to_strain: Option<f64>,
     steps: Option<usize>,
     units: Units,
+    /// The search mode (absent in manifests written before it existed: `step`).
+    #[serde(default)]
+    search: Search,
     first_strain: f64,
     first_factor: f64,
     later_factor: Option<f64>,
@@ -579,6 +604,7 @@ fn manifest(a: &Args, p: &jamkit_core::Packing) -> Manifest {
         to_strain: a.to_strain,
         steps: a.steps,
         units: a.units,
+        search: a.search,
         first_strain: a.first_strain,
         first_factor: a.first_factor,
         later_factor: a.later_factor,
@@ -603,6 +629,10 @@ fn parse_params(a: &Args) -> anyhow::Result<ShearParams> {
             bracket_tol: a.bracket_tol,
             max_strain: a.max_strain,
             ..defaults
+        },
+        search: match a.search {
+            Search::Step => SearchMode::Step,
+            Search::Event => SearchMode::Event,
         },
         changes: a.changes,
         ..Default::default()

@@ -207,3 +207,61 @@ fn predictions_next_to_simulated_changes() {
         );
     }
 }
+
+/// `--search event` writes the same tables (same header, same changes: class, pairs and
+/// overlapping brackets) as the stepping search, in fewer relaxations, and records the mode in
+/// the run's manifest.
+#[test]
+fn event_search_writes_the_same_events() {
+    let file = reference_packing("N16~P1e-3~0003.txt");
+    let run = |search: &str| {
+        let dir = fresh_dir(&format!("shear-search-{search}"));
+        let out = jamkit(&[
+            "shear",
+            file.to_str().unwrap(),
+            "--changes",
+            "4",
+            "--search",
+            search,
+            "--json",
+            "--out",
+            dir.to_str().unwrap(),
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let events = std::fs::read_to_string(dir.join("events.csv")).unwrap();
+        let manifest = std::fs::read_to_string(dir.join("shear-run.json")).unwrap();
+        (v, events, manifest)
+    };
+    let (vs, es, ms) = run("step");
+    let (ve, ee, me) = run("event");
+    assert!(ms.contains("\"search\":\"step\"") || ms.contains("\"search\": \"step\""));
+    assert!(me.contains("\"search\":\"event\"") || me.contains("\"search\": \"event\""));
+    assert_eq!(es.lines().next(), ee.lines().next(), "events.csv header");
+    assert_eq!(es.lines().count(), ee.lines().count());
+    let (a, b) = (
+        vs["events"].as_array().unwrap(),
+        ve["events"].as_array().unwrap(),
+    );
+    assert_eq!(a.len(), 4);
+    for (x, y) in a.iter().zip(b) {
+        for key in ["kind", "made", "broken"] {
+            assert_eq!(x[key], y[key], "{key}");
+        }
+        let f = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap();
+        let lo = f(x, "dalpha_before").max(f(y, "dalpha_before"));
+        let hi = f(x, "dalpha_after").min(f(y, "dalpha_after"));
+        assert!(lo <= hi * (1.0 + 1e-6), "brackets {x} / {y}");
+    }
+    let relax = |v: &serde_json::Value| v["relaxations"].as_u64().unwrap();
+    assert!(
+        relax(&ve) * 3 < relax(&vs),
+        "{} vs {}",
+        relax(&ve),
+        relax(&vs)
+    );
+}

@@ -329,6 +329,7 @@ pub fn run_on(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Member
     if study.changes > 0 {
         let params = ShearParams {
             changes: study.changes,
+            search: study.search_mode(),
             ..Default::default()
         };
         let mut obs = Collector::new("fit", key);

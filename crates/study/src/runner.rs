@@ -101,6 +101,7 @@ pub fn provenance(study: &Study) -> Provenance {
         "jamkit.schedule",
         format!("{:?}", jamkit_sim::shear::Schedule::default()),
     );
+    p.set("jamkit.search", study.search_mode().as_str());
     let create = jamkit_sim::create::CreateParams::new(16, 1e-3, 0, 0);
     p.set(
         "jamkit.tolerances",

@@ -9,6 +9,7 @@
 //! count = 8                # packings per (N, P0), at most 1,000,000
 //! changes = 3              # contact changes to find per packing (0: no shear search)
 //! response = true          # linear response of each packing and of each post-change state
+//! search = "step"          # shear search: "step" (the reference code's schedule) or "event" (linear-response jumps, far fewer relaxations)
 //! protocol = "direct"      # creation: "direct" (the paper's), "newton" (same minima, Newton tail) or "ladder" (faster at low P, denser)
 //! ladder_start = 1e-4      # first pressure of the ladder (k)
 //! to_strain = 0.0          # fixed-strain stepping to this γ (0: none) ...
@@ -51,6 +52,17 @@ pub enum ProtocolName {
     Newton,
 }
 
+/// How the shear search approaches each change (see `jamkit_sim::shear::SearchMode`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SearchName {
+    /// The reference code's schedule: steps, then bisection.
+    #[default]
+    Step,
+    /// Jumps to the linear-response prediction of the next change, bisection as fallback.
+    Event,
+}
+
 /// A study definition (see the module docs for the file format).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -77,6 +89,9 @@ pub struct Study {
     /// Linear response per packing and per post-change state.
     #[serde(default)]
     pub response: bool,
+    /// Shear search mode.
+    #[serde(default)]
+    pub search: SearchName,
     /// Creation protocol.
     #[serde(default = "direct")]
     pub protocol: ProtocolName,
@@ -127,6 +142,7 @@ impl Study {
             count: 20,
             changes: 3,
             response: true,
+            search: SearchName::Step,
             protocol: ProtocolName::Direct,
             ladder_start: ladder_start(),
             to_strain: 0.0,
@@ -273,6 +289,14 @@ impl Study {
             }
         }
         out
+    }
+
+    /// The shear search mode.
+    pub fn search_mode(&self) -> jamkit_sim::shear::SearchMode {
+        match self.search {
+            SearchName::Step => jamkit_sim::shear::SearchMode::Step,
+            SearchName::Event => jamkit_sim::shear::SearchMode::Event,
+        }
     }
 
     /// The creation protocol.
