@@ -7,6 +7,7 @@
 // `!(x <= tol)` is deliberate throughout: it is true for NaN, which must count as failure.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod boundary;
 pub mod create;
 pub mod enthalpy_newton;
 pub mod error;
@@ -15,5 +16,6 @@ pub mod newton;
 pub mod response;
 pub mod shear;
 
+pub use boundary::Boundary;
 pub use error::SimError;
 pub use fire::{minimize, minimize_until, BoxMode, FireParams, Outcome, Residuals, Termination};

@@ -1,9 +1,13 @@
 //! Quasistatic simple shear and the search for contact changes.
 //!
-//! **Deformation.** Simple shear at fixed area and aspect ratio: the box L1 = (Lxx, 0),
-//! L2 = (Lyx, Lyy) of the starting packing becomes L2 = (Lyx + γ·Lyy, Lyy) at geometric strain
-//! γ (dimensionless). The reference code's strain is Δα = (1 + δ)·γ with
-//! δ = √(Lyy/Lxx) − 1; both are reported.
+//! **Deformation.** Simple shear, by default at fixed area and aspect ratio
+//! ([`Boundary::FixedArea`]): the box L1 = (Lxx, 0), L2 = (Lyx, Lyy) of the starting packing
+//! becomes L2 = (Lyx + γ·Lyy, Lyy) at geometric strain γ (dimensionless). The reference
+//! code's strain is Δα = (1 + δ₀)·γ with δ₀ = √(Lyy/Lxx) − 1 of the starting box; both are
+//! reported. Under the other boundary conditions ([`ShearParams::boundary`], see
+//! [`crate::boundary`]) the box is s·D(η)·S(γ)·h₀: γ is still the imposed simple shear, and
+//! the area (s) and/or the aspect (η) relax with the particles at P = P₀ and/or τ = τ₀; every
+//! state records P, τ, A and δ.
 //!
 //! **Relaxation.** Every strain is reached from an already relaxed state: the box is set on
 //! that state's fractional coordinates (an affine displacement of the particles by the strain
@@ -48,14 +52,18 @@
 //! Sec. V).
 //!
 //! **Rigidity.** At fixed box N' non-rattlers have 2N' − 2 degrees of freedom (translations
-//! removed); a state of self-stress needs N_c ≥ 2N' − 1 contacts between them. A change that
-//! leaves fewer contacts has lost rigidity: the search records the event (flagged not rigid)
-//! and stops. A step whose relaxation ends without any contact (the packing unjammed) is
+//! removed); a state of self-stress needs N_c ≥ 2N' − 1 contacts between them. Each free box
+//! coordinate adds a degree of freedom, and a free area supplies the load that a fixed area
+//! needs a self-stress for, so the threshold is 2N' − 1 at fixed pressure too and 2N' when
+//! the aspect is free ([`Boundary::min_rigid_contacts`], derived in [`crate::boundary`]). A
+//! change that leaves fewer contacts has lost rigidity: the search records the event (flagged
+//! not rigid) and stops. A step whose relaxation ends without any contact (the packing unjammed) is
 //! bracketed like any change: its network is empty.
 //!
 //! Results stream to a [`ShearObserver`] as they are produced, so that a killed run keeps what
 //! it had written.
 
+use crate::boundary::{Boundary, BoxRelaxer};
 use crate::newton::{Newton, NewtonParams, Relaxation};
 use crate::{SimError, Termination};
 use jamkit_core::{
@@ -155,6 +163,8 @@ pub struct ShearParams {
     pub relax: NewtonParams,
     /// Verlet skin (R_s).
     pub skin: Real,
+    /// What the box does under shear (default: fixed area and aspect).
+    pub boundary: Boundary,
 }
 
 impl Default for ShearParams {
@@ -164,6 +174,7 @@ impl Default for ShearParams {
             changes: 3,
             relax: NewtonParams::default(),
             skin: 0.3,
+            boundary: Boundary::FixedArea,
         }
     }
 }
@@ -179,6 +190,12 @@ pub struct StateSummary {
     pub stress: [Real; 3],
     /// Pressure P = −(σxx + σyy)/2 (k).
     pub pressure: Real,
+    /// Deviatoric stress τ = (σxx − σyy)/2 (k).
+    pub tau: Real,
+    /// Box area A = Lxx·Lyy (R_s²).
+    pub area: Real,
+    /// Box aspect δ = √(Lyy/Lxx) − 1 (dimensionless).
+    pub delta: Real,
     /// Elastic energy U (k·R_s²).
     pub energy: Real,
     /// N_c: contacts between non-rattlers.
@@ -433,6 +450,9 @@ pub struct ShearPath<'a> {
     newton: Newton,
     params: &'a ShearParams,
     relaxations: usize,
+    /// The free-box relaxer (`None` at fixed area); its τ₀ is set by the first relaxation.
+    free_box: Option<BoxRelaxer>,
+    tau0: Option<Real>,
 }
 
 impl<'a> ShearPath<'a> {
@@ -450,7 +470,21 @@ impl<'a> ShearPath<'a> {
             newton: Newton::new(),
             params,
             relaxations: 0,
+            free_box: (params.boundary != Boundary::FixedArea)
+                .then(|| BoxRelaxer::new(params.boundary, p.p0, 0.0)),
+            tau0: None,
         }
+    }
+
+    /// The deviatoric stress τ₀ (k) held under a free aspect: that of the first relaxed state
+    /// of the path (`None` before it).
+    pub fn tau0(&self) -> Option<Real> {
+        self.tau0
+    }
+
+    /// Outer (box) iterations of the free-box relaxations so far (0 at fixed area).
+    pub fn box_iterations(&self) -> usize {
+        self.free_box.as_ref().map_or(0, |b| b.iterations)
     }
 
     /// Number of relaxations so far.
@@ -459,15 +493,42 @@ impl<'a> ShearPath<'a> {
     }
 
     /// Relax at strain `x` (schedule units), starting from `base` (a packing on this path)
-    /// displaced affinely: its fractional coordinates in the box sheared by γ = x/scale.
+    /// displaced affinely: its fractional coordinates in the box sheared by γ = x/scale (at
+    /// fixed area; under a free box, at `base`'s own area and aspect, which then relax — see
+    /// [`crate::boundary`]). The first call sets τ₀ from its state relaxed at fixed box.
     pub fn relax_at(&mut self, base: &Packing, x: Real) -> Result<RelaxedState, SimError> {
         let gamma = x / self.scale;
         let mut p = base.clone();
-        p.set_cell_affine(self.cell0.sheared(gamma));
+        let q = crate::boundary::box_coords(&self.cell0, &base.cell);
+        p.set_cell_affine(crate::boundary::boundary_cell(&self.cell0, gamma, q));
         let pot = Harmonic::default();
-        let relaxation = self
+        let mut relaxation = self
             .newton
             .relax(&mut p, &mut self.nl, &pot, &self.params.relax)?;
+        if self.tau0.is_none() {
+            let obs = Observables::from_evaluation(&p, &evaluate(&p, &self.nl, &pot));
+            self.tau0 = Some(obs.tau);
+        }
+        if let Some(fb) = self.free_box.as_mut() {
+            fb.tau0 = self.tau0.expect("set above");
+            let usable = relaxation.outcome.converged()
+                || relaxation.outcome.reason == Termination::NoContacts;
+            if usable {
+                let first = relaxation;
+                relaxation = fb.relax(
+                    &mut p,
+                    &self.cell0,
+                    gamma,
+                    &mut self.newton,
+                    &mut self.nl,
+                    &pot,
+                    &self.params.relax,
+                )?;
+                relaxation.outcome.iterations += first.outcome.iterations;
+                relaxation.outcome.evaluations += first.outcome.evaluations;
+                relaxation.cg_iterations += first.cg_iterations;
+            }
+        }
         self.relaxations += 1;
         let analysis = rattler_analysis(p.n(), &contacts(&p, &self.nl));
         let obs = Observables::from_evaluation(&p, &evaluate(&p, &self.nl, &pot));
@@ -476,6 +537,9 @@ impl<'a> ShearPath<'a> {
             dalpha: gamma * self.one_plus_delta,
             stress: obs.stress,
             pressure: obs.pressure,
+            tau: obs.tau,
+            area: p.cell.area(),
+            delta: p.cell.delta(),
             energy: obs.energy,
             contacts: analysis.contacts,
             z: analysis.z(),
@@ -528,10 +592,17 @@ fn not_converged(r: &Relaxation) -> StopReason {
 }
 
 /// Whether a network with N' non-rattlers and N_c contacts can hold a state of self-stress at
-/// fixed box: N' > 0 and N_c ≥ 2N' − 1.
+/// fixed box: N' > 0 and N_c ≥ 2N' − 1 (the fixed-area case of [`is_rigid_under`]).
 pub fn is_rigid(a: &RattlerAnalysis) -> bool {
+    is_rigid_under(a, Boundary::FixedArea)
+}
+
+/// Whether a network is rigid under `boundary`: N' > 0 and N_c ≥
+/// [`Boundary::min_rigid_contacts`]`(N')` (2N' − 1, or 2N' with a free aspect; derivation in
+/// [`crate::boundary`]).
+pub fn is_rigid_under(a: &RattlerAnalysis, boundary: Boundary) -> bool {
     let n = a.n_nonrattlers();
-    n > 0 && a.contacts + 1 >= 2 * n
+    n > 0 && a.contacts >= boundary.min_rigid_contacts(n)
 }
 
 fn fit_quadratic(points: &[(Real, Real)], gamma_star: Real) -> Option<QuadraticFit> {
@@ -591,7 +662,7 @@ pub fn find_changes(
         run.relaxations = path.relaxations;
         return Ok(run);
     }
-    if !is_rigid(&start.analysis) {
+    if !is_rigid_under(&start.analysis, params.boundary) {
         run.stop = StopReason::LostRigidity;
         run.relaxations = path.relaxations;
         return Ok(run);
@@ -681,7 +752,7 @@ pub fn find_changes(
                 (probe.summary.stress[1] - hi.summary.stress[1])
                     / (probe.summary.gamma - hi.summary.gamma)
             });
-        let rigid = is_rigid(&hi.analysis);
+        let rigid = is_rigid_under(&hi.analysis, params.boundary);
         let event = ChangeEvent {
             index: k + 1,
             change,

@@ -316,4 +316,11 @@ impl Response {
     pub fn n_nonrattlers(&self) -> usize {
         self.rattler.iter().filter(|&&r| !r).count()
     }
+
+    /// The simple-shear modulus dσ_xy/dγ (k) under `boundary`: the Schur complement of the
+    /// elastic constants over the free box directions, with the pre-stress terms
+    /// ([`crate::boundary::linear_shear_modulus`]); [`Response::g`] at fixed area.
+    pub fn shear_modulus(&self, boundary: crate::Boundary) -> Real {
+        crate::boundary::linear_shear_modulus(boundary, &self.elastic, self.stress, self.p0)
+    }
 }
