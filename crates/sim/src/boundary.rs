@@ -69,6 +69,14 @@
 //! shear-stabilised packings. The paper (van Deen, Tighe & van Hecke) reports 2N' − 1 at fixed
 //! pressure and 2N' at fixed τ.
 //!
+//! Measured (`cargo run --profile ci -p jamkit-sim --example boundary_experiment -- 100 25`:
+//! N = 16, P0 = 1e-6, 100 packings, up to 25 changes each): the minimum of N_c − 2N' over the
+//! start and the rigid post-change states is −1 for 97 packings at fixed area and 97 at fixed
+//! pressure (0 for 2, +1 for 1), and 0 for 89 at fixed τ (+1 … +4 for 11): the paper's 2N' − 1,
+//! 2N' − 1 and 2N'. At fixed τ most searches (81) end not converged, within a few changes:
+//! the root search for τ = τ₀ fails there, and 17 of the 19 that lose rigidity do so with a
+//! converged state of N_c = 2N' − 1 (see the issue notes: not yet understood).
+//!
 //! # Linear response
 //!
 //! [`linear_shear_modulus`]: with the elastic constants C (k; the relaxed enthalpy stiffness
