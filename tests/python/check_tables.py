@@ -34,7 +34,7 @@ COLUMNS = {
                    rattlers_joined=L32, rattlers_created=L32, contacts_after=U32,
                    rattlers_after=U32, sigma_xy_before=F64, sigma_xy_after=F64,
                    pressure_after=F64, energy_before=F64, energy_after=F64, g_lr_after=F64,
-                   g_fd_after=F64, rigid=B),
+                   g_fd_after=F64, rigid=B, boundary=S),
     "response": dict(state=U32, gamma=F64, error=S, g=F64, g_stress=F64, bulk=F64,
                      pure_shear=F64, stable=B, gamma_bk=F64, bk_i=U32, bk_j=U32, gamma_mk=F64,
                      mk_i=U32, mk_j=U32, make_complete=B, lambda_min=F64, lambda_max_bound=F64,
@@ -42,8 +42,8 @@ COLUMNS = {
     "contacts": dict(i=U32, j=U32, contact=B, rattler=B, gap=F64, force=F64, u_par=F64,
                      u_perp=F64, gamma_pos=F64, gamma_neg=F64, lr_first=B, sim_first=B),
     "stress": dict(series=S, step=U32, phase=S, gamma=F64, dalpha=F64, sigma_xx=F64,
-                   sigma_xy=F64, sigma_yy=F64, pressure=F64, energy=F64, contacts=U32,
-                   rattlers=U32),
+                   sigma_xy=F64, sigma_yy=F64, pressure=F64, tau=F64, area=F64, delta=F64,
+                   energy=F64, contacts=U32, rattlers=U32, boundary=S),
 }
 
 
@@ -97,6 +97,10 @@ def main():
     check(len(files) == members, f"{len(files)} packing files for {members} members")
     check(not pk.duplicated(["n", "p0", "seed", "index"]).any(), "a member appears twice")
     keys = ["n", "p0", "seed", "index"]
+    boundaries = study.get("boundary", ["fixed-area"])
+    boundaries = [boundaries] if isinstance(boundaries, str) else boundaries
+    check(set(ev.boundary) <= set(boundaries), f"events: boundaries {set(ev.boundary)} not in the study's {boundaries}")
+    ev = ev[ev.boundary == boundaries[0]]  # the primary boundary: summary and response rows
     per_member = ev.groupby(keys).size()
     for _, r in pk.iterrows():
         k = (r.n, r.p0, r.seed, r["index"])
@@ -114,7 +118,7 @@ def main():
         check((co.force[~co.contact] == 0).all() and (co.force[co.contact] > 0).all(), "contacts: forces")
         check((co.u_perp >= 0).all(), "contacts: u_perp >= 0")
     if study.get("changes", 0) > 0:
-        fit = st[st.series == "fit"]
+        fit = st[(st.series == "fit") & (st.boundary == boundaries[0])]
         starts = fit[fit.phase == "start"]
         check(len(starts) == members and (starts.gamma == 0).all(), "stress: one start row at γ = 0 per member")
     if study.get("steps", 0) > 0:

@@ -210,6 +210,31 @@ pub struct StressRow {
     pub sigma_xy: f64,
 }
 
+/// One contact change of a search under some boundary condition: what the N_c path per
+/// boundary needs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PathEvent {
+    /// Member key.
+    pub key: MemberKey,
+    /// 1 for the first change, 2 for the second, …
+    pub change: u32,
+    /// Contacts N_c after the change (non-rattlers).
+    pub contacts_after: u32,
+    /// Rattlers after the change.
+    pub rattlers_after: u32,
+    /// Whether the network after the change is rigid under the boundary condition.
+    pub rigid: bool,
+}
+
+/// The changes of every member under one shear boundary condition.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct BoundaryPaths {
+    /// The boundary condition's name (`fixed-area`, `fixed-pressure`, …).
+    pub boundary: String,
+    /// Its events, in table order.
+    pub events: Vec<PathEvent>,
+}
+
 /// The study's tables: what the report reads (nothing is re-simulated).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct StudyData {
@@ -225,6 +250,10 @@ pub struct StudyData {
     pub contacts: Vec<ContactRow>,
     /// `stress` table.
     pub stress: Vec<StressRow>,
+    /// The events of every boundary condition, in order of first appearance (the first is
+    /// the primary one, whose events are also `events`); empty when the events table has
+    /// only one boundary condition.
+    pub boundaries: Vec<BoundaryPaths>,
 }
 
 /// One member with its rows gathered.

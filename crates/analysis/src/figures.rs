@@ -1723,3 +1723,178 @@ pub fn fig14(groups: &[crate::data::Ensemble<'_>]) -> FigResult {
         cols: 1,
     })
 }
+
+/// Excess contacts N_c − 2N' of a state with `contacts` network contacts and `rattlers`
+/// rattlers among `n` disks.
+fn excess(n: usize, contacts: u32, rattlers: u32) -> i64 {
+    contacts as i64 - 2 * (n as i64 - rattlers as i64)
+}
+
+/// Per boundary condition, for every member of `ensemble` that was sheared: the path of
+/// N_c − 2N' (start, then after each change) and the minimum over its rigid states.
+pub fn boundary_paths(
+    data: &crate::data::StudyData,
+    ensemble: crate::data::EnsembleKey,
+) -> Vec<(String, Vec<(Vec<i64>, i64)>)> {
+    use std::collections::BTreeMap;
+    let starts: BTreeMap<u64, &crate::data::PackingRow> = data
+        .packings
+        .iter()
+        .filter(|p| p.key.ensemble() == ensemble)
+        .map(|p| (p.key.index, p))
+        .collect();
+    data.boundaries
+        .iter()
+        .map(|b| {
+            let mut per: BTreeMap<u64, Vec<&crate::data::PathEvent>> = BTreeMap::new();
+            for e in b.events.iter().filter(|e| e.key.ensemble() == ensemble) {
+                per.entry(e.key.index).or_default().push(e);
+            }
+            let paths = starts
+                .iter()
+                .map(|(idx, p)| {
+                    let start = excess(ensemble.n, p.contacts, p.rattlers);
+                    let mut path = vec![start];
+                    let mut min = start;
+                    let mut evs = per.remove(idx).unwrap_or_default();
+                    evs.sort_by_key(|e| e.change);
+                    for e in evs {
+                        let x = excess(ensemble.n, e.contacts_after, e.rattlers_after);
+                        path.push(x);
+                        if e.rigid {
+                            min = min.min(x);
+                        }
+                    }
+                    (path, min)
+                })
+                .collect();
+            (b.boundary.clone(), paths)
+        })
+        .collect()
+}
+
+/// The N_c path diagram (as Fig. 14) per shear boundary condition, and the distribution of
+/// the minimal N_c − 2N' reached by rigid states, for the ensemble with the most members;
+/// only for a study sheared under more than one boundary condition.
+pub fn fig_boundaries(data: &crate::data::StudyData) -> FigResult {
+    if data.boundaries.len() < 2 {
+        return Err(
+            "the study shears under one boundary condition only (study key `boundary`)".into(),
+        );
+    }
+    let mut counts: std::collections::BTreeMap<crate::data::EnsembleKey, usize> =
+        Default::default();
+    for p in &data.packings {
+        *counts.entry(p.key.ensemble()).or_default() += 1;
+    }
+    let ens = counts
+        .iter()
+        .max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(a.0)))
+        .map(|(k, _)| *k)
+        .ok_or("no packings")?;
+    let all = boundary_paths(data, ens);
+    let mut panels = Vec::new();
+    let mut dist_series = Vec::new();
+    let mut table = Vec::new();
+    for (k, (name, paths)) in all.iter().enumerate() {
+        let total = paths.len().max(1) as f64;
+        use std::collections::BTreeMap;
+        let mut nodes: BTreeMap<(usize, i64), usize> = BTreeMap::new();
+        let mut edges: BTreeMap<(usize, i64, i64), usize> = BTreeMap::new();
+        for (p, _) in paths {
+            for (c, x) in p.iter().enumerate() {
+                *nodes.entry((c, *x)).or_default() += 1;
+                if let Some(next) = p.get(c + 1) {
+                    *edges.entry((c, *x, *next)).or_default() += 1;
+                }
+            }
+        }
+        let mut series = Vec::new();
+        for ((c, a, b), n) in &edges {
+            let prob = *n as f64 / nodes[&(*c, *a)] as f64;
+            if (*n as f64) / total < 0.01 {
+                continue;
+            }
+            series.push(Series::new(
+                "",
+                colors::GREY,
+                Style::Thick((1.0 + 7.0 * prob).round() as u32),
+                vec![(*c as f64, *a as f64), (*c as f64 + 1.0, *b as f64)],
+            ));
+        }
+        for (lab, lo, hi, size) in [
+            ("≥ 30 % of systems", 0.3, 1.1, 9),
+            ("5–30 %", 0.05, 0.3, 6),
+            ("1–5 %", 0.01, 0.05, 3),
+        ] {
+            let pts: Vec<(f64, f64)> = nodes
+                .iter()
+                .filter(|(_, n)| {
+                    let f = **n as f64 / total;
+                    f >= lo && f < hi
+                })
+                .map(|((c, x), _)| (*c as f64, *x as f64))
+                .collect();
+            series.push(Series::new(
+                lab,
+                colors::BLUE,
+                Style::Points(Marker::Dot, size),
+                pts,
+            ));
+        }
+        panels.push(Panel {
+            title: name.clone(),
+            x_label: "number of contact changes".into(),
+            y_label: "N_c − 2N'".into(),
+            series,
+            legend_upper_left: false,
+            ..Default::default()
+        });
+        let mut hist: BTreeMap<i64, usize> = BTreeMap::new();
+        for (_, m) in paths {
+            *hist.entry(*m).or_default() += 1;
+        }
+        let pts: Vec<(f64, f64)> = hist
+            .iter()
+            .map(|(x, n)| (*x as f64, *n as f64 / total))
+            .collect();
+        table.push(format!(
+            "{name}: {}",
+            hist.iter()
+                .map(|(x, n)| format!("{x:+}: {n}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+        dist_series.push(Series::new(
+            name.clone(),
+            [colors::BLUE, colors::RED, colors::GREEN, colors::PURPLE][k % 4],
+            Style::Points(Marker::Dot, 7),
+            pts,
+        ));
+    }
+    panels.push(Panel {
+        title: "minimal N_c − 2N' of rigid states".into(),
+        x_label: "min (N_c − 2N') over the start and the rigid post-change states".into(),
+        y_label: "fraction of packings".into(),
+        series: dist_series,
+        legend_upper_left: true,
+        ..Default::default()
+    });
+    Ok(Figure {
+        name: "boundaries-contact-number-path".into(),
+        paper_label: "boundary-conditions".into(),
+        title: "Contact number along the shear path per boundary condition".into(),
+        caption: format!(
+            "N_c − 2N' (N' non-rattlers) along the shear path for N = {}, P0 = {:.1e} ({} packings), one \
+             panel per boundary condition (as Fig. 14), and the distribution of its minimum over the \
+             start and the rigid post-change states (rigid: N_c ≥ 2N' − 1, or 2N' with a free aspect). \
+             Packings per minimum — {}.",
+            ens.n,
+            ens.p0(),
+            counts[&ens],
+            table.join("; ")
+        ),
+        cols: 2,
+        panels,
+    })
+}

@@ -184,6 +184,13 @@ pub fn build_report(data: &StudyData) -> Report {
         figures::fig14(&groups),
         &mut figs,
     );
+    if data.boundaries.len() >= 2 {
+        push(
+            "boundary conditions (N_c path per boundary)",
+            figures::fig_boundaries(data),
+            &mut figs,
+        );
+    }
     unsupported.push((
         "1a (the packing drawn with the first-change pair)".into(),
         "particle positions are in the packing files, not in the study tables the report reads"

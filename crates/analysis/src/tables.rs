@@ -46,7 +46,35 @@ fn pairs(i: &[u32], j: &[u32]) -> Vec<[u32; 2]> {
 pub fn from_tables(title: &str, t: &StudyTables) -> Result<StudyData, ConvertError> {
     let nan = f64::NAN;
     let mut events = Vec::with_capacity(t.events.len());
+    // boundary conditions in order of first appearance; members write the primary one first
+    let mut boundaries: Vec<BoundaryPaths> = Vec::new();
+    for e in &t.events {
+        let at = match boundaries.iter().position(|b| b.boundary == e.boundary) {
+            Some(k) => k,
+            None => {
+                boundaries.push(BoundaryPaths {
+                    boundary: e.boundary.clone(),
+                    events: Vec::new(),
+                });
+                boundaries.len() - 1
+            }
+        };
+        boundaries[at].events.push(PathEvent {
+            key: key(e.n, e.p0, e.seed, e.index),
+            change: e.event,
+            contacts_after: e.contacts_after,
+            rattlers_after: e.rattlers_after,
+            rigid: e.rigid,
+        });
+    }
+    let primary = boundaries.first().map(|b| b.boundary.clone());
+    if boundaries.len() < 2 {
+        boundaries.clear();
+    }
     for (row, e) in t.events.iter().enumerate() {
+        if Some(&e.boundary) != primary.as_ref() {
+            continue;
+        }
         let kind = EventKind::parse(&e.kind).ok_or_else(|| ConvertError::UnknownKind {
             row,
             n: e.n,
@@ -122,10 +150,13 @@ pub fn from_tables(title: &str, t: &StudyTables) -> Result<StudyData, ConvertErr
                 first: c.lr_first,
             })
             .collect(),
+        boundaries,
         stress: t
             .stress
             .iter()
-            .filter(|s| s.series == "fit")
+            .filter(|s| {
+                s.series == "fit" && Some(&s.boundary) == primary.as_ref().or(Some(&s.boundary))
+            })
             .map(|s| StressRow {
                 key: key(s.n, s.p0, s.seed, s.index),
                 gamma: s.gamma,
@@ -185,6 +216,7 @@ mod tests {
             g_lr_after: None,
             g_fd_after: None,
             rigid: true,
+            boundary: "fixed-area".into(),
         });
         let d = from_tables("t", &t).unwrap();
         let e = &d.events[0];

@@ -72,6 +72,11 @@ pub struct Args {
     /// Force tolerance: largest non-rattler net force / mean contact force (in (0, 1]).
     #[arg(long, default_value = "1e-12", allow_hyphen_values = true, value_parser = crate::values::tolerance)]
     pub force_tol: f64,
+    /// What the box does under shear: fixed-area (area and aspect fixed, the paper's),
+    /// fixed-pressure (the area relaxes at P0), fixed-shear-stress (the aspect relaxes at the
+    /// initial τ) or fixed-pressure-and-shear-stress (both).
+    #[arg(long, default_value = "fixed-area", value_parser = crate::values::boundary)]
+    pub boundary: jamkit_sim::Boundary,
     /// Directory for steps.csv, events.csv and the post-change packings.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -150,6 +155,9 @@ struct StepRow {
     sigma_xy: f64,
     sigma_yy: f64,
     pressure: f64,
+    tau: f64,
+    area: f64,
+    delta: f64,
     energy: f64,
     contacts: usize,
     z: f64,
@@ -176,6 +184,9 @@ struct Side {
     sigma_xy: f64,
     sigma_yy: f64,
     pressure: f64,
+    tau: f64,
+    area: f64,
+    delta: f64,
     energy: f64,
 }
 
@@ -191,6 +202,9 @@ impl From<&StateSummary> for Side {
             sigma_xy: s.stress[1],
             sigma_yy: s.stress[2],
             pressure: s.pressure,
+            tau: s.tau,
+            area: s.area,
+            delta: s.delta,
             energy: s.energy,
         }
     }
@@ -358,6 +372,9 @@ impl ShearObserver for Writer {
             sigma_xy: st.stress[1],
             sigma_yy: st.stress[2],
             pressure: st.pressure,
+            tau: st.tau,
+            area: st.area,
+            delta: st.delta,
             energy: st.energy,
             contacts: st.contacts,
             z: st.z,
@@ -541,6 +558,13 @@ struct Manifest {
     bracket_tol: f64,
     max_strain: f64,
     force_tol: f64,
+    /// Absent in manifests written before boundary conditions existed: fixed area.
+    #[serde(default = "fixed_area")]
+    boundary: String,
+}
+
+fn fixed_area() -> String {
+    jamkit_sim::Boundary::FixedArea.as_str().to_string()
 }
 
 /// The manifest file's contents: the input's name (not compared) and the manifest.
@@ -585,6 +609,7 @@ fn manifest(a: &Args, p: &jamkit_core::Packing) -> Manifest {
         bracket_tol: a.bracket_tol,
         max_strain: a.max_strain,
         force_tol: a.force_tol,
+        boundary: a.boundary.as_str().to_string(),
     }
 }
 
@@ -605,6 +630,7 @@ fn parse_params(a: &Args) -> anyhow::Result<ShearParams> {
             ..defaults
         },
         changes: a.changes,
+        boundary: a.boundary,
         ..Default::default()
     };
     params.relax.force_tol = a.force_tol;
@@ -755,14 +781,17 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             };
             println!("{}", serde_json::to_string(&out)?);
         } else {
-            println!("# gamma dalpha sigma_xy pressure energy contacts z rattlers");
+            println!("# gamma dalpha sigma_xy pressure tau area delta energy contacts z rattlers");
             for s in &run.states {
                 println!(
-                    "{:.12e} {:.12e} {:.12e} {:.12e} {:.12e} {} {:.6} {}",
+                    "{:.12e} {:.12e} {:.12e} {:.12e} {:.12e} {:.12e} {:.12e} {:.12e} {} {:.6} {}",
                     s.gamma,
                     s.dalpha,
                     s.stress[1],
                     s.pressure,
+                    s.tau,
+                    s.area,
+                    s.delta,
                     s.energy,
                     s.contacts,
                     s.z,

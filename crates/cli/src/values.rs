@@ -25,6 +25,14 @@ pub const THREADS_MAX: usize = 4096;
 /// Largest FIRE iteration budget.
 pub const MAX_ITER_MAX: usize = 1_000_000_000;
 
+/// A shear boundary condition by name (`jamkit_sim::Boundary`); an unknown name is refused
+/// with the list of valid ones.
+pub fn boundary(s: &str) -> Result<jamkit_sim::Boundary, String> {
+    s.trim()
+        .parse()
+        .map_err(|e: jamkit_sim::boundary::UnknownBoundary| e.to_string())
+}
+
 fn integer(s: &str) -> Result<u128, String> {
     let t = s.trim();
     if t.starts_with('-') {

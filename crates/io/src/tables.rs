@@ -42,7 +42,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 /// Version of the table schemas. Readers refuse files of another version.
-pub const SCHEMA_VERSION: u32 = 1;
+pub const SCHEMA_VERSION: u32 = 2;
 
 /// Metadata key of the schema version.
 pub const KEY_SCHEMA_VERSION: &str = "jamkit.schema_version";
@@ -448,8 +448,12 @@ table! {
         /// Finite-difference slope dσxy/dγ just after the change (k); null if the network
         /// changed again within the probe step.
         g_fd_after: Option<f64>,
-        /// Whether the network after the change can hold a state of self-stress.
+        /// Whether the network after the change is rigid under its boundary condition
+        /// (N_c ≥ 2N' − 1, or 2N' with a free aspect).
         rigid: bool,
+        /// Shear boundary condition of the search (`fixed-area`, `fixed-pressure`,
+        /// `fixed-shear-stress`, `fixed-pressure-and-shear-stress`).
+        boundary: String,
     }
 }
 
@@ -557,12 +561,20 @@ table! {
         sigma_yy: f64,
         /// Pressure P (k).
         pressure: f64,
+        /// Deviatoric stress τ = (σxx − σyy)/2 (k).
+        tau: f64,
+        /// Box area A (R_s²).
+        area: f64,
+        /// Box aspect δ = √(Lyy/Lxx) − 1.
+        delta: f64,
         /// Energy U (k·R_s²).
         energy: f64,
         /// Contacts between non-rattlers.
         contacts: u32,
         /// Rattlers.
         rattlers: u32,
+        /// Shear boundary condition of the path (as in `events`).
+        boundary: String,
     }
 }
 

@@ -40,6 +40,7 @@ fn event(n: u32, index: u64, event: u32) -> EventRow {
         g_lr_after: None,
         g_fd_after: Some(0.05),
         rigid: true,
+        boundary: "fixed-pressure".into(),
     }
 }
 

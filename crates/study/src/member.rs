@@ -19,7 +19,7 @@ use jamkit_sim::shear::{
     find_changes, shear_steps, ChangeEvent, Phase, ShearObserver, ShearParams, StepRecord,
     StrainUnits,
 };
-use jamkit_sim::SimError;
+use jamkit_sim::{Boundary, SimError};
 use std::path::Path;
 use std::time::Instant;
 
@@ -84,15 +84,17 @@ struct Collector {
     stress: Vec<StressRow>,
     after: Vec<Packing>,
     key: (u32, f64, u64, u64),
+    boundary: Boundary,
 }
 
 impl Collector {
-    fn new(series: &'static str, key: (u32, f64, u64, u64)) -> Self {
+    fn new(series: &'static str, key: (u32, f64, u64, u64), boundary: Boundary) -> Self {
         Self {
             series,
             stress: Vec::new(),
             after: Vec::new(),
             key,
+            boundary,
         }
     }
 }
@@ -124,9 +126,13 @@ impl ShearObserver for Collector {
                 sigma_xy: st.stress[1],
                 sigma_yy: st.stress[2],
                 pressure: st.pressure,
+                tau: st.tau,
+                area: st.area,
+                delta: st.delta,
                 energy: st.energy,
                 contacts: st.contacts as u32,
                 rattlers: st.rattlers as u32,
+                boundary: self.boundary.as_str().into(),
             });
         }
         Ok(())
@@ -313,7 +319,45 @@ fn packing_row(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Packi
     })
 }
 
-/// Run member `m` on its stored packing `jp` and return its rows.
+/// The `events` row of change `e` of a search under `boundary`.
+fn event_row(key: (u32, f64, u64, u64), e: &ChangeEvent, boundary: Boundary) -> EventRow {
+    let (made_i, made_j) = pairs_split(&e.change.made);
+    let (broken_i, broken_j) = pairs_split(&e.change.broken);
+    EventRow {
+        n: key.0,
+        p0: key.1,
+        seed: key.2,
+        index: key.3,
+        event: e.index as u32,
+        kind: e.change.kind.as_str().into(),
+        gamma_before: e.before.gamma,
+        gamma_after: e.after.gamma,
+        dalpha_after: e.after.dalpha,
+        n_made: made_i.len() as u32,
+        n_broken: broken_i.len() as u32,
+        made_i,
+        made_j,
+        broken_i,
+        broken_j,
+        rattlers_joined: e.change.joined.clone(),
+        rattlers_created: e.change.became_rattlers.clone(),
+        contacts_after: e.after.contacts as u32,
+        rattlers_after: e.after.rattlers as u32,
+        sigma_xy_before: e.before.stress[1],
+        sigma_xy_after: e.after.stress[1],
+        pressure_after: e.after.pressure,
+        energy_before: e.before.energy,
+        energy_after: e.after.energy,
+        g_lr_after: None,
+        g_fd_after: e.modulus_after,
+        rigid: e.rigid,
+        boundary: boundary.as_str().into(),
+    }
+}
+
+/// Run member `m` on its stored packing `jp` and return its rows. With several boundary
+/// conditions the packing is sheared under each; the first (primary) one gives the shear
+/// summary of the `packings` row and the post-change linear response.
 pub fn run_on(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<MemberRows, StudyError> {
     let key = (m.n as u32, m.p0, study.seed, m.index);
     let mut packing = packing_row(study, m, jp)?;
@@ -326,12 +370,36 @@ pub fn run_on(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Member
         problems.push(format!("creation: {}", packing.termination));
     }
     let t = Instant::now();
+    let primary = study.boundary.first().copied().unwrap_or_default();
+    // the searches under the other boundary conditions: their events and stress rows only
+    for &b in study.boundary.iter().skip(1).filter(|_| study.changes > 0) {
+        let params = ShearParams {
+            changes: study.changes,
+            boundary: b,
+            ..Default::default()
+        };
+        let mut obs = Collector::new("fit", key, b);
+        let run = find_changes(p, &params, &mut obs).map_err(|e| StudyError::Sim {
+            stage: "shear",
+            cause: e,
+        })?;
+        if run.stop.as_str() == "not_converged" {
+            problems.push(format!(
+                "shear ({b}): stopped not converged after {} change(s)",
+                run.events.len()
+            ));
+        }
+        stress.extend(obs.stress);
+        events.extend(run.events.iter().map(|e| event_row(key, e, b)));
+    }
+    let mut primary_events = Vec::new();
     if study.changes > 0 {
         let params = ShearParams {
             changes: study.changes,
+            boundary: primary,
             ..Default::default()
         };
-        let mut obs = Collector::new("fit", key);
+        let mut obs = Collector::new("fit", key, primary);
         let run = find_changes(p, &params, &mut obs).map_err(|e| StudyError::Sim {
             stage: "shear",
             cause: e,
@@ -351,44 +419,15 @@ pub fn run_on(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Member
         }
         stress.extend(obs.stress);
         after = obs.after;
-        for e in &run.events {
-            let (made_i, made_j) = pairs_split(&e.change.made);
-            let (broken_i, broken_j) = pairs_split(&e.change.broken);
-            events.push(EventRow {
-                n: key.0,
-                p0: key.1,
-                seed: key.2,
-                index: key.3,
-                event: e.index as u32,
-                kind: e.change.kind.as_str().into(),
-                gamma_before: e.before.gamma,
-                gamma_after: e.after.gamma,
-                dalpha_after: e.after.dalpha,
-                n_made: made_i.len() as u32,
-                n_broken: broken_i.len() as u32,
-                made_i,
-                made_j,
-                broken_i,
-                broken_j,
-                rattlers_joined: e.change.joined.clone(),
-                rattlers_created: e.change.became_rattlers.clone(),
-                contacts_after: e.after.contacts as u32,
-                rattlers_after: e.after.rattlers as u32,
-                sigma_xy_before: e.before.stress[1],
-                sigma_xy_after: e.after.stress[1],
-                pressure_after: e.after.pressure,
-                energy_before: e.before.energy,
-                energy_after: e.after.energy,
-                g_lr_after: None,
-                g_fd_after: e.modulus_after,
-                rigid: e.rigid,
-            });
-        }
+        primary_events.extend(run.events.iter().map(|e| event_row(key, e, primary)));
     }
     if study.steps > 0 {
-        let mut params = ShearParams::default();
+        let mut params = ShearParams {
+            boundary: primary,
+            ..Default::default()
+        };
         params.schedule.units = StrainUnits::Gamma;
-        let mut obs = Collector::new("steps", key);
+        let mut obs = Collector::new("steps", key, primary);
         let run = shear_steps(p, study.to_strain, study.steps, &params, &mut obs).map_err(|e| {
             StudyError::Sim {
                 stage: "fixed-strain steps",
@@ -411,10 +450,10 @@ pub fn run_on(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Member
             problems.push(format!("linear response: {e}"));
         }
         if let Some(r) = r {
-            contact = contact_rows(key, p, &r, events.first());
+            contact = contact_rows(key, p, &r, primary_events.first());
         }
         response.push(row);
-        for (k, (ev, q)) in events.iter_mut().zip(&after).enumerate() {
+        for (k, (ev, q)) in primary_events.iter_mut().zip(&after).enumerate() {
             let (row, _) = response_row(key, k as u32 + 1, ev.gamma_after, q);
             if let Some(e) = &row.error {
                 problems.push(format!("linear response after change {}: {e}", k + 1));
@@ -424,6 +463,9 @@ pub fn run_on(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Member
         }
     }
     packing.problems = (!problems.is_empty()).then(|| problems.join("; "));
+    // primary first, as a single-boundary study always had them
+    primary_events.extend(events);
+    let events = primary_events;
     Ok(MemberRows {
         packing,
         events,

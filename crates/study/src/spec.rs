@@ -13,6 +13,9 @@
 //! ladder_start = 1e-4      # first pressure of the ladder (k)
 //! to_strain = 0.0          # fixed-strain stepping to this γ (0: none) ...
 //! steps = 0                # ... in this many steps
+//! boundary = "fixed-area"  # shear boundary condition, or a list: every member's packing is
+//!                          # sheared under each ("fixed-area", "fixed-pressure",
+//!                          # "fixed-shear-stress", "fixed-pressure-and-shear-stress")
 //! ```
 //!
 //! Instead of the grid `n` × `pressure`, a study may list its ensembles:
@@ -89,6 +92,43 @@ pub struct Study {
     /// Number of fixed strain steps (with `to_strain`).
     #[serde(default)]
     pub steps: usize,
+    /// Shear boundary conditions (a name or a list in the file): the contact-change search of
+    /// every member runs under each, in this order; the first is the member's primary one
+    /// (its `packings` summary, the post-change linear response and the report's figures).
+    #[serde(
+        default = "fixed_area",
+        deserialize_with = "one_or_many",
+        skip_serializing_if = "is_fixed_area"
+    )]
+    pub boundary: Vec<jamkit_sim::Boundary>,
+}
+
+fn fixed_area() -> Vec<jamkit_sim::Boundary> {
+    vec![jamkit_sim::Boundary::FixedArea]
+}
+
+fn is_fixed_area(b: &[jamkit_sim::Boundary]) -> bool {
+    b == [jamkit_sim::Boundary::FixedArea]
+}
+
+/// `boundary = "fixed-area"` or `boundary = ["fixed-area", "fixed-pressure"]`.
+fn one_or_many<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> Result<Vec<jamkit_sim::Boundary>, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum OneOrMany {
+        One(String),
+        Many(Vec<String>),
+    }
+    let names = match OneOrMany::deserialize(d)? {
+        OneOrMany::One(s) => vec![s],
+        OneOrMany::Many(v) => v,
+    };
+    names
+        .iter()
+        .map(|n| n.parse().map_err(serde::de::Error::custom))
+        .collect()
 }
 
 fn direct() -> ProtocolName {
@@ -131,6 +171,7 @@ impl Study {
             ladder_start: ladder_start(),
             to_strain: 0.0,
             steps: 0,
+            boundary: fixed_area(),
         }
     }
 
@@ -204,6 +245,17 @@ impl Study {
                 "to_strain",
                 format!("{} must lie in [0, 1]", self.to_strain),
             ));
+        }
+        if self.boundary.is_empty() {
+            return Err(bad(
+                "boundary",
+                "the list is empty (give at least one boundary condition)".into(),
+            ));
+        }
+        for (k, b) in self.boundary.iter().enumerate() {
+            if self.boundary[..k].contains(b) {
+                return Err(bad("boundary", format!("{b} is listed twice")));
+            }
         }
         if self.steps > MAX_STEPS {
             return Err(bad("steps", format!("{} exceeds {MAX_STEPS}", self.steps)));
@@ -330,6 +382,27 @@ mod tests {
     }
 
     #[test]
+    fn boundary_is_one_name_or_a_list_and_round_trips() {
+        let one = parse(
+            "name = \"x\"\nn = [16]\npressure = [1e-3]\ncount = 1\nboundary = \"fixed-pressure\"\n",
+        )
+        .unwrap();
+        assert_eq!(one.boundary, vec![jamkit_sim::Boundary::FixedPressure]);
+        let many = parse("name = \"x\"\nn = [16]\npressure = [1e-3]\ncount = 1\nboundary = [\"fixed-area\", \"fixed-shear-stress\"]\n").unwrap();
+        assert_eq!(
+            many.boundary,
+            vec![
+                jamkit_sim::Boundary::FixedArea,
+                jamkit_sim::Boundary::FixedShearStress
+            ]
+        );
+        assert_eq!(parse(&many.to_toml()).unwrap(), many);
+        let default = parse("name = \"x\"\nn = [16]\npressure = [1e-3]\ncount = 1\n").unwrap();
+        assert_eq!(default.boundary, vec![jamkit_sim::Boundary::FixedArea]);
+        assert!(!default.to_toml().contains("boundary"));
+    }
+
+    #[test]
     fn bad_studies_name_the_key() {
         for (text, needle) in [
             (
@@ -359,6 +432,18 @@ mod tests {
             (
                 "name = \"x\"\nn = [16]\npressure = [1e-3]\ncount = 1\nprotocol = \"slow\"\n",
                 "unknown variant",
+            ),
+            (
+                "name = \"x\"\nn = [16]\npressure = [1e-3]\ncount = 1\nboundary = \"fixed-volume\"\n",
+                "unknown boundary condition 'fixed-volume'",
+            ),
+            (
+                "name = \"x\"\nn = [16]\npressure = [1e-3]\ncount = 1\nboundary = [\"fixed-area\", \"fixed-area\"]\n",
+                "fixed-area is listed twice",
+            ),
+            (
+                "name = \"x\"\nn = [16]\npressure = [1e-3]\ncount = 1\nboundary = []\n",
+                "`boundary`",
             ),
             (
                 "name = \"x\"\nn = [16]\npressure = [1e-3]\ncount = 1\nsteps = 5\n",
