@@ -81,6 +81,11 @@ pub struct Args {
     /// Force tolerance: largest non-rattler net force / mean contact force (in (0, 1]).
     #[arg(long, default_value = "1e-12", allow_hyphen_values = true, value_parser = crate::values::tolerance)]
     pub force_tol: f64,
+    /// What the box does under shear: fixed-area (area and aspect fixed, the paper's),
+    /// fixed-pressure (the area relaxes at P0), fixed-shear-stress (the aspect relaxes at the
+    /// initial τ) or fixed-pressure-and-shear-stress (both).
+    #[arg(long, default_value = "fixed-area", value_parser = crate::values::boundary)]
+    pub boundary: jamkit_sim::Boundary,
     /// Directory for steps.csv, events.csv and the post-change packings.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -172,6 +177,9 @@ struct StepRow {
     sigma_xy: f64,
     sigma_yy: f64,
     pressure: f64,
+    tau: f64,
+    area: f64,
+    delta: f64,
     energy: f64,
     contacts: usize,
     z: f64,
@@ -198,6 +206,9 @@ struct Side {
     sigma_xy: f64,
     sigma_yy: f64,
     pressure: f64,
+    tau: f64,
+    area: f64,
+    delta: f64,
     energy: f64,
 }
 
@@ -213,6 +224,9 @@ impl From<&StateSummary> for Side {
             sigma_xy: s.stress[1],
             sigma_yy: s.stress[2],
             pressure: s.pressure,
+            tau: s.tau,
+            area: s.area,
+            delta: s.delta,
             energy: s.energy,
         }
     }
@@ -382,6 +396,9 @@ impl ShearObserver for Writer {
             sigma_xy: st.stress[1],
             sigma_yy: st.stress[2],
             pressure: st.pressure,
+            tau: st.tau,
+            area: st.area,
+            delta: st.delta,
             energy: st.energy,
             contacts: st.contacts,
             z: st.z,
@@ -580,6 +597,13 @@ struct Manifest {
     /// The pair potential's name; absent for harmonic (manifests from before the key).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     potential: Option<String>,
+    /// Absent in manifests written before boundary conditions existed: fixed area.
+    #[serde(default = "fixed_area")]
+    boundary: String,
+}
+
+fn fixed_area() -> String {
+    jamkit_sim::Boundary::FixedArea.as_str().to_string()
 }
 
 /// The manifest file's contents: the input's name (not compared) and the manifest.
@@ -626,6 +650,7 @@ fn manifest(a: &Args, p: &jamkit_core::Packing, pot: jamkit_core::Potential) -> 
         max_strain: a.max_strain,
         force_tol: a.force_tol,
         potential: (pot != jamkit_core::Potential::Harmonic).then(|| pot.name().to_owned()),
+        boundary: a.boundary.as_str().to_string(),
     }
 }
 
@@ -650,6 +675,7 @@ fn parse_params(a: &Args) -> anyhow::Result<ShearParams> {
             Search::Event => SearchMode::Event,
         },
         changes: a.changes,
+        boundary: a.boundary,
         ..Default::default()
     };
     params.relax.force_tol = a.force_tol;
@@ -808,14 +834,17 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             };
             println!("{}", serde_json::to_string(&out)?);
         } else {
-            println!("# gamma dalpha sigma_xy pressure energy contacts z rattlers");
+            println!("# gamma dalpha sigma_xy pressure tau area delta energy contacts z rattlers");
             for s in &run.states {
                 println!(
-                    "{:.12e} {:.12e} {:.12e} {:.12e} {:.12e} {} {:.6} {}",
+                    "{:.12e} {:.12e} {:.12e} {:.12e} {:.12e} {:.12e} {:.12e} {:.12e} {} {:.6} {}",
                     s.gamma,
                     s.dalpha,
                     s.stress[1],
                     s.pressure,
+                    s.tau,
+                    s.area,
+                    s.delta,
                     s.energy,
                     s.contacts,
                     s.z,

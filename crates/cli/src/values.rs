@@ -31,6 +31,14 @@ pub fn potential(s: &str) -> Result<jamkit_core::Potential, String> {
         .ok_or_else(|| format!("`{s}` is not a pair potential: harmonic or hertzian"))
 }
 
+/// A shear boundary condition by name (`jamkit_sim::Boundary`); an unknown name is refused
+/// with the list of valid ones.
+pub fn boundary(s: &str) -> Result<jamkit_sim::Boundary, String> {
+    s.trim()
+        .parse()
+        .map_err(|e: jamkit_sim::boundary::UnknownBoundary| e.to_string())
+}
+
 fn integer(s: &str) -> Result<u128, String> {
     let t = s.trim();
     if t.starts_with('-') {
