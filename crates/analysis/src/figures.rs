@@ -1804,6 +1804,7 @@ pub fn fig_boundaries(data: &crate::data::StudyData) -> FigResult {
         .map(|(k, _)| *k)
         .ok_or("no packings")?;
     let all = boundary_paths(data, ens);
+    let n_boundaries = all.len();
     let mut panels = Vec::new();
     let mut dist_series = Vec::new();
     let mut table = Vec::new();
@@ -1858,16 +1859,18 @@ pub fn fig_boundaries(data: &crate::data::StudyData) -> FigResult {
             x_label: "number of contact changes".into(),
             y_label: "N_c − 2N'".into(),
             series,
-            legend: Corner::LowerRight,
+            legend: Corner::UpperRight,
             ..Default::default()
         });
         let mut hist: BTreeMap<i64, usize> = BTreeMap::new();
         for (_, m) in paths {
             *hist.entry(*m).or_default() += 1;
         }
+        // boundaries side by side around each integer, so that equal fractions stay visible
+        let shift = 0.12 * (k as f64 - 0.5 * (n_boundaries as f64 - 1.0));
         let pts: Vec<(f64, f64)> = hist
             .iter()
-            .map(|(x, n)| (*x as f64, *n as f64 / total))
+            .map(|(x, n)| (*x as f64 + shift, *n as f64 / total))
             .collect();
         table.push(format!(
             "{name}: {}",
@@ -1888,7 +1891,7 @@ pub fn fig_boundaries(data: &crate::data::StudyData) -> FigResult {
         x_label: "min (N_c − 2N') over the start and the rigid post-change states".into(),
         y_label: "fraction of packings".into(),
         series: dist_series,
-        legend: Corner::UpperLeft,
+        legend: Corner::UpperRight,
         ..Default::default()
     });
     Ok(Figure {

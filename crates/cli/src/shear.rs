@@ -29,8 +29,8 @@ use anyhow::{bail, Context};
 use jamkit_io::{write_jamkit, CsvAppender, JamkitPacking, Metadata};
 use jamkit_sim::response::{linear_response, ResponseParams};
 use jamkit_sim::shear::{
-    find_changes, shear_steps, ChangeEvent, ChangeKind, Phase, Schedule, SearchMode,
-    ShearObserver, ShearParams, StateSummary, StepRecord, StopReason, StrainUnits,
+    find_changes, shear_steps, ChangeEvent, ChangeKind, Phase, Schedule, SearchMode, ShearObserver,
+    ShearParams, StateSummary, StepRecord, StopReason, StrainUnits,
 };
 use jamkit_sim::{SimError, Termination};
 use serde::Serialize;

@@ -461,7 +461,13 @@ pub fn run_on(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Member
             problems.push(format!("linear response: {e}"));
         }
         if let Some(r) = r {
-            contact = contact_rows(key, p, &r, primary_events.first(), study.potential.potential());
+            contact = contact_rows(
+                key,
+                p,
+                &r,
+                primary_events.first(),
+                study.potential.potential(),
+            );
         }
         response.push(row);
         for (k, (ev, q)) in primary_events.iter_mut().zip(&after).enumerate() {
