@@ -172,7 +172,15 @@ pub fn run(args: Args) -> Result<()> {
         let problems: Vec<String> = tables
             .packings
             .iter()
-            .filter(|r| !r.converged || r.shear_stop.as_deref() == Some(not_converged))
+            .filter(|r| {
+                // the primary boundary's stop is a column; a search under another boundary
+                // that stopped unconverged is listed in `problems` ("… stopped not converged")
+                !r.converged
+                    || r.shear_stop.as_deref() == Some(not_converged)
+                    || r.problems
+                        .as_deref()
+                        .is_some_and(|p| p.contains("stopped not converged"))
+            })
             .map(|r| {
                 format!(
                     "  {} (N = {}, P0 = {:e}, index {}): {}",

@@ -383,6 +383,8 @@ pub fn run_on(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Member
     for &b in study.boundary.iter().skip(1).filter(|_| study.changes > 0) {
         let params = ShearParams {
             changes: study.changes,
+            potential: study.potential.potential(),
+            search: study.search_mode(),
             boundary: b,
             ..Default::default()
         };
@@ -391,7 +393,7 @@ pub fn run_on(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Member
             stage: "shear",
             cause: e,
         })?;
-        if run.stop.as_str() == "not_converged" {
+        if matches!(run.stop, StopReason::NotConverged(_)) {
             problems.push(format!(
                 "shear ({b}): stopped not converged after {} change(s)",
                 run.events.len()
