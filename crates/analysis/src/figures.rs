@@ -1641,6 +1641,59 @@ pub fn fig01(groups: &[crate::data::Ensemble<'_>]) -> FigResult {
     })
 }
 
+/// The transition diagram of paths through integer states (N_c, or N_c − 2N', against the
+/// number of contact changes): a grey segment per step taken by at least 1 % of the paths,
+/// as thick as its conditional probability, and the states as dots in three size classes
+/// by the fraction of paths through them.
+fn path_diagram(paths: &[Vec<i64>]) -> Vec<Series> {
+    use std::collections::BTreeMap;
+    let total = paths.len().max(1) as f64;
+    let mut nodes: BTreeMap<(usize, i64), usize> = BTreeMap::new();
+    let mut edges: BTreeMap<(usize, i64, i64), usize> = BTreeMap::new();
+    for p in paths {
+        for (c, x) in p.iter().enumerate() {
+            *nodes.entry((c, *x)).or_default() += 1;
+            if let Some(next) = p.get(c + 1) {
+                *edges.entry((c, *x, *next)).or_default() += 1;
+            }
+        }
+    }
+    let mut series = Vec::new();
+    for ((c, a, b), n) in &edges {
+        let prob = *n as f64 / nodes[&(*c, *a)] as f64;
+        if (*n as f64) / total < 0.01 {
+            continue;
+        }
+        series.push(Series::new(
+            "",
+            colors::GREY,
+            Style::Thick((1.0 + 7.0 * prob).round() as u32),
+            vec![(*c as f64, *a as f64), (*c as f64 + 1.0, *b as f64)],
+        ));
+    }
+    for (lab, lo, hi, size) in [
+        ("≥ 30 % of systems", 0.3, 1.1, 9),
+        ("5–30 %", 0.05, 0.3, 6),
+        ("1–5 %", 0.01, 0.05, 3),
+    ] {
+        let pts: Vec<(f64, f64)> = nodes
+            .iter()
+            .filter(|(_, n)| {
+                let f = **n as f64 / total;
+                f >= lo && f < hi
+            })
+            .map(|((c, x), _)| (*c as f64, *x as f64))
+            .collect();
+        series.push(Series::new(
+            lab,
+            colors::BLUE,
+            Style::Points(Marker::Dot, size),
+            pts,
+        ));
+    }
+    series
+}
+
 /// Fig. 14: N_c against the number of changes, as a transition diagram.
 pub fn fig14(groups: &[crate::data::Ensemble<'_>]) -> FigResult {
     let e = groups
@@ -1668,52 +1721,11 @@ pub fn fig14(groups: &[crate::data::Ensemble<'_>]) -> FigResult {
     if depth < 4 {
         return Err("no ensemble was sheared through 3 or more contact changes".into());
     }
-    let total = paths.len() as f64;
-    use std::collections::BTreeMap;
-    let mut nodes: BTreeMap<(usize, u32), usize> = BTreeMap::new();
-    let mut edges: BTreeMap<(usize, u32, u32), usize> = BTreeMap::new();
-    for p in &paths {
-        for (c, nc) in p.iter().enumerate() {
-            *nodes.entry((c, *nc)).or_default() += 1;
-            if let Some(next) = p.get(c + 1) {
-                *edges.entry((c, *nc, *next)).or_default() += 1;
-            }
-        }
-    }
-    let mut series = Vec::new();
-    for ((c, a, b), k) in &edges {
-        let from = nodes[&(*c, *a)] as f64;
-        let prob = *k as f64 / from;
-        if *k as f64 / total < 0.01 {
-            continue;
-        }
-        series.push(Series::new(
-            "",
-            colors::GREY,
-            Style::Thick((1.0 + 7.0 * prob).round() as u32),
-            vec![(*c as f64, *a as f64), (*c as f64 + 1.0, *b as f64)],
-        ));
-    }
-    for (lab, lo, hi, size) in [
-        ("≥ 30 % of systems", 0.3, 1.1, 9),
-        ("5–30 %", 0.05, 0.3, 6),
-        ("1–5 %", 0.01, 0.05, 3),
-    ] {
-        let pts: Vec<(f64, f64)> = nodes
-            .iter()
-            .filter(|(_, k)| {
-                let f = **k as f64 / total;
-                f >= lo && f < hi
-            })
-            .map(|((c, nc), _)| (*c as f64, *nc as f64))
-            .collect();
-        series.push(Series::new(
-            lab,
-            colors::BLUE,
-            Style::Points(Marker::Dot, size),
-            pts,
-        ));
-    }
+    let paths: Vec<Vec<i64>> = paths
+        .iter()
+        .map(|p| p.iter().map(|&c| c as i64).collect())
+        .collect();
+    let series = path_diagram(&paths);
     Ok(Figure {
         name: "fig14-contact-number-path".into(),
         paper_label: "excess-contacts-N16-lowP".into(),
@@ -1810,50 +1822,7 @@ pub fn fig_boundaries(data: &crate::data::StudyData) -> FigResult {
     let mut table = Vec::new();
     for (k, (name, paths)) in all.iter().enumerate() {
         let total = paths.len().max(1) as f64;
-        use std::collections::BTreeMap;
-        let mut nodes: BTreeMap<(usize, i64), usize> = BTreeMap::new();
-        let mut edges: BTreeMap<(usize, i64, i64), usize> = BTreeMap::new();
-        for (p, _) in paths {
-            for (c, x) in p.iter().enumerate() {
-                *nodes.entry((c, *x)).or_default() += 1;
-                if let Some(next) = p.get(c + 1) {
-                    *edges.entry((c, *x, *next)).or_default() += 1;
-                }
-            }
-        }
-        let mut series = Vec::new();
-        for ((c, a, b), n) in &edges {
-            let prob = *n as f64 / nodes[&(*c, *a)] as f64;
-            if (*n as f64) / total < 0.01 {
-                continue;
-            }
-            series.push(Series::new(
-                "",
-                colors::GREY,
-                Style::Thick((1.0 + 7.0 * prob).round() as u32),
-                vec![(*c as f64, *a as f64), (*c as f64 + 1.0, *b as f64)],
-            ));
-        }
-        for (lab, lo, hi, size) in [
-            ("≥ 30 % of systems", 0.3, 1.1, 9),
-            ("5–30 %", 0.05, 0.3, 6),
-            ("1–5 %", 0.01, 0.05, 3),
-        ] {
-            let pts: Vec<(f64, f64)> = nodes
-                .iter()
-                .filter(|(_, n)| {
-                    let f = **n as f64 / total;
-                    f >= lo && f < hi
-                })
-                .map(|((c, x), _)| (*c as f64, *x as f64))
-                .collect();
-            series.push(Series::new(
-                lab,
-                colors::BLUE,
-                Style::Points(Marker::Dot, size),
-                pts,
-            ));
-        }
+        let series = path_diagram(&paths.iter().map(|(p, _)| p.clone()).collect::<Vec<_>>());
         panels.push(Panel {
             title: name.clone(),
             x_label: "number of contact changes".into(),
@@ -1862,7 +1831,7 @@ pub fn fig_boundaries(data: &crate::data::StudyData) -> FigResult {
             legend: Corner::UpperRight,
             ..Default::default()
         });
-        let mut hist: BTreeMap<i64, usize> = BTreeMap::new();
+        let mut hist: std::collections::BTreeMap<i64, usize> = Default::default();
         for (_, m) in paths {
             *hist.entry(*m).or_default() += 1;
         }
