@@ -1753,12 +1753,16 @@ fn excess(n: usize, contacts: u32, rattlers: u32) -> i64 {
     contacts as i64 - 2 * (n as i64 - rattlers as i64)
 }
 
-/// Per boundary condition, for every member of `ensemble` that was sheared: the path of
-/// N_c − 2N' (start, then after each change) and the minimum over its rigid states.
+/// One member's path of N_c − 2N' (start, then after each change) and its minimum over the
+/// rigid states.
+pub type ExcessPath = (Vec<i64>, i64);
+
+/// Per boundary condition (by name), for every member of `ensemble` that was sheared, its
+/// [`ExcessPath`].
 pub fn boundary_paths(
     data: &crate::data::StudyData,
     ensemble: crate::data::EnsembleKey,
-) -> Vec<(String, Vec<(Vec<i64>, i64)>)> {
+) -> Vec<(String, Vec<ExcessPath>)> {
     use std::collections::BTreeMap;
     let starts: BTreeMap<u64, &crate::data::PackingRow> = data
         .packings

@@ -603,8 +603,8 @@ impl BoxRelaxer {
             if !(t.rel.outcome.converged() || t.rel.outcome.reason == Termination::NoContacts) {
                 return Ok(None);
             }
-            for row in 0..k {
-                j[row][col] = (t.r[row] - cur.r[row]) / h;
+            for (row, jr) in j.iter_mut().enumerate().take(k) {
+                jr[col] = (t.r[row] - cur.r[row]) / h;
             }
         }
         Ok(Some(j))

@@ -631,7 +631,9 @@ fn record(
     })
 }
 
-/// How one search ended.
+/// How one search ended. (One value per search, moved straight into the caller: the size
+/// of the bracket's two states is not worth a box.)
+#[allow(clippy::large_enum_variant)]
 enum SearchEnd {
     /// The change is bracketed: `lo` has the reference network, `hi` (relaxed from `lo`, at
     /// x_hi ≤ x_lo·(1 + bracket_tol)) does not.
