@@ -129,7 +129,10 @@ fn rows_round_trip_exactly_with_metadata() {
         assert_eq!(a, b);
     }
     assert_eq!(meta.get("jamkit.study"), Some("name = \"x\"\n"));
-    assert_eq!(meta.get(KEY_SCHEMA_VERSION), Some("1"));
+    assert_eq!(
+        meta.get(KEY_SCHEMA_VERSION),
+        Some(SCHEMA_VERSION.to_string().as_str())
+    );
     assert_eq!(meta.get(KEY_TABLE), Some("events"));
     // an empty table keeps its schema
     write_table::<ContactRow>(d.join("c.parquet"), &[], &prov).unwrap();
