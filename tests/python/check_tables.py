@@ -64,7 +64,7 @@ def load(study_dir, table):
     for f in files:
         t = pq.read_table(f)
         meta = {k.decode(): v.decode() for k, v in (t.schema.metadata or {}).items()}
-        check(meta.get("jamkit.schema_version") == "1", f"{f}: schema version {meta.get('jamkit.schema_version')}")
+        check(meta.get("jamkit.schema_version") == "2", f"{f}: schema version {meta.get('jamkit.schema_version')}")
         check(meta.get("jamkit.table") == table, f"{f}: table {meta.get('jamkit.table')}")
         for k in ("jamkit.version", "jamkit.commit", "jamkit.study", "jamkit.seed", "jamkit.schedule",
                   "jamkit.protocol", "jamkit.tolerances", "jamkit.task"):
