@@ -92,7 +92,7 @@
 //! the free directions, with the pre-stress terms above. At σ₀ = −P₀·I: fixed pressure
 //! G_P = C₁₁ − (C₀₁ + C₂₁)²/(cᵀCc), fixed τ G_τ = C₁₁ − (C₀₁ − C₂₁)²/(dᵀCd).
 
-use crate::fire::Residuals;
+use crate::fire::{self, BoxDirections, FireParams, Outcome, Residuals};
 use crate::newton::{Newton, NewtonParams, Relaxation};
 use crate::{SimError, Termination};
 use jamkit_core::{
@@ -343,19 +343,44 @@ pub(crate) struct BoxRelaxer {
     jac: Option<[[Real; 2]; 2]>,
     /// Outer iterations so far.
     pub(crate) iterations: usize,
+    /// Relaxations that took the robust (FIRE) path so far.
+    pub(crate) robust_relaxations: usize,
 }
+
+/// Largest excursion of ln s or η in one robust (FIRE) relaxation: beyond it no state that
+/// holds the imposed stresses is "nearby" ([`Termination::Unbounded`]).
+pub const MAX_BOX_EXCURSION: Real = 0.25;
+
+/// Force and stress tolerance of the first, loose FIRE round of the robust path (relative,
+/// as in [`FireParams`]); the nested iteration polishes from there.
+const ROBUST_LOOSE_TOL: Real = 1e-6;
 
 /// A relaxed trial state of the outer iteration.
 struct Trial {
     p: Packing,
     q: BoxCoords,
     r: [Real; 2],
+    /// Pressure P of the relaxed state (k).
+    pressure: Real,
     rel: Relaxation,
 }
 
 impl Trial {
     fn norm(&self, k: usize) -> Real {
         self.r[..k].iter().fold(0.0, |m, x| m.max(x.abs()))
+    }
+
+    /// The tolerance of the stress residuals: the stress tolerance of creation, or the
+    /// round-off floor of the stresses — the fixed-box force floor scaled by P/P₀ (an
+    /// absolute stress error c·ε·L/δ̄·P, the residuals being relative to P₀), which is the
+    /// floor at P₀ for a state at P₀ and does not blow up in a state that lost its load.
+    fn stress_tol(&self, stress_tol: Real, p0: Real) -> Real {
+        let scaled = self.rel.outcome.floor * (self.pressure / p0).abs();
+        if scaled.is_finite() {
+            stress_tol.max(scaled)
+        } else {
+            stress_tol
+        }
     }
 }
 
@@ -385,11 +410,17 @@ impl BoxRelaxer {
             tau0,
             jac: None,
             iterations: 0,
+            robust_relaxations: 0,
         }
     }
 
-    /// Residuals ((P − P₀)/P₀, (τ − τ₀)/P₀) of the free coordinates, in order.
-    fn residuals<P: PairPotential>(&self, p: &Packing, nl: &NeighborList, pot: &P) -> [Real; 2] {
+    /// Residuals ((P − P₀)/P₀, (τ − τ₀)/P₀) of the free coordinates, in order, and P (k).
+    fn residuals<P: PairPotential>(
+        &self,
+        p: &Packing,
+        nl: &NeighborList,
+        pot: &P,
+    ) -> ([Real; 2], Real) {
         let obs = Observables::from_evaluation(p, &evaluate(p, nl, pot));
         let all = [
             (obs.pressure - self.p0) / self.p0,
@@ -399,7 +430,7 @@ impl BoxRelaxer {
         for (k, &c) in self.free.iter().enumerate() {
             r[k] = all[c];
         }
-        r
+        (r, obs.pressure)
     }
 
     /// Relax the particles of `base` in the box at coordinates `q`, strain `gamma`.
@@ -418,19 +449,132 @@ impl BoxRelaxer {
         let mut p = base.clone();
         p.set_cell_affine(boundary_cell(cell0, gamma, q)?);
         let rel = newton.relax(&mut p, nl, pot, params)?;
-        let r = if rel.outcome.converged() || rel.outcome.reason == Termination::NoContacts {
-            self.residuals(&p, nl, pot)
-        } else {
-            [Real::NAN; 2]
-        };
-        Ok(Trial { p, q, r, rel })
+        let (r, pressure) =
+            if rel.outcome.converged() || rel.outcome.reason == Termination::NoContacts {
+                self.residuals(&p, nl, pot)
+            } else {
+                ([Real::NAN; 2], Real::NAN)
+            };
+        Ok(Trial {
+            p,
+            q,
+            r,
+            pressure,
+            rel,
+        })
     }
 
     /// Relax `base` at strain `gamma` with the particles and the free box coordinates
     /// (module docs), starting from the coordinates of `base`'s own box. `base` is replaced
-    /// by the relaxed packing.
+    /// by the relaxed packing. The nested quasi-Newton is the fast path; when it does not
+    /// converge to a stable root, FIRE over the particles and the free box directions
+    /// ([`crate::fire::minimize_boundary`]) relaxes the same start, and the nested iteration
+    /// polishes its result.
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn relax<P: PairPotential>(
+        &mut self,
+        base: &mut Packing,
+        cell0: &Cell,
+        gamma: Real,
+        newton: &mut Newton,
+        nl: &mut NeighborList,
+        pot: &P,
+        params: &NewtonParams,
+    ) -> Result<Relaxation, SimError> {
+        let start = base.clone();
+        let fast = self.relax_nested(base, cell0, gamma, newton, nl, pot, params)?;
+        let done = match fast.outcome.reason {
+            Termination::Converged => self.stable(),
+            Termination::NoContacts => true,
+            _ => false,
+        };
+        if done {
+            return Ok(fast);
+        }
+        self.robust_relaxations += 1;
+        *base = start;
+        let dirs = BoxDirections {
+            area: self.free.contains(&0),
+            aspect: self.free.contains(&1),
+            tau0: self.tau0,
+            max_excursion: MAX_BOX_EXCURSION,
+        };
+        // FIRE to a loose tolerance first (the nested iteration converges fast from there),
+        // then to the full one if the polish fails
+        let loose = FireParams {
+            force_tol: params.fire.force_tol.max(ROBUST_LOOSE_TOL),
+            stress_tol: params.fire.stress_tol.max(ROBUST_LOOSE_TOL),
+            ..params.fire.clone()
+        };
+        let mut work = fast;
+        let mut last = None;
+        for fire_params in [&loose, &params.fire] {
+            let fire_out = fire::minimize_boundary(base, nl, pot, dirs, fire_params)?;
+            work.outcome.iterations += fire_out.iterations;
+            work.outcome.evaluations += fire_out.evaluations;
+            work.outcome.neighbor_builds += fire_out.neighbor_builds;
+            work.fire_fallback = true;
+            last = Some(fire_out);
+            if !fire_out.converged() {
+                break;
+            }
+            self.jac = None;
+            let fired = base.clone();
+            let polished = self.relax_nested(base, cell0, gamma, newton, nl, pot, params)?;
+            accumulate(&mut work, &polished);
+            if polished.outcome.reason == Termination::Converged
+                || polished.outcome.reason == Termination::NoContacts
+            {
+                let mut rel = polished;
+                rel.outcome.iterations = work.outcome.iterations;
+                rel.outcome.evaluations = work.outcome.evaluations;
+                rel.outcome.neighbor_builds = work.outcome.neighbor_builds;
+                rel.cg_iterations = work.cg_iterations;
+                rel.fire_fallback = true;
+                rel.nudges = work.nudges;
+                return Ok(rel);
+            }
+            *base = fired;
+        }
+        // FIRE's last state by FIRE's criteria (not converged, or converged by FIRE but not
+        // by the polish): reported as such
+        let mut rel = work;
+        if let Some(out) = last {
+            rel.outcome = Outcome {
+                iterations: work.outcome.iterations,
+                evaluations: work.outcome.evaluations,
+                neighbor_builds: work.outcome.neighbor_builds,
+                ..out
+            };
+        }
+        Ok(rel)
+    }
+
+    /// Whether the last Jacobian (if any) says the root is a stable state: the relaxed
+    /// stiffness along each free direction positive, i.e. d(P − P₀)/d ln s < 0 and
+    /// d(τ − τ₀)/dη > 0 (both free: the sign-corrected 2×2 Jacobian has positive trace and
+    /// determinant). Without a Jacobian the state continues a stable one and counts as stable.
+    fn stable(&self) -> bool {
+        let Some(j) = self.jac else {
+            return true;
+        };
+        let sign = |c: usize| if c == 0 { -1.0 } else { 1.0 };
+        match self.free.as_slice() {
+            [c] => sign(*c) * j[0][0] > 0.0,
+            [c0, c1] => {
+                let m = [
+                    [sign(*c0) * j[0][0], sign(*c0) * j[0][1]],
+                    [sign(*c1) * j[1][0], sign(*c1) * j[1][1]],
+                ];
+                m[0][0] + m[1][1] > 0.0 && m[0][0] * m[1][1] - m[0][1] * m[1][0] > 0.0
+            }
+            _ => true,
+        }
+    }
+
+    /// The nested relaxation (fast path of [`BoxRelaxer::relax`]).
+    #[allow(clippy::too_many_arguments)]
+    fn relax_nested<P: PairPotential>(
         &mut self,
         base: &mut Packing,
         cell0: &Cell,
@@ -445,10 +589,11 @@ impl BoxRelaxer {
         let mut cur = self.trial(base, cell0, gamma, q0, newton, nl, pot, params)?;
         let mut total = cur.rel;
         let stress_tol = params.fire.stress_tol;
+        let p0 = self.p0;
         let free = self.free.clone();
         let mut finish = |cur: Trial, total: &mut Relaxation, reason: Option<Termination>| {
+            let tol = cur.stress_tol(stress_tol, p0);
             let mut rel = cur.rel;
-            let tol = stress_tol.max(rel.outcome.floor).max(rel.outcome.tolerance);
             let norm = cur.norm(k);
             rel.outcome.reason = match reason {
                 Some(r) => r,
@@ -456,7 +601,7 @@ impl BoxRelaxer {
                 None if norm <= tol => Termination::Converged,
                 None => Termination::MaxIterations,
             };
-            rel.outcome.tolerance = tol;
+            rel.outcome.tolerance = rel.outcome.tolerance.max(tol);
             let mut res = Residuals {
                 force: rel.outcome.residuals.force,
                 ..Default::default()
@@ -484,6 +629,10 @@ impl BoxRelaxer {
             if !(cur.rel.outcome.converged() || cur.rel.outcome.reason == Termination::NoContacts) {
                 return finish(cur, &mut total, None);
             }
+            // unjammed at fixed area: U = 0 is the minimum, nothing holds a stress
+            if cur.rel.outcome.reason == Termination::NoContacts && !self.free.contains(&0) {
+                return finish(cur, &mut total, Some(Termination::NoContacts));
+            }
             // unjammed under a free area: compress in growing steps until contacts carry load
             if cur.rel.outcome.reason == Termination::NoContacts && self.free.first() == Some(&0) {
                 self.iterations += 1;
@@ -496,9 +645,7 @@ impl BoxRelaxer {
                 self.jac = None;
                 continue;
             }
-            let tol = stress_tol
-                .max(cur.rel.outcome.floor)
-                .max(cur.rel.outcome.tolerance);
+            let tol = cur.stress_tol(stress_tol, p0);
             if cur.rel.outcome.converged() && cur.norm(k) <= tol {
                 return finish(cur, &mut total, None);
             }

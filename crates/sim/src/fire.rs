@@ -35,6 +35,31 @@ pub enum BoxMode {
     Free,
 }
 
+/// The free box directions of a shear boundary condition, for [`minimize_boundary`]: the
+/// isotropic scale s (ln s, at the target pressure P0 = `p.p0`) and/or the lab-frame pure shear
+/// η (at the deviatoric stress `tau0`), in the parametrisation h = s·D(η)·S(γ)·h₀ of
+/// [`crate::boundary`]; the simple shear γ stays imposed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BoxDirections {
+    /// Whether ln s relaxes (at P0).
+    pub area: bool,
+    /// Whether η relaxes (at `tau0`).
+    pub aspect: bool,
+    /// Target deviatoric stress τ0 = (σxx − σyy)/2 (k).
+    pub tau0: Real,
+    /// Largest excursion of ln s or of η from the start of the run (dimensionless); beyond
+    /// it the run stops with [`Termination::Unbounded`].
+    pub max_excursion: Real,
+}
+
+/// What moves besides the particles: internal form of [`BoxMode`] and [`BoxDirections`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Kind {
+    Fixed,
+    Free,
+    Partial(BoxDirections),
+}
+
 /// FIRE parameters. Defaults follow Bitzek et al. (2006): N_min = 5, f_inc = 1.1,
 /// f_dec = 0.5, α_start = 0.1, f_α = 0.99, Δt_max = 10·Δt_start; time in units of
 /// √(m/k) with m = 1, k = 1, where the stiffest pair mode has ω ≈ 2√k (Δt_max = 0.5 keeps
@@ -144,6 +169,9 @@ pub enum Termination {
     NonFinite,
     /// The caller's stop condition returned true.
     Stopped,
+    /// A free box coordinate of [`minimize_boundary`] moved beyond its allowed excursion:
+    /// no state holding the imposed stresses was found near the start.
+    Unbounded,
 }
 
 impl Termination {
@@ -155,6 +183,7 @@ impl Termination {
             Termination::NoContacts => "no_contacts",
             Termination::NonFinite => "non_finite",
             Termination::Stopped => "stopped",
+            Termination::Unbounded => "unbounded",
         }
     }
 }
@@ -246,7 +275,7 @@ fn residuals(
     p: &Packing,
     nl: &NeighborList,
     e: &Evaluation,
-    mode: BoxMode,
+    mode: Kind,
     exact: bool,
 ) -> (Residuals, Real) {
     let fmax2 = e
@@ -282,12 +311,66 @@ pub fn minimize_until<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>
     pot: &P,
     mode: BoxMode,
     params: &FireParams,
+    stop: S,
+) -> Result<Outcome, SimError> {
+    let kind = match mode {
+        BoxMode::Fixed => Kind::Fixed,
+        BoxMode::Free => Kind::Free,
+    };
+    minimize_kind(p, nl, pot, kind, params, stop)
+}
+
+/// Minimise `p` in place with FIRE over the particles and the free box directions `dirs`
+/// of a shear boundary condition ([`BoxDirections`]): with the area free, H = U + P0·A over
+/// ln s; with the aspect free, H = U − 2τ0·A·η over η (both: the two generalised forces
+/// 2A(P0 − P) and 2A(τ − τ0) of [`crate::boundary`], followed as forces). The box
+/// coordinates are ξ = L·(ln s, η) with unit mass, as in [`BoxMode::Free`]. Converged when the
+/// force residual and |P − P0|/P0 (area free) and |τ − τ0|/P0 (aspect free) are below their
+/// tolerances; the stress floor is the force floor scaled by P/P0 (an absolute stress error
+/// of c·ε·L/δ̄·P). At fixed area a state without load is unjammed
+/// ([`Termination::NoContacts`]); an excursion beyond `dirs.max_excursion` stops the run
+/// ([`Termination::Unbounded`]).
+pub fn minimize_boundary<P: PairPotential>(
+    p: &mut Packing,
+    nl: &mut NeighborList,
+    pot: &P,
+    dirs: BoxDirections,
+    params: &FireParams,
+) -> Result<Outcome, SimError> {
+    if !(dirs.tau0.is_finite() && dirs.max_excursion > 0.0) {
+        return Err(SimError::InvalidParameter {
+            name: "tau0/max_excursion",
+            value: format!("{}/{}", dirs.tau0, dirs.max_excursion),
+            why: "need a finite tau0 and a positive excursion",
+        });
+    }
+    let kind = if dirs.area || dirs.aspect {
+        Kind::Partial(dirs)
+    } else {
+        Kind::Fixed
+    };
+    minimize_kind(p, nl, pot, kind, params, |_, _| false)
+}
+
+/// The FIRE loop of [`minimize_until`] and [`minimize_boundary`].
+fn minimize_kind<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>(
+    p: &mut Packing,
+    nl: &mut NeighborList,
+    pot: &P,
+    mode: Kind,
+    params: &FireParams,
     mut stop: S,
 ) -> Result<Outcome, SimError> {
     params.validate()?;
     p.validate()?;
     let n = p.n();
-    let free = mode == BoxMode::Free;
+    let free = mode == Kind::Free;
+    let partial = match mode {
+        Kind::Partial(d) => Some(d),
+        _ => None,
+    };
+    // box coordinates (ln s, η) moved so far (partial box only)
+    let mut moved = [0.0 as Real; 2];
     let mut eval = Evaluation::default();
     let mut vel = vec![[0.0 as Real; 2]; n];
     let builds0 = nl.builds();
@@ -325,7 +408,7 @@ pub fn minimize_until<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>
             v2 += v[0] * v[0] + v[1] * v[1];
         };
         // at fixed box neither energy nor virial is read
-        if free {
+        if free || partial.is_some() {
             evaluate_with(p, nl, pot, &mut eval, reduce);
         } else {
             evaluate_forces_with(p, nl, pot, &mut eval, reduce);
@@ -340,13 +423,29 @@ pub fn minimize_until<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>
         // whose distance rounds to d are counted as contacts with zero force: a state of only
         // such contacts is as unjammed as one without any (its residual is 0/0, and waiting
         // for the last of them to open can take FIRE millions of iterations).
-        if !free && (e.contacts == 0 || !(e.force_sum > 0.0)) {
+        let compressing = free || partial.is_some_and(|d| d.area);
+        if !compressing && (e.contacts == 0 || !(e.force_sum > 0.0)) {
             return Ok(finish(p, nl, e, Termination::NoContacts, iter, evaluations));
         }
         let l = p.cell.area().sqrt();
         let fbox = if free {
             let m = strain_gradient(p, e.virial);
             [-m[0] / l, -m[1] / l, -m[2] / l]
+        } else if let Some(d) = partial {
+            // −∂H/∂ξ for ξ = L·(ln s, η): 2A(P − P0)/L and −2A(τ − τ0)/L
+            let a = p.cell.area();
+            let [wxx, _, wyy] = e.virial;
+            let fs = if d.area {
+                (-(wxx + wyy) - 2.0 * a * p.p0) / l
+            } else {
+                0.0
+            };
+            let fe = if d.aspect {
+                -((wxx - wyy) - 2.0 * a * d.tau0) / l
+            } else {
+                0.0
+            };
+            [fs, fe, 0.0]
         } else {
             [0.0; 3]
         };
@@ -357,7 +456,9 @@ pub fn minimize_until<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>
         }
         let (res, floor) = cheap_residuals(p, e, mode, fmax2);
         let ftol = params.force_tol.max(params.floor_factor * floor);
-        let stol = params.stress_tol.max(params.floor_factor * floor);
+        let stol = params
+            .stress_tol
+            .max(params.floor_factor * stress_floor(p, e, mode, floor));
         let stress_ok = res.pressure < stol && res.shear_stress < stol && res.tau < stol;
         // the all-particle force maximum bounds the non-rattler one; the exact test (a
         // contact analysis, so only now and then and near convergence) accepts a state held
@@ -396,7 +497,19 @@ pub fn minimize_until<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>
             dt = (dt * params.f_dec).max(params.dt_min);
             alpha = params.alpha_start;
             // half a step back along the old velocity, then stop
-            let vmax = step_positions(p, &vel, wbox, -0.5 * dt, l);
+            let vmax = match partial {
+                None => step_positions(p, &vel, wbox, -0.5 * dt, l),
+                Some(_) => {
+                    let back = [-0.5 * dt * wbox[0] / l, -0.5 * dt * wbox[1] / l];
+                    let vmax = step_positions(p, &vel, [0.0; 3], -0.5 * dt, l);
+                    if let Ok(cell) = partial_cell(&p.cell, back) {
+                        p.cell = cell;
+                        moved[0] += back[0];
+                        moved[1] += back[1];
+                    }
+                    vmax
+                }
+            };
             disp += 0.5 * dt * vmax / nl.min_stretch(p).min(1.0);
             vel.iter_mut().for_each(|v| *v = [0.0; 2]);
             wbox = [0.0; 3];
@@ -424,6 +537,38 @@ pub fn minimize_until<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>
             let ds = inv.frac_step(dt, [vx, vy]);
             s[0] += ds[0];
             s[1] += ds[1];
+        }
+        if partial.is_some() {
+            for k in 0..2 {
+                wbox[k] = keep * (wbox[k] + dt * fbox[k]) + scale * fbox[k];
+            }
+            let step = [dt * wbox[0] / l, dt * wbox[1] / l];
+            match partial_cell(&c, step) {
+                Ok(cell) => p.cell = cell,
+                Err(_) => {
+                    return Ok(finish(
+                        p,
+                        nl,
+                        &eval,
+                        Termination::NonFinite,
+                        iter,
+                        evaluations,
+                    ))
+                }
+            }
+            moved[0] += step[0];
+            moved[1] += step[1];
+            let limit = partial.map_or(Real::INFINITY, |d| d.max_excursion);
+            if moved[0].abs() > limit || moved[1].abs() > limit {
+                return Ok(finish(
+                    p,
+                    nl,
+                    &eval,
+                    Termination::Unbounded,
+                    iter,
+                    evaluations,
+                ));
+            }
         }
         if free {
             for k in 0..3 {
@@ -467,7 +612,7 @@ pub fn minimize_until<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>
 }
 
 /// Residuals from the all-particle force maximum (an upper bound of the non-rattler one).
-fn cheap_residuals(p: &Packing, e: &Evaluation, mode: BoxMode, fmax2: Real) -> (Residuals, Real) {
+fn cheap_residuals(p: &Packing, e: &Evaluation, mode: Kind, fmax2: Real) -> (Residuals, Real) {
     let fmean = if e.contacts > 0 {
         e.force_sum / e.contacts as Real
     } else {
@@ -486,9 +631,52 @@ fn cheap_residuals(p: &Packing, e: &Evaluation, mode: BoxMode, fmax2: Real) -> (
     (r, round_off_floor(p, fmean))
 }
 
-/// Fill the stress residuals of a free box.
-fn stress_residuals(p: &Packing, e: &Evaluation, mode: BoxMode, r: &mut Residuals) {
-    if mode == BoxMode::Free && p.p0 > 0.0 {
+/// The round-off floor of the stress residuals (before the factor c) given the force floor
+/// `floor`: the same for a free box (stresses at P0); for a partial box, whose pressure can
+/// differ from P0, the force floor scaled by P/P0 (the absolute stress error is
+/// ε·L/δ̄·P, and the residuals are relative to P0).
+fn stress_floor(p: &Packing, e: &Evaluation, mode: Kind, floor: Real) -> Real {
+    match mode {
+        Kind::Partial(_) if p.p0 > 0.0 => {
+            let pressure = -0.5 * (e.virial[0] + e.virial[2]) / p.cell.area();
+            let scaled = floor * (pressure / p.p0).abs();
+            if scaled.is_finite() {
+                scaled
+            } else {
+                0.0
+            }
+        }
+        _ => floor,
+    }
+}
+
+/// The box h' = e^{dl}·D(dη)·h of `c` for a step `d` = (d ln s, dη): the area and the
+/// aspect change, the simple-shear strain does not ([`crate::boundary`]).
+fn partial_cell(c: &jamkit_core::Cell, d: [Real; 2]) -> Result<jamkit_core::Cell, SimError> {
+    let (x, y) = ((d[0] + d[1]).exp(), (d[0] - d[1]).exp());
+    Ok(jamkit_core::Cell::new(
+        c.lxx() * x,
+        c.lyx() * x,
+        c.lyy() * y,
+    )?)
+}
+
+/// Fill the stress residuals of a free or partial box.
+fn stress_residuals(p: &Packing, e: &Evaluation, mode: Kind, r: &mut Residuals) {
+    if let Kind::Partial(d) = mode {
+        if p.p0 > 0.0 {
+            let a = p.cell.area();
+            let [wxx, _, wyy] = e.virial;
+            if d.area {
+                r.pressure = (-0.5 * (wxx + wyy) / a - p.p0).abs() / p.p0;
+            }
+            if d.aspect {
+                r.tau = (0.5 * (wxx - wyy) / a - d.tau0).abs() / p.p0;
+            }
+        }
+        return;
+    }
+    if mode == Kind::Free && p.p0 > 0.0 {
         let a = p.cell.area();
         let [wxx, wxy, wyy] = e.virial;
         let pressure = -0.5 * (wxx + wyy) / a;

@@ -421,6 +421,10 @@ pub enum StopReason {
     LostRigidity,
     /// A relaxation did not converge; its state is not used.
     NotConverged(Termination),
+    /// Under a free box ([`crate::boundary`]) the robust relaxation found no state holding the
+    /// imposed stresses within [`crate::boundary::MAX_BOX_EXCURSION`] of the start (its box
+    /// coordinates ran away, [`Termination::Unbounded`]): the stress-controlled packing flows.
+    NoNearbyMinimum,
 }
 
 /// Serialised by its [`StopReason::as_str`] name (the termination of `not_converged` is not
@@ -439,6 +443,7 @@ impl StopReason {
             StopReason::MaxStrain => "max_strain",
             StopReason::LostRigidity => "lost_rigidity",
             StopReason::NotConverged(_) => "not_converged",
+            StopReason::NoNearbyMinimum => "no_nearby_minimum",
         }
     }
 }
@@ -544,6 +549,11 @@ impl<'a> ShearPath<'a> {
     /// Outer (box) iterations of the free-box relaxations so far (0 at fixed area).
     pub fn box_iterations(&self) -> usize {
         self.free_box.as_ref().map_or(0, |b| b.iterations)
+    }
+
+    /// Free-box relaxations that took the robust (FIRE) path so far (0 at fixed area).
+    pub fn robust_relaxations(&self) -> usize {
+        self.free_box.as_ref().map_or(0, |b| b.robust_relaxations)
     }
 
     /// Number of relaxations so far.
@@ -771,6 +781,7 @@ fn usable(r: &Relaxation) -> bool {
 fn not_converged(r: &Relaxation) -> StopReason {
     match r.outcome.reason {
         Termination::NoContacts => StopReason::LostRigidity,
+        Termination::Unbounded => StopReason::NoNearbyMinimum,
         reason => StopReason::NotConverged(reason),
     }
 }
