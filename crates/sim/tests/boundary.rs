@@ -2,11 +2,15 @@
 //! finite-difference shear modulus at small strain matches the linear-response modulus of
 //! that boundary condition (the Schur complement over the free box directions).
 
-use jamkit_core::Real;
+use jamkit_core::{Packing, Real};
 use jamkit_sim::create::{create, CreateParams};
 use jamkit_sim::response::{linear_response, ResponseParams};
-use jamkit_sim::shear::{ShearParams, ShearPath, StrainUnits};
-use jamkit_sim::Boundary;
+use jamkit_sim::shear::{
+    find_changes, ChangeEvent, ShearObserver, ShearParams, ShearPath, StepRecord, StopReason,
+    StrainUnits,
+};
+use jamkit_sim::{Boundary, SimError};
+use std::path::Path;
 
 /// Central-difference slope of σxy at ±γ from the relaxed start, and the LR modulus, for each
 /// boundary; also checks the held stresses at every relaxed state.
@@ -79,4 +83,122 @@ fn fd_modulus_matches_linear_response_n64() {
 #[ignore]
 fn fd_modulus_matches_linear_response_n256() {
     fd_vs_lr(256, 1e-2, 6, 1e-7, 3e-3);
+}
+
+/// Checks every relaxed step of a run against its boundary's invariants: converged (or an
+/// unjammed state without contacts), P = P₀ with a free area, τ = τ₀ with a free aspect, area
+/// and aspect fixed otherwise, each to the step's tolerance; and the rigidity flag of every
+/// event against the count.
+struct Invariants {
+    boundary: Boundary,
+    p0: Real,
+    /// (A, δ, τ) of the start.
+    start: Option<(Real, Real, Real)>,
+    steps: usize,
+    problems: Vec<String>,
+}
+
+impl ShearObserver for Invariants {
+    fn step(&mut self, s: &StepRecord) -> Result<(), SimError> {
+        let st = &s.state;
+        let (a0, d0, tau0) = *self.start.get_or_insert((st.area, st.delta, st.tau));
+        let o = &s.relaxation.outcome;
+        let b = self.boundary;
+        let at = format!("search {} {:?} γ = {:e}", s.search, s.phase, st.gamma);
+        if !o.converged() {
+            if o.reason != jamkit_sim::Termination::NoContacts {
+                self.problems.push(format!("{at}: {:?}", o.reason));
+            }
+            return Ok(());
+        }
+        self.steps += 1;
+        let tol = o.tolerance * self.p0;
+        if b.free_area() {
+            if (st.pressure - self.p0).abs() > tol {
+                self.problems.push(format!("{at}: P = {:e}", st.pressure));
+            }
+        } else if (st.area - a0).abs() > 1e-12 * a0 {
+            self.problems.push(format!("{at}: A = {}", st.area));
+        }
+        if b.free_aspect() {
+            if (st.tau - tau0).abs() > tol {
+                self.problems
+                    .push(format!("{at}: τ − τ₀ = {:e} > {tol:e}", st.tau - tau0));
+            }
+        } else if (st.delta - d0).abs() > 1e-12 {
+            self.problems.push(format!("{at}: δ = {}", st.delta));
+        }
+        Ok(())
+    }
+    fn event(&mut self, e: &ChangeEvent, after: &Packing) -> Result<(), SimError> {
+        let nr = after.n() - e.after.rattlers;
+        let count = nr > 0 && e.after.contacts >= self.boundary.min_rigid_contacts(nr);
+        if e.rigid != count {
+            self.problems.push(format!(
+                "event {}: rigid = {} with N_c = {}, N' = {nr}",
+                e.index, e.rigid, e.after.contacts
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Shear a stored packing through `changes` changes under `boundary`, checking the
+/// invariants of every step; returns the run's stop and its number of events.
+fn shear_checked(file: &str, boundary: Boundary, changes: usize) -> (StopReason, usize, usize) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../tests/data/boundary")
+        .join(file);
+    let p = jamkit_io::read_jamkit(&path).unwrap().packing;
+    let params = ShearParams {
+        changes,
+        boundary,
+        ..Default::default()
+    };
+    let mut inv = Invariants {
+        boundary,
+        p0: p.p0,
+        start: None,
+        steps: 0,
+        problems: Vec::new(),
+    };
+    let run = find_changes(&p, &params, &mut inv).unwrap();
+    assert!(
+        inv.problems.is_empty(),
+        "{file} {boundary}: {}",
+        inv.problems.join("\n")
+    );
+    (run.stop, run.events.len(), inv.steps)
+}
+
+/// Member 1 of the boundary study used to stop not converged at fixed pressure after two
+/// changes (a floppy state collapsed to P ≈ 0 and the box root search failed); now the box
+/// re-compacts and the run goes through all 25 changes at P = P₀.
+#[test]
+fn fixed_pressure_recompacts_a_floppy_state() {
+    let (stop, events, steps) =
+        shear_checked("N16-P1e-6-s11-00001.jamkit", Boundary::FixedPressure, 25);
+    assert_eq!(stop, StopReason::Completed, "{events} events");
+    assert_eq!(events, 25);
+    assert!(steps > 100, "{steps}");
+}
+
+/// Member 2 used to stop not converged at fixed shear stress after its first change (a state
+/// with 2N' − 1 contacts, no root of τ = τ₀ nearby); now every step holds τ = τ₀ and the
+/// run ends on a state that has lost rigidity — never on a relaxation that did not converge.
+#[test]
+fn fixed_shear_stress_never_ends_unconverged() {
+    let (stop, events, _) = shear_checked(
+        "N16-P1e-6-s11-00002.jamkit",
+        Boundary::FixedShearStress,
+        25,
+    );
+    assert!(
+        matches!(
+            stop,
+            StopReason::Completed | StopReason::LostRigidity | StopReason::NoNearbyMinimum
+        ),
+        "{stop:?} after {events} events"
+    );
+    assert!(events >= 1);
 }
