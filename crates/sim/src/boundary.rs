@@ -36,19 +36,40 @@
 //!
 //! # Relaxation
 //!
-//! Nested: for given box coordinates q (ln s and/or η) the particles relax at fixed box with
-//! [`crate::newton`] (the same force criterion as everywhere); the box coordinates are then
-//! moved by a quasi-Newton root search on the dimensionless residuals r = ((P − P₀)/P₀,
-//! (τ − τ₀)/P₀) of the relaxed states: a finite-difference Jacobian (steps 1e-3·P₀ in each
-//! coordinate), Broyden updates, steps capped at [`MAX_BOX_STEP`], backtracking when a step
-//! does not lower max |r|, the Jacobian refreshed when it fails and kept across strain steps.
-//! A state without contacts under a free area is compressed in doubling steps of ln s (from
-//! 1e-4) until contacts carry load again.
+//! **Fast path, nested:** for given box coordinates q (ln s and/or η) the particles relax at
+//! fixed box with [`crate::newton`] (the same force criterion as everywhere); the box
+//! coordinates are then moved by a quasi-Newton root search on the dimensionless residuals
+//! r = ((P − P₀)/P₀, (τ − τ₀)/P₀) of the relaxed states: a finite-difference Jacobian (steps
+//! 1e-3·P₀ in each coordinate), Broyden updates, steps capped at [`MAX_BOX_STEP`],
+//! backtracking when a step does not lower max |r|, the Jacobian refreshed when it fails and
+//! kept across strain steps. A state without contacts under a free area is compressed in
+//! doubling steps of ln s (from 1e-4) until contacts carry load again; without contacts at
+//! fixed area (aspect free) the packing is unjammed — U = 0 is the minimum, and τ₀ (the
+//! round-off τ of a shear-stabilised start) cannot hold it — and the relaxation ends with
+//! [`Termination::NoContacts`] (the search's empty network: lost rigidity).
 //! The Jacobian of r is the relaxed (Schur-complement) stiffness, −2K/P₀ for ln s and 2·2μ/P₀
-//! for η, so at a minimum of H along the free coordinates the relaxed box is stable. Converged
-//! when the particles are, and every imposed stress residual is below the stress tolerance of
-//! creation, max(1e-12, c·ε·L/f̄) (the design guide's criterion for a free box, the floor being
-//! the fixed-box relaxation's).
+//! for η; a root is accepted only where it is a stable state (d(P − P₀)/d ln s < 0,
+//! d(τ − τ₀)/dη > 0: a minimum of H along the free coordinates).
+//!
+//! **Robust path:** when the nested iteration fails or ends on an unstable root, FIRE relaxes
+//! the same start over the particles and the free box directions
+//! ([`crate::fire::minimize_boundary`]: H = U + P₀·A over ln s, H = U − 2τ₀·A·η over η),
+//! first to a loose tolerance (1e-6) and then, if the nested polish from there fails, to the
+//! full one; the nested iteration polishes each result. FIRE goes downhill, so a floppy
+//! state at fixed pressure re-compacts (P₀ pushes the box in until the network carries it
+//! again) instead of collapsing, and a floppy state at fixed τ follows its soft mode to the
+//! nearest minimum: re-jammed, or unjammed (P → 0). Should a box coordinate run further than
+//! [`MAX_BOX_EXCURSION`] from the start, no state holding the stresses is nearby:
+//! [`Termination::Unbounded`], the search's `StopReason::NoNearbyMinimum` (a stop reason of
+//! its own, not a convergence failure).
+//!
+//! **Converged** when the particles are, and every imposed stress residual is below the
+//! stress tolerance of creation or the stresses' round-off floor: max(1e-12,
+//! c·ε·L/f̄·P/P₀) — the fixed-box force floor c·ε·L/f̄ scaled by P/P₀, since the absolute
+//! stress error is the relative one times P and the residuals are relative to P₀. (At
+//! P = P₀ this is creation's criterion; unscaled, the floor of a state that has lost its load
+//! grows like 1/P and once accepted a fixed-pressure state "converged" at P ≈ 1e-15 — and at
+//! fixed τ, where P rises far above P₀ under shear, rejected round-off τ residuals.)
 //!
 //! # Rigidity
 //!
@@ -70,12 +91,12 @@
 //! pressure and 2N' at fixed τ.
 //!
 //! Measured (`cargo run --profile ci -p jamkit-sim --example boundary_experiment -- 100 25`:
-//! N = 16, P0 = 1e-6, 100 packings, up to 25 changes each): the minimum of N_c − 2N' over the
-//! start and the rigid post-change states is −1 for 97 packings at fixed area and 97 at fixed
-//! pressure (0 for 2, +1 for 1), and 0 for 89 at fixed τ (+1 … +4 for 11): the paper's 2N' − 1,
-//! 2N' − 1 and 2N'. At fixed τ most searches (81) end not converged, within a few changes:
-//! the root search for τ = τ₀ fails there, and 17 of the 19 that lose rigidity do so with a
-//! converged state of N_c = 2N' − 1 (see the issue notes: not yet understood).
+//! N = 16, P0 = 1e-6, 100 packings, up to 25 changes each, every step's invariants checked):
+//! the minimum of N_c − 2N' over the start and the rigid post-change states is −1 for 97
+//! packings at fixed area (0: 2, +1: 1) and 98 at fixed pressure (0: 2), and 0 for 98 at
+//! fixed τ (+2: 1, +3: 1): the paper's 2N' − 1, 2N' − 1 and 2N'. No search ends not
+//! converged. At fixed τ 80 of the 81 states that fall below 2N' are unjammed (P < 1e-13);
+//! the other (N_c = 2N' − 1 at P = 3.4e-5) unjams at the next strain.
 //!
 //! # Linear response
 //!

@@ -188,11 +188,8 @@ fn fixed_pressure_recompacts_a_floppy_state() {
 /// run ends on a state that has lost rigidity — never on a relaxation that did not converge.
 #[test]
 fn fixed_shear_stress_never_ends_unconverged() {
-    let (stop, events, _) = shear_checked(
-        "N16-P1e-6-s11-00002.jamkit",
-        Boundary::FixedShearStress,
-        25,
-    );
+    let (stop, events, _) =
+        shear_checked("N16-P1e-6-s11-00002.jamkit", Boundary::FixedShearStress, 25);
     assert!(
         matches!(
             stop,
