@@ -26,30 +26,12 @@
 #[path = "../tests/common/event_compare.rs"]
 mod event_compare;
 
-use event_compare::compare;
+use event_compare::{compare, Breakdown, Tally};
 use jamkit_core::{Packing, Real};
 use jamkit_sim::create::{create, CreateParams};
-use jamkit_sim::shear::{
-    find_changes, ChangeEvent, ChangeRun, SearchMode, ShearObserver, ShearParams, ShearPath,
-    StepRecord,
-};
-use jamkit_sim::SimError;
+use jamkit_sim::shear::{find_changes, ChangeRun, SearchMode, ShearParams, ShearPath};
 use rayon::prelude::*;
 use std::time::Instant;
-
-/// Keeps the relaxed packing just after each change.
-#[derive(Default)]
-struct After(Vec<Packing>);
-
-impl ShearObserver for After {
-    fn step(&mut self, _: &StepRecord) -> Result<(), SimError> {
-        Ok(())
-    }
-    fn event(&mut self, _: &ChangeEvent, after: &Packing) -> Result<(), SimError> {
-        self.0.push(after.clone());
-        Ok(())
-    }
-}
 
 struct Member {
     n: usize,
@@ -57,8 +39,8 @@ struct Member {
     index: u64,
     event: ChangeRun,
     step: ChangeRun,
-    event_after: Vec<Packing>,
-    step_after: Vec<Packing>,
+    event_tally: Tally,
+    step_tally: Tally,
     event_secs: f64,
     step_secs: f64,
     packing: Packing,
@@ -80,7 +62,7 @@ fn reverts(m: &Member, params: &ShearParams, k: usize, changed: &Packing, to: Re
         path.relax_at(&m.packing, 0.0).unwrap().analysis
     } else {
         let e = &m.step.events[k - 1];
-        path.relax_at(&m.step_after[k - 1], e.after.dalpha)
+        path.relax_at(&m.step_tally.after[k - 1], e.after.dalpha)
             .unwrap()
             .analysis
     };
@@ -131,7 +113,7 @@ fn main() {
                 let packing = create(&CreateParams::new(n, p0, seed, index))
                     .unwrap()
                     .packing;
-                let (mut ea, mut sa) = (After::default(), After::default());
+                let (mut ea, mut sa) = (Tally::default(), Tally::default());
                 let t = Instant::now();
                 let ev = find_changes(&packing, &event, &mut ea).unwrap();
                 let event_secs = t.elapsed().as_secs_f64();
@@ -144,8 +126,8 @@ fn main() {
                     index,
                     event: ev,
                     step: st,
-                    event_after: ea.0,
-                    step_after: sa.0,
+                    event_tally: ea,
+                    step_tally: sa,
                     event_secs,
                     step_secs,
                     packing,
@@ -163,7 +145,9 @@ fn main() {
     let (mut relax_e, mut relax_s, mut found_e, mut found_s) = (0, 0, 0, 0);
     let (mut secs_e, mut secs_s, mut preds) = (0.0, 0.0, 0);
     let mut diffs: Vec<String> = Vec::new();
+    let mut breakdown = Breakdown::default();
     for m in &members {
+        breakdown.add(&m.event, &m.event_tally, &m.step, &m.step_tally);
         let c = compare(&m.event.events, &m.step.events, tol);
         let both = m.event.events.len().min(m.step.events.len());
         compared += c.at.map_or(both, |k| k + 1);
@@ -194,14 +178,14 @@ fn main() {
         if let (Some(k), Some(d)) = (c.at, c.difference.as_ref()) {
             let (e, s) = (&m.event.events[k], &m.step.events[k]);
             let diagnosis = if e.after.dalpha < s.before.dalpha {
-                let back = reverts(m, &step, k, &m.event_after[k], s.before.dalpha);
+                let back = reverts(m, &step, k, &m.event_tally.after[k], s.before.dalpha);
                 if back {
                     "step skipped: the event search's change reverts before the stepping search's last unchanged strain (a change within one step)"
                 } else {
                     "step skipped: the event search's change persists at the stepping search's last unchanged strain (bistable window: the step landed on the old branch)"
                 }
             } else if s.after.dalpha < e.before.dalpha {
-                let back = reverts(m, &step, k, &m.step_after[k], e.before.dalpha);
+                let back = reverts(m, &step, k, &m.step_tally.after[k], e.before.dalpha);
                 if back {
                     "event skipped: the stepping search's change reverts before the event search's last unchanged strain (a change within one predicted jump)"
                 } else {
@@ -252,6 +236,7 @@ fn main() {
         "linear-response predictions per change (event): {:.2}",
         per(preds, found_e)
     );
+    print!("{}", breakdown.table());
     println!(
         "wall time (summed over members): event {secs_e:.1} s, step {secs_s:.1} s, ratio {:.2}; total {:.1} s",
         secs_s / secs_e,

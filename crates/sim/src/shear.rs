@@ -482,6 +482,8 @@ pub struct ChangeRun {
     /// Number of linear-response predictions of the next change (the event search; 0 for
     /// stepping).
     pub predictions: usize,
+    /// The event search's relaxations by purpose (all zero for stepping).
+    pub event_probes: event::ProbeCounts,
 }
 
 /// A relaxed state on the shear path.
@@ -840,6 +842,7 @@ pub fn find_changes(
         stop: StopReason::Completed,
         relaxations: 0,
         predictions: 0,
+        event_probes: event::ProbeCounts::default(),
     };
     record(observer, 0, Phase::Start, &start, &start.analysis)?;
     if !start.relaxation.outcome.converged() {
@@ -934,7 +937,10 @@ pub fn find_changes(
         last = hi;
     }
     run.relaxations = path.relaxations;
-    run.predictions = event_search.map_or(0, |e| e.predictions);
+    if let Some(e) = event_search {
+        run.predictions = e.predictions;
+        run.event_probes = e.counts;
+    }
     Ok(run)
 }
 

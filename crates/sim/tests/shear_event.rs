@@ -18,12 +18,9 @@
 
 mod common;
 
-use common::event_compare::compare;
+use common::event_compare::{compare, Breakdown, Tally};
 use jamkit_core::{Packing, Real};
-use jamkit_sim::shear::{
-    find_changes, ChangeEvent, Phase, SearchMode, ShearObserver, ShearParams, ShearPath, StepRecord,
-};
-use jamkit_sim::SimError;
+use jamkit_sim::shear::{find_changes, Phase, SearchMode, ShearParams, ShearPath};
 use std::path::{Path, PathBuf};
 
 fn data_dir() -> PathBuf {
@@ -48,42 +45,6 @@ fn reference_packings() -> Vec<(String, Packing)> {
         .collect()
 }
 
-/// Counts the relaxed steps by phase.
-#[derive(Default)]
-struct Phases {
-    predict: usize,
-    bisect: usize,
-    step: usize,
-}
-
-impl ShearObserver for Phases {
-    fn step(&mut self, s: &StepRecord) -> Result<(), SimError> {
-        match s.phase {
-            Phase::Predict => self.predict += 1,
-            Phase::Bisect => self.bisect += 1,
-            Phase::Step => self.step += 1,
-            _ => {}
-        }
-        Ok(())
-    }
-    fn event(&mut self, _: &ChangeEvent, _: &Packing) -> Result<(), SimError> {
-        Ok(())
-    }
-}
-
-/// Keeps the relaxed packing just after each change.
-struct AfterStates(Vec<Packing>);
-
-impl ShearObserver for AfterStates {
-    fn step(&mut self, _: &StepRecord) -> Result<(), SimError> {
-        Ok(())
-    }
-    fn event(&mut self, _: &ChangeEvent, after: &Packing) -> Result<(), SimError> {
-        self.0.push(after.clone());
-        Ok(())
-    }
-}
-
 /// Whether the state just after a change (`changed`, at strain `own_x`), relaxed at the
 /// strain `x` (Δα), keeps its network: the changed branch exists at `x` too.
 fn persists(p: &Packing, params: &ShearParams, changed: &Packing, own_x: Real, x: Real) -> bool {
@@ -100,6 +61,7 @@ fn event_search_finds_the_stepping_searchs_changes_on_the_reference_packings() {
     let (mut relax_step, mut relax_event, mut found) = (0, 0, 0);
     let mut failures = Vec::new();
     let mut explained = Vec::new();
+    let mut breakdown = Breakdown::default();
     for (name, p) in reference_packings() {
         let step = ShearParams {
             changes,
@@ -109,10 +71,11 @@ fn event_search_finds_the_stepping_searchs_changes_on_the_reference_packings() {
             search: SearchMode::Event,
             ..step.clone()
         };
-        let mut phases = Phases::default();
+        let mut phases = Tally::default();
         let a = find_changes(&p, &event, &mut phases).unwrap();
-        let mut after = AfterStates(Vec::new());
+        let mut after = Tally::default();
         let b = find_changes(&p, &step, &mut after).unwrap();
+        breakdown.add(&a, &phases, &b, &after);
         let c = compare(&a.events, &b.events, step.schedule.bracket_tol);
         println!(
             "{name}: {} of {}/{} agree; relaxations event {} ({} predictions; probes predict {} bisect {} step {}), step {}; stops {} / {}{}",
@@ -121,9 +84,9 @@ fn event_search_finds_the_stepping_searchs_changes_on_the_reference_packings() {
             b.events.len(),
             a.relaxations,
             a.predictions,
-            phases.predict,
-            phases.bisect,
-            phases.step,
+            phases.of(Phase::Predict),
+            phases.of(Phase::Bisect),
+            phases.of(Phase::Step),
             b.relaxations,
             a.stop.as_str(),
             b.stop.as_str(),
@@ -140,7 +103,7 @@ fn event_search_finds_the_stepping_searchs_changes_on_the_reference_packings() {
                 && e.change.broken == s.change.broken;
             if same
                 && s.after.dalpha < e.before.dalpha
-                && persists(&p, &step, &after.0[k], s.after.dalpha, e.before.dalpha)
+                && persists(&p, &step, &after.after[k], s.after.dalpha, e.before.dalpha)
             {
                 explained.push(format!(
                     "{name} change {}: bistable window: the stepping search's new branch (from Δα {:.10e}) persists at Δα {:.10e}, where the event search, approaching from just below, is still on the old one (it leaves it at {:.10e})",
@@ -170,6 +133,7 @@ fn event_search_finds_the_stepping_searchs_changes_on_the_reference_packings() {
         relax_step as Real / relax_event as Real
     );
     println!("explained: {explained:#?}");
+    print!("{}", breakdown.table());
     assert!(compared >= 90, "only {compared} changes compared");
     assert!(failures.is_empty(), "differences: {failures:?}");
     assert!(

@@ -93,6 +93,86 @@ pub fn predict(
     }))
 }
 
+/// What an event-search probe was for (one relaxation each).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Purpose {
+    /// Just below a prediction precise enough to bracket it with one more probe.
+    Below,
+    /// At x_lo·(1 + bracket_tol): the probe that closes the bracket above.
+    End,
+    /// Short of an imprecise prediction, to predict again from there.
+    Approach,
+    /// The completeness bound of the prediction (nothing unlisted closes below it).
+    Bound,
+    /// A predicted probe inside a bracket (after a probe showed a change).
+    InBracket,
+    /// A bisection probe (geometric midpoint of the bracket).
+    Bisect,
+    /// A stepping step (the prediction failed or kept falling short).
+    Step,
+}
+
+/// The relaxations of the event search by [`Purpose`], with how many of each showed the change.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ProbeCounts {
+    /// Probes per purpose, indexed by [`ProbeCounts::index`].
+    pub probes: [usize; 7],
+    /// Of those, the probes that showed a change (closed or narrowed a bracket).
+    pub changed: [usize; 7],
+    /// Searches that ended with a bracket.
+    pub searches: usize,
+}
+
+impl ProbeCounts {
+    /// Every purpose, in the order of the arrays.
+    pub const PURPOSES: [Purpose; 7] = [
+        Purpose::Below,
+        Purpose::End,
+        Purpose::Approach,
+        Purpose::Bound,
+        Purpose::InBracket,
+        Purpose::Bisect,
+        Purpose::Step,
+    ];
+
+    /// The array index of `p`.
+    pub fn index(p: Purpose) -> usize {
+        Self::PURPOSES
+            .iter()
+            .position(|&q| q == p)
+            .expect("every purpose is listed")
+    }
+
+    /// Relaxations of the searches themselves (every purpose).
+    pub fn total(&self) -> usize {
+        self.probes.iter().sum()
+    }
+
+    /// Add another run's counts.
+    pub fn add(&mut self, o: &ProbeCounts) {
+        for k in 0..7 {
+            self.probes[k] += o.probes[k];
+            self.changed[k] += o.changed[k];
+        }
+        self.searches += o.searches;
+    }
+}
+
+impl Purpose {
+    /// Lower-case name for tables.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Purpose::Below => "below",
+            Purpose::End => "end",
+            Purpose::Approach => "approach",
+            Purpose::Bound => "bound",
+            Purpose::InBracket => "in_bracket",
+            Purpose::Bisect => "bisect",
+            Purpose::Step => "step",
+        }
+    }
+}
+
 /// A prediction made during the current search, kept to learn the error model.
 #[derive(Clone, Copy, Debug)]
 struct Made {
@@ -110,6 +190,8 @@ pub struct EventSearch {
     pub predictions: usize,
     /// Number of predictions that failed (fell back to a stepping step).
     pub failed: usize,
+    /// The search's relaxations by purpose.
+    pub counts: ProbeCounts,
 }
 
 impl EventSearch {
@@ -121,6 +203,7 @@ impl EventSearch {
             curvature: Vec::new(),
             predictions: 0,
             failed: 0,
+            counts: ProbeCounts::default(),
         }
     }
 
@@ -159,7 +242,7 @@ impl EventSearch {
         hi: Option<&RelaxedState>,
         pred: Option<&Prediction>,
         predicted_run: usize,
-    ) -> (Real, Phase) {
+    ) -> (Real, Purpose) {
         let sch = search.schedule;
         let tol = sch.bracket_tol;
         let stepping = || {
@@ -176,35 +259,36 @@ impl EventSearch {
         };
         let Some(p) = pred.filter(|p| p.x > lo.x) else {
             return match hi {
-                Some(h) => (midpoint(lo.x, h.x), Phase::Bisect),
-                None => (stepping(), Phase::Step),
+                Some(h) => (midpoint(lo.x, h.x), Purpose::Bisect),
+                None => (stepping(), Purpose::Step),
             };
         };
         if hi.is_none() && predicted_run >= MAX_PREDICTED {
-            return (stepping(), Phase::Step);
+            return (stepping(), Purpose::Step);
         }
-        let x = if p.bounded {
-            p.x
+        let (x, purpose) = if p.bounded {
+            (p.x, Purpose::Bound)
         } else {
             let delta = p.x - lo.x;
             let margin = SAFETY * self.error(delta);
             let end = lo.x * (1.0 + tol);
             if p.x + margin <= end {
-                end
+                (end, Purpose::End)
             } else if margin <= 0.5 * tol * p.x {
                 let below = p.x / (1.0 + tol).sqrt();
                 if below > lo.x {
-                    below
+                    (below, Purpose::Below)
                 } else {
-                    end
+                    (end, Purpose::End)
                 }
             } else {
-                (p.x - margin).max(lo.x + 0.5 * delta)
+                ((p.x - margin).max(lo.x + 0.5 * delta), Purpose::Approach)
             }
         };
         match hi {
-            Some(h) if !(x > lo.x && x < h.x) => (midpoint(lo.x, h.x), Phase::Bisect),
-            _ => (x, Phase::Predict),
+            Some(h) if !(x > lo.x && x < h.x) => (midpoint(lo.x, h.x), Purpose::Bisect),
+            Some(_) if purpose != Purpose::End => (x, Purpose::InBracket),
+            _ => (x, purpose),
         }
     }
 
@@ -251,8 +335,13 @@ impl EventSearch {
                 pred = Some(p);
             }
             let current = if allowed { pred.flatten() } else { None };
-            let (mut x, phase) =
+            let (mut x, purpose) =
                 self.next_probe(search, &lo, hi.as_ref(), current.as_ref(), predicted_run);
+            let phase = match purpose {
+                Purpose::Bisect => Phase::Bisect,
+                Purpose::Step => Phase::Step,
+                _ => Phase::Predict,
+            };
             if hi.is_none() && x > sch.max_strain {
                 if lo.x >= sch.max_strain {
                     return Ok(SearchEnd::Stop(super::StopReason::MaxStrain));
@@ -269,7 +358,10 @@ impl EventSearch {
                 Ok(s) => s,
                 Err(reason) => return Ok(SearchEnd::Stop(reason)),
             };
+            let k = ProbeCounts::index(purpose);
+            self.counts.probes[k] += 1;
             if search.changed(&s) {
+                self.counts.changed[k] += 1;
                 hi = Some(s);
             } else {
                 search.fit_point(&s);
@@ -277,6 +369,7 @@ impl EventSearch {
                 pred = None;
             }
         }
+        self.counts.searches += 1;
         let hi = hi.expect("the loop ends with a bracket");
         // learn from the predictions of a pair that took part in the change
         let x_star = 0.5 * (lo.x + hi.x);
