@@ -40,7 +40,8 @@
 
 use super::{midpoint, Phase, RelaxedState, Search, SearchEnd, SearchMode, ShearParams};
 use crate::response::{linear_response, Response, ResponseParams};
-use jamkit_core::{Harmonic, Real};
+use jamkit_core::{Harmonic, Packing, Real};
+use std::collections::HashMap;
 
 /// The relative error assumed for a prediction before any has been checked.
 pub const FIRST_ERROR: Real = 0.1;
@@ -52,6 +53,13 @@ pub const HISTORY: usize = 3;
 pub const MAX_PREDICTED: usize = 12;
 /// Predicted probes allowed inside one bracket before plain bisection takes over.
 pub const BRACKET_PREDICTIONS: usize = 3;
+/// The margin of a linear prediction (one made without an earlier state of the same search)
+/// is at least this fraction of its distance: the re-prediction from the probe there, with
+/// the gaps of both states, is precise enough to bracket the change with two more probes.
+pub const LINEAR_MARGIN: Real = 0.2;
+/// The error assumed for a secant root inside a bracket, relative to the bracket, before a
+/// second estimate.
+pub const SECANT_ERROR: Real = 0.1;
 
 /// What the linear response of a relaxed state says about the next change.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -62,16 +70,31 @@ pub struct Prediction {
     pub pair: (u32, u32),
     /// Whether `x` is the completeness bound, below the predicted change, not the change.
     pub bounded: bool,
+    /// The estimated error of `x` (schedule units) when it comes from the gaps of two relaxed
+    /// states ([`refine`]); `None` for a linear prediction, whose error is modelled.
+    pub error: Option<Real>,
 }
 
-/// Predict the next change from `lo` (at strain `lo.x`, schedule units with x = scale·γ).
+/// The gap h = r − d (R_s) and its derivative along the relaxed path dh/dx (R_s per schedule
+/// unit, from the linear response) of every listed pair between non-rattlers of one relaxed
+/// state at strain `x`.
+#[derive(Clone, Debug, Default)]
+pub struct Sample {
+    /// Strain of the state, schedule units.
+    pub x: Real,
+    /// (h, dh/dx) per pair (i < j).
+    pub gaps: HashMap<(u32, u32), (Real, Real)>,
+}
+
+/// Predict the next change from `lo` (at strain `lo.x`, schedule units with x = scale·γ), with
+/// the gaps of `lo` for [`refine`].
 ///
-/// `Ok(None)` if no pair is predicted to change and the bound is unusable.
+/// The prediction is `None` if no pair is predicted to change and the bound is unusable.
 pub fn predict(
     lo: &RelaxedState,
     scale: Real,
     params: &ResponseParams,
-) -> Result<Option<Prediction>, crate::response::ResponseError> {
+) -> Result<(Option<Prediction>, Sample), crate::response::ResponseError> {
     let r: Response = linear_response(&lo.packing, &Harmonic::default(), params)?;
     let bound = r.make_search_bound;
     let bound_ok = bound.is_finite() && bound > 0.0;
@@ -86,11 +109,173 @@ pub fn predict(
         _ if bound_ok => Some((bound, [0, 0], true)),
         _ => None,
     };
-    Ok(pred.map(|(dg, [i, j], bounded)| Prediction {
-        x: lo.x + scale * dg,
-        pair: (i, j),
-        bounded,
-    }))
+    let gaps = r
+        .pairs
+        .iter()
+        .filter(|q| !q.rattler)
+        .map(|q| ((q.i, q.j), (q.gap, q.u_par / scale)))
+        .collect();
+    Ok((
+        pred.map(|(dg, [i, j], bounded)| Prediction {
+            x: lo.x + scale * dg,
+            pair: (i, j),
+            bounded,
+            error: None,
+        }),
+        Sample { x: lo.x, gaps },
+    ))
+}
+
+/// How far beyond the later of two samples (in units of their distance) [`refine`] trusts
+/// their cubic.
+pub const REFINE_RANGE: Real = 2.0;
+
+/// The first root s ∈ (0, limit] of h(s) = h + d·s + a·s² + b·s³ (a sign change from h's),
+/// if any.
+fn first_root_cubic(h: Real, d: Real, a: Real, b: Real, limit: Real) -> Option<Real> {
+    let f = |s: Real| h + s * (d + s * (a + s * b));
+    let pos = h > 0.0;
+    let crossed = |v: Real| if pos { v <= 0.0 } else { v >= 0.0 };
+    const SCAN: usize = 24;
+    let mut prev = 0.0;
+    for k in 1..=SCAN {
+        let s = limit * k as Real / SCAN as Real;
+        if crossed(f(s)) {
+            let (mut lo, mut hi) = (prev, s);
+            for _ in 0..60 {
+                let mid = 0.5 * (lo + hi);
+                if crossed(f(mid)) {
+                    hi = mid;
+                } else {
+                    lo = mid;
+                }
+            }
+            return Some(hi);
+        }
+        prev = s;
+    }
+    None
+}
+
+/// Refine `linear` (the prediction from `cur`) with the gaps of an earlier unchanged state of
+/// the same search `prev`: every pair listed at both follows the cubic through its gaps and
+/// slopes at both (Hermite), trusted up to [`REFINE_RANGE`] times their distance beyond `cur`;
+/// its first root is the pair's predicted change. The earliest over the pairs wins; its
+/// error is estimated as the distance to the root of the quadratic with the slopes' finite
+/// difference as curvature. Pairs that the cubic does not close within its range keep their
+/// linear prediction only if it lies beyond the range. Returns `linear` unchanged if no pair
+/// is refined before it.
+pub fn refine(prev: &Sample, cur: &Sample, linear: Prediction) -> Prediction {
+    let dist = cur.x - prev.x;
+    if !(dist > 0.0) || linear.bounded {
+        return linear;
+    }
+    let range = REFINE_RANGE * dist;
+    let mut best: Option<(Real, (u32, u32), Real)> = None;
+    let mut refined_pairs = 0usize;
+    for (&pair, &(h1, d1)) in &cur.gaps {
+        let Some(&(h0, d0)) = prev.gaps.get(&pair) else {
+            continue;
+        };
+        // the two states lie on one side of the change: same sign of the gap
+        if (h0 > 0.0) != (h1 > 0.0) {
+            continue;
+        }
+        refined_pairs += 1;
+        let big_a = (h0 - h1 + d1 * dist) / (dist * dist);
+        let big_b = (d1 - d0) / dist;
+        let a = 3.0 * big_a - big_b;
+        let b = (2.0 * big_a - big_b) / dist;
+        let limit = best.map_or(range, |(s, _, _)| s.min(range));
+        if let Some(s) = first_root_cubic(h1, d1, a, b, limit) {
+            // the roots of the lower orders: linear, and quadratic with the slopes' finite
+            // difference as curvature; the cubic's error is extrapolated from their
+            // differences (each order gaining the same factor)
+            let far = 4.0 * range;
+            let sl = if d1 != 0.0 && -h1 / d1 > 0.0 {
+                -h1 / d1
+            } else {
+                far
+            };
+            let sq = first_root_cubic(h1, d1, 0.5 * big_b, 0.0, far).unwrap_or(far);
+            let (eq, el) = ((s - sq).abs(), (sq - sl).abs());
+            let err = if el > eq { eq * eq / el } else { eq };
+            best = Some((s, pair, err));
+        }
+    }
+    if refined_pairs == 0 {
+        return linear;
+    }
+    match best {
+        // the cubic's root lies within its range, so before any unrefined prediction
+        Some((s, pair, err)) => Prediction {
+            x: cur.x + s,
+            pair,
+            bounded: false,
+            error: Some(err),
+        },
+        // no pair closes within the cubic's range: the linear prediction, if beyond it
+        None if linear.x - cur.x > range => linear,
+        // else the end of the range, probed as a bound (nothing closes before it)
+        None => Prediction {
+            x: cur.x + range,
+            pair: linear.pair,
+            bounded: true,
+            error: None,
+        },
+    }
+}
+
+/// The gap |r_ij| − (R_i + R_j) of a pair in `p` (nearest image, R_s).
+fn pair_gap(p: &Packing, (i, j): (u32, u32)) -> Real {
+    let (a, b) = (p.frac[i as usize], p.frac[j as usize]);
+    let r = p.cell.min_image([a[0] - b[0], a[1] - b[1]]);
+    r[0].hypot(r[1]) - p.radii[i as usize] - p.radii[j as usize]
+}
+
+/// The strain inside a bracket where the first of `pairs` (the pairs that changed between
+/// `lo` and `hi`) changes, with its estimated error (schedule units): the root of the
+/// pair's gap interpolated between its values at both ends — quadratic when `lo_sample`
+/// has its slope at `lo` (error estimated as the distance to the secant's root), the secant
+/// otherwise (error: the distance to `previous`, the last such estimate in this bracket, or
+/// [`SECANT_ERROR`] of the bracket without one). `None` if no pair's gap changes sign.
+fn bracket_root(
+    lo: &RelaxedState,
+    hi: &RelaxedState,
+    lo_sample: Option<&Sample>,
+    pairs: &[(u32, u32)],
+    previous: Option<Real>,
+) -> Option<(Real, Real)> {
+    let w = hi.x - lo.x;
+    let mut best: Option<(Real, Real)> = None;
+    for &pair in pairs {
+        let (g0, g1) = (pair_gap(&lo.packing, pair), pair_gap(&hi.packing, pair));
+        if !(g0.is_finite() && g1.is_finite()) || (g0 > 0.0) == (g1 > 0.0) {
+            continue;
+        }
+        let secant = w * g0 / (g0 - g1);
+        let slope = lo_sample
+            .filter(|s| s.x == lo.x)
+            .and_then(|s| s.gaps.get(&pair))
+            .map(|&(_, d)| d);
+        let (s, err) = match slope {
+            Some(d0) => {
+                let a = (g1 - g0 - d0 * w) / (w * w);
+                match first_root_cubic(g0, d0, a, 0.0, w) {
+                    Some(sq) => (sq, (sq - secant).abs()),
+                    None => (secant, SECANT_ERROR * w),
+                }
+            }
+            None => {
+                let err = previous.map_or(SECANT_ERROR * w, |p| (lo.x + secant - p).abs());
+                (secant, err)
+            }
+        };
+        if best.is_none_or(|(b, _)| lo.x + s < b) {
+            best = Some((lo.x + s, err));
+        }
+    }
+    best
 }
 
 /// What an event-search probe was for (one relaxation each).
@@ -225,13 +410,20 @@ impl EventSearch {
     }
 
     /// Predict from `lo`, counting failures as `None`.
-    fn predict_from(&mut self, lo: &RelaxedState, scale: Real) -> Option<Prediction> {
+    fn predict_from(
+        &mut self,
+        lo: &RelaxedState,
+        scale: Real,
+    ) -> (Option<Prediction>, Option<Sample>) {
         self.predictions += 1;
-        let p = predict(lo, scale, &self.response).ok().flatten();
+        let (p, sample) = match predict(lo, scale, &self.response) {
+            Ok((p, s)) => (p, Some(s)),
+            Err(_) => (None, None),
+        };
         if p.is_none() {
             self.failed += 1;
         }
-        p
+        (p, sample)
     }
 
     /// The next probe from `lo` (and the bracket's upper end `hi`, once there is one).
@@ -270,7 +462,10 @@ impl EventSearch {
             (p.x, Purpose::Bound)
         } else {
             let delta = p.x - lo.x;
-            let margin = SAFETY * self.error(delta);
+            let margin = match p.error {
+                Some(e) => SAFETY * e,
+                None => (SAFETY * self.error(delta)).max(LINEAR_MARGIN * delta),
+            };
             let end = lo.x * (1.0 + tol);
             if p.x + margin <= end {
                 (end, Purpose::End)
@@ -306,17 +501,39 @@ impl EventSearch {
         let mut lo = last;
         let mut hi: Option<RelaxedState> = None;
         let mut pred: Option<Option<Prediction>> = None;
+        let mut prev_sample: Option<Sample> = None;
+        let mut lo_sample: Option<Sample> = None;
+        let mut last_root: Option<Real> = None;
         let (mut predicted_run, mut in_bracket) = (0usize, 0usize);
+        // the strain of the state each probe was relaxed from, for the upper end's
+        let mut hi_base = Real::NAN;
         loop {
+            // a bracket closes only against a changed state relaxed from its lower end; a
+            // change that the path from closer below no longer shows at that strain (it came
+            // from a longer jump, across a bistable window) is dropped
+            let mut close_at = None;
             if let Some(h) = &hi {
-                if h.x <= lo.x * (1.0 + tol) {
-                    break;
+                if h.x <= lo.x {
+                    hi = None;
+                    in_bracket = 0;
+                    last_root = None;
+                } else if h.x <= lo.x * (1.0 + tol) {
+                    if hi_base == lo.x {
+                        break;
+                    }
+                    close_at = Some(h.x);
                 }
             }
             let allowed = hi.is_none() || in_bracket < BRACKET_PREDICTIONS;
             if pred.is_none() && allowed {
-                let p = self.predict_from(&lo, scale);
-                if let Some(p) = p.filter(|p| !p.bounded) {
+                let (lin, sample) = self.predict_from(&lo, scale);
+                let p = match (lin, &prev_sample, &sample) {
+                    (Some(l), Some(a), Some(b)) => Some(refine(a, b, l)),
+                    _ => lin,
+                };
+                prev_sample = sample.clone();
+                lo_sample = sample;
+                if let Some(p) = lin.filter(|p| !p.bounded) {
                     // the previous prediction of the same pair, from farther away
                     if let Some(m) = made
                         .last()
@@ -334,9 +551,30 @@ impl EventSearch {
                 }
                 pred = Some(p);
             }
-            let current = if allowed { pred.flatten() } else { None };
-            let (mut x, purpose) =
-                self.next_probe(search, &lo, hi.as_ref(), current.as_ref(), predicted_run);
+            let mut current = if allowed { pred.flatten() } else { None };
+            let inside =
+                |p: &Prediction, h: &RelaxedState| p.error.is_some() && p.x > lo.x && p.x < h.x;
+            if let (Some(h), true) = (&hi, allowed) {
+                let pairs = super::classify(search.reference, &h.analysis)
+                    .map(|c| [c.made, c.broken].concat())
+                    .unwrap_or_default();
+                let refined_inside = current.as_ref().is_some_and(|p| inside(p, h));
+                if let Some((x, err)) = bracket_root(&lo, h, lo_sample.as_ref(), &pairs, last_root)
+                    .filter(|_| !refined_inside)
+                {
+                    last_root = Some(x);
+                    current = Some(Prediction {
+                        x,
+                        pair: pairs[0],
+                        bounded: false,
+                        error: Some(err),
+                    });
+                }
+            }
+            let (mut x, purpose) = match close_at {
+                Some(x) => (x, Purpose::End),
+                None => self.next_probe(search, &lo, hi.as_ref(), current.as_ref(), predicted_run),
+            };
             let phase = match purpose {
                 Purpose::Bisect => Phase::Bisect,
                 Purpose::Step => Phase::Step,
@@ -362,6 +600,7 @@ impl EventSearch {
             self.counts.probes[k] += 1;
             if search.changed(&s) {
                 self.counts.changed[k] += 1;
+                hi_base = lo.x;
                 hi = Some(s);
             } else {
                 search.fit_point(&s);
