@@ -57,9 +57,6 @@ pub const BRACKET_PREDICTIONS: usize = 3;
 /// is at least this fraction of its distance: the re-prediction from the probe there, with
 /// the gaps of both states, is precise enough to bracket the change with two more probes.
 pub const LINEAR_MARGIN: Real = 0.2;
-/// The error assumed for a secant root inside a bracket, relative to the bracket, before a
-/// second estimate.
-pub const SECANT_ERROR: Real = 0.1;
 
 /// What the linear response of a relaxed state says about the next change.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -235,44 +232,37 @@ fn pair_gap(p: &Packing, (i, j): (u32, u32)) -> Real {
 
 /// The strain inside a bracket where the first of `pairs` (the pairs that changed between
 /// `lo` and `hi`) changes, with its estimated error (schedule units): the root of the
-/// pair's gap interpolated between its values at both ends — quadratic when `lo_sample`
-/// has its slope at `lo` (error estimated as the distance to the secant's root), the secant
-/// otherwise (error: the distance to `previous`, the last such estimate in this bracket, or
-/// [`SECANT_ERROR`] of the bracket without one). `None` if no pair's gap changes sign.
+/// quadratic through the pair's gap and slope at `lo` (from `lo_sample`) and its gap at `hi`,
+/// its error estimated as the distance to the secant's root. Only pairs with a slope at `lo`
+/// (network pairs listed there) whose gap changes sign, and roots at least a bracket
+/// tolerance `tol` above `lo` and below `hi`, count; `None` if there is none (a former rattler
+/// joining, a rattler created without a contact lost).
 fn bracket_root(
     lo: &RelaxedState,
     hi: &RelaxedState,
     lo_sample: Option<&Sample>,
     pairs: &[(u32, u32)],
-    previous: Option<Real>,
+    tol: Real,
 ) -> Option<(Real, Real)> {
     let w = hi.x - lo.x;
+    let sample = lo_sample.filter(|s| s.x == lo.x)?;
     let mut best: Option<(Real, Real)> = None;
     for &pair in pairs {
+        let Some(&(_, d0)) = sample.gaps.get(&pair) else {
+            continue;
+        };
         let (g0, g1) = (pair_gap(&lo.packing, pair), pair_gap(&hi.packing, pair));
         if !(g0.is_finite() && g1.is_finite()) || (g0 > 0.0) == (g1 > 0.0) {
             continue;
         }
         let secant = w * g0 / (g0 - g1);
-        let slope = lo_sample
-            .filter(|s| s.x == lo.x)
-            .and_then(|s| s.gaps.get(&pair))
-            .map(|&(_, d)| d);
-        let (s, err) = match slope {
-            Some(d0) => {
-                let a = (g1 - g0 - d0 * w) / (w * w);
-                match first_root_cubic(g0, d0, a, 0.0, w) {
-                    Some(sq) => (sq, (sq - secant).abs()),
-                    None => (secant, SECANT_ERROR * w),
-                }
-            }
-            None => {
-                let err = previous.map_or(SECANT_ERROR * w, |p| (lo.x + secant - p).abs());
-                (secant, err)
-            }
+        let a = (g1 - g0 - d0 * w) / (w * w);
+        let Some(s) = first_root_cubic(g0, d0, a, 0.0, w) else {
+            continue;
         };
-        if best.is_none_or(|(b, _)| lo.x + s < b) {
-            best = Some((lo.x + s, err));
+        let x = lo.x + s;
+        if x > lo.x * (1.0 + tol) && x < hi.x / (1.0 + tol) && best.is_none_or(|(b, _)| x < b) {
+            best = Some((x, (s - secant).abs()));
         }
     }
     best
@@ -503,7 +493,6 @@ impl EventSearch {
         let mut pred: Option<Option<Prediction>> = None;
         let mut prev_sample: Option<Sample> = None;
         let mut lo_sample: Option<Sample> = None;
-        let mut last_root: Option<Real> = None;
         let (mut predicted_run, mut in_bracket) = (0usize, 0usize);
         // the strain of the state each probe was relaxed from, for the upper end's
         let mut hi_base = Real::NAN;
@@ -516,7 +505,6 @@ impl EventSearch {
                 if h.x <= lo.x {
                     hi = None;
                     in_bracket = 0;
-                    last_root = None;
                 } else if h.x <= lo.x * (1.0 + tol) {
                     if hi_base == lo.x {
                         break;
@@ -559,10 +547,9 @@ impl EventSearch {
                     .map(|c| [c.made, c.broken].concat())
                     .unwrap_or_default();
                 let refined_inside = current.as_ref().is_some_and(|p| inside(p, h));
-                if let Some((x, err)) = bracket_root(&lo, h, lo_sample.as_ref(), &pairs, last_root)
+                if let Some((x, err)) = bracket_root(&lo, h, lo_sample.as_ref(), &pairs, tol)
                     .filter(|_| !refined_inside)
                 {
-                    last_root = Some(x);
                     current = Some(Prediction {
                         x,
                         pair: pairs[0],
