@@ -5,7 +5,10 @@
 use anyhow::Result;
 use jamkit_core::{contacts, rattler_analysis, Harmonic, NeighborList, Packing, Real};
 use jamkit_sim::create::{create, CreateParams, Created, Protocol};
-use jamkit_sim::shear::{find_changes, NoObserver, SearchMode, ShearParams};
+use jamkit_sim::shear::{
+    find_changes, ChangeEvent, NoObserver, Phase, SearchMode, ShearObserver, ShearParams,
+    StepRecord,
+};
 use jamkit_sim::{minimize, BoxMode, FireParams};
 use std::time::Instant;
 
@@ -411,14 +414,31 @@ fn bench_shear(args: &Args) -> Result<()> {
     Ok(())
 }
 
+/// Counts the relaxations both searches spend outside the search itself: the start, the G0
+/// probe(s) and the modulus probe after each change.
+#[derive(Default)]
+struct SharedWork(usize);
+
+impl ShearObserver for SharedWork {
+    fn step(&mut self, s: &StepRecord) -> Result<(), jamkit_sim::SimError> {
+        self.0 += matches!(s.phase, Phase::Start | Phase::G0 | Phase::Modulus) as usize;
+        Ok(())
+    }
+    fn event(&mut self, _: &ChangeEvent, _: &Packing) -> Result<(), jamkit_sim::SimError> {
+        Ok(())
+    }
+}
+
 /// The stepping and the event-driven search on the same packings (`--repeat` per case, seeds
 /// 0, 1, …): relaxations per change (every relaxation of the run: start, G0 probe, search
-/// probes, modulus probes, over the changes found), mean wall and CPU time per packing of each, and the
-/// step/event ratios; the last column counts the members whose changes agree (pairs, class,
-/// overlapping brackets) out of the members run.
+/// probes, modulus probes, over the changes found), mean wall and CPU time per packing of
+/// each, and the step/event ratios — of all relaxations (`r ratio`) and of the search's own,
+/// without the start, G0 and modulus relaxations both spend alike (`search r`); the last
+/// column counts the members whose changes agree (pairs, class, overlapping brackets) out of
+/// the members run.
 fn bench_event(args: &Args) -> Result<()> {
     println!(
-        "{:<8} {:>6} {:>8} {:>8} {:>11} {:>11} {:>9} {:>9} {:>9} {:>9} {:>7} {:>7} {:>6}",
+        "{:<8} {:>6} {:>8} {:>8} {:>11} {:>11} {:>9} {:>9} {:>9} {:>9} {:>7} {:>8} {:>7} {:>6}",
         "case",
         "N",
         "P0",
@@ -430,6 +450,7 @@ fn bench_event(args: &Args) -> Result<()> {
         "step cpu",
         "event cpu",
         "r ratio",
+        "search r",
         "t ratio",
         "agree"
     );
@@ -446,6 +467,7 @@ fn bench_event(args: &Args) -> Result<()> {
     for (n, p0, changes) in cases {
         // [step, event]: relaxations, changes found, wall s, cpu s
         let mut relax = [0usize; 2];
+        let mut shared = [0usize; 2];
         let mut found = [0usize; 2];
         let mut wall = [0.0; 2];
         let mut cpus = [0.0; 2];
@@ -462,11 +484,13 @@ fn bench_event(args: &Args) -> Result<()> {
                     search,
                     ..Default::default()
                 };
+                let mut work = SharedWork::default();
                 let (t, c0) = (Instant::now(), cpu());
-                let run = find_changes(&made.packing, &params, &mut NoObserver)?;
+                let run = find_changes(&made.packing, &params, &mut work)?;
                 wall[m] += t.elapsed().as_secs_f64();
                 cpus[m] += cpu() - c0;
                 relax[m] += run.relaxations;
+                shared[m] += work.0;
                 found[m] += run.events.len();
                 runs.push(run);
             }
@@ -482,9 +506,10 @@ fn bench_event(args: &Args) -> Result<()> {
             agree += same as u64;
         }
         let per = |m: usize| relax[m] as f64 / found[m].max(1) as f64;
+        let search_per = |m: usize| (relax[m] - shared[m]) as f64 / found[m].max(1) as f64;
         let r = args.repeat as f64;
         println!(
-            "{:<8} {:>6} {:>8.0e} {:>8} {:>11.2} {:>11.2} {:>9.3} {:>9.3} {:>9.2} {:>9.2} {:>7.2} {:>7.2} {:>6}",
+            "{:<8} {:>6} {:>8.0e} {:>8} {:>11.2} {:>11.2} {:>9.3} {:>9.3} {:>9.2} {:>9.2} {:>7.2} {:>8.2} {:>7.2} {:>6}",
             "event",
             n,
             p0,
@@ -496,6 +521,7 @@ fn bench_event(args: &Args) -> Result<()> {
             cpus[0] / r,
             cpus[1] / r,
             per(0) / per(1),
+            search_per(0) / search_per(1),
             wall[0] / wall[1],
             format!("{agree}/{}", args.repeat)
         );

@@ -5,7 +5,7 @@
 //! ```text
 //! cargo run --profile ci -p jamkit-sim --example event_compare -- \
 //!     [--count 100] [--changes 10] [--n 16,32,64,128,256] [--p 1e-6,1e-5,1e-4,1e-3,1e-2] \
-//!     [--seed 1] [--threads 2]
+//!     [--seed 1] [--threads 2] [--boundary fixed-area]
 //! ```
 //!
 //! `--count` members in all, spread round-robin over the (N, P0) grid. Prints one line per
@@ -84,6 +84,13 @@ fn main() {
     let ps: Vec<Real> = list(&get("--p", "1e-6,1e-5,1e-4,1e-3,1e-2"));
     let seed: u64 = get("--seed", "1").parse().unwrap();
     let threads: usize = get("--threads", "2").parse().unwrap();
+    let boundary: jamkit_sim::Boundary = match get("--boundary", "fixed-area").parse() {
+        Ok(b) => b,
+        Err(e) => {
+            eprintln!("--boundary: {e}");
+            std::process::exit(2);
+        }
+    };
     let grid: Vec<(usize, Real)> = ns
         .iter()
         .flat_map(|&n| ps.iter().map(move |&p| (n, p)))
@@ -96,6 +103,7 @@ fn main() {
         .collect();
     let step = ShearParams {
         changes,
+        boundary,
         ..Default::default()
     };
     let event = ShearParams {
@@ -216,8 +224,9 @@ fn main() {
         }
     }
     println!(
-        "\n{} members, {changes} changes requested each",
-        members.len()
+        "\n{} members, {changes} changes requested each, boundary {}",
+        members.len(),
+        boundary.as_str()
     );
     println!("identical runs (every change, same stop): {same_runs}");
     println!("changes compared {compared}, agreeing {agreed}");

@@ -10,33 +10,62 @@
 //! predicted change lies beyond the bound, the bound itself is probed first (it is no
 //! prediction of a change, only the point up to which nothing unlisted can close).
 //!
-//! **Error model.** A linear prediction made at distance Δ = x_p − x_lo from the change is off
-//! by about c·Δ² (the path's curvature). c is estimated from the search's own history: a
-//! re-prediction of the same pair from a closer state, and the bracketed change compared with
-//! every earlier prediction of one of its pairs, each give c = |error|/Δ²; the estimate is the
-//! largest of the recent observations ([`HISTORY`]). Before any observation the error is taken
-//! as [`FIRST_ERROR`]·Δ. The margin is [`SAFETY`] times the estimated error e.
+//! **Re-prediction from two states** ([`refine`]). Every relaxed state of the search also gives
+//! each listed network pair's gap h and its slope dh/dx along the relaxed path (the linear
+//! response is the path's tangent). From the second unchanged state of a search on, each pair
+//! listed at both follows the cubic through both gaps and slopes (Hermite), trusted up to
+//! [`REFINE_RANGE`] times the states' distance ahead; the earliest root wins. Its error is
+//! extrapolated from the lower orders (linear, and quadratic with the slopes' difference as
+//! curvature: e₃ ≈ e₂²/e₁). Measured on the reference packings, the re-prediction from a probe
+//! at 0.8 of the way is typically within 1e-9 … 1e-6 (relative) of the change.
+//!
+//! **Error model of a linear prediction.** A linear prediction made at distance Δ = x_p − x_lo
+//! is off by about c·Δ² (the path's curvature). c is estimated from the search's own history
+//! (a re-prediction of the same pair from a closer state, the bracketed change against every
+//! earlier prediction of one of its pairs: c = |error|/Δ²; the largest of the recent
+//! [`HISTORY`] observations; [`FIRST_ERROR`]·Δ before any). The margin is [`SAFETY`] times the
+//! estimated error e, and for a linear prediction at least [`LINEAR_MARGIN`]·Δ: linear errors
+//! reach tens of per cent of Δ, while the re-prediction from a probe 0.8 of the way is precise
+//! enough for the two closing probes in about two searches of three.
 //!
 //! **Probes** (all relaxed from the lower end of the bracket, like every probe of the stepping
-//! search), with t = bracket_tol:
+//! search; [`Purpose`] names them, [`ProbeCounts`] counts them), with t = bracket_tol:
 //! * *end*: when x_p + margin ≤ x_lo·(1 + t), probe x_lo·(1 + t): a change there closes the
 //!   bracket;
 //! * *below*: when the margin fits in half the bracket (margin ≤ t·x_p/2), probe x_p/√(1 + t),
 //!   just below the prediction, so that the end probe from there lies just above it;
 //! * *approach*: otherwise probe x_p − margin (at least halfway from x_lo to x_p) and predict
-//!   again from there: the error shrinks quadratically with the distance.
+//!   again from there.
+//!
+//! A search thus takes three probes when the first re-prediction is precise (approach, below,
+//! end), four when it needs a second approach.
 //!
 //! **Fallbacks.** A probe that already shows a change closes a bracket with the last unchanged
-//! state: the search then bisects it (geometric midpoints, as the stepping search), taking a
-//! predicted probe instead of the midpoint only while the prediction falls inside the bracket,
-//! at most [`BRACKET_PREDICTIONS`] times. A prediction that fails (the state is not rigid to
-//! the linear response, a solver error, no pair predicted to change, an unusable bound) gives
-//! the stepping search's step for that search, x_lo·f (or its first strain from γ = 0). More
-//! than [`MAX_PREDICTED`] predicted probes without a bracket (predictions that keep falling
-//! short, as for a pair that only grazes) also give one stepping step. The first change is never
-//! skipped: every probe lies between the last unchanged state and the first changed one, so
-//! the event search brackets the first strain at which the relaxed path shows a change, at the
-//! same tolerance and with the same classification as the stepping search.
+//! state. Inside it, the search takes (at most [`BRACKET_PREDICTIONS`] times) the root of a
+//! changed network pair's gap — the quadratic through its gap and slope at the lower end and
+//! its gap at the upper end (`bracket_root`) — or a prediction that falls inside, and
+//! otherwise bisects (geometric midpoints, as the stepping search). A prediction that fails
+//! (the state is not rigid to the linear response, a solver error, no pair predicted to
+//! change, an unusable bound) gives the stepping search's step for that search, x_lo·f (or its
+//! first strain from γ = 0). More than [`MAX_PREDICTED`] predicted probes without a bracket
+//! (predictions that keep falling short, as for a pair that only grazes) also give one
+//! stepping step.
+//!
+//! **Closing.** A bracket closes only against a changed state relaxed from its own lower end:
+//! when the lower end has crept up to within t below a changed state relaxed from an earlier,
+//! farther state, that strain is probed again from the lower end, and a changed state that the
+//! path from closer below no longer shows (a long jump across a bistable window lands on the
+//! other branch) is dropped and the search goes on. The first change is never skipped: every
+//! probe lies between the last unchanged state and the first changed one, so the event search
+//! brackets the first strain at which the relaxed path shows a change, at the same tolerance
+//! and with the same classification as the stepping search.
+//!
+//! **Where the relaxations go** (the reference packings, five changes each; `cargo test
+//! --profile ci -p jamkit-sim --test shear_event -- --nocapture` prints the table): about 3.5
+//! probes per change for the approach/below/end sequence, and about 2 per change for the one
+//! search in ten whose change no prediction sees (a former rattler joining, a multi-contact
+//! rearrangement) and which is bisected like the stepping search; the start, G0 and modulus
+//! relaxations (1.4 per change) are the same in both searches.
 
 use super::{midpoint, Phase, RelaxedState, Search, SearchEnd, SearchMode, ShearParams};
 use crate::response::{linear_response, Response, ResponseParams};
@@ -155,13 +184,15 @@ fn first_root_cubic(h: Real, d: Real, a: Real, b: Real, limit: Real) -> Option<R
 }
 
 /// Refine `linear` (the prediction from `cur`) with the gaps of an earlier unchanged state of
-/// the same search `prev`: every pair listed at both follows the cubic through its gaps and
-/// slopes at both (Hermite), trusted up to [`REFINE_RANGE`] times their distance beyond `cur`;
-/// its first root is the pair's predicted change. The earliest over the pairs wins; its
-/// error is estimated as the distance to the root of the quadratic with the slopes' finite
-/// difference as curvature. Pairs that the cubic does not close within its range keep their
-/// linear prediction only if it lies beyond the range. Returns `linear` unchanged if no pair
-/// is refined before it.
+/// the same search `prev`: every pair listed at both (with the same sign of its gap) follows
+/// the cubic through its gaps and slopes at both (Hermite), trusted up to [`REFINE_RANGE`]
+/// times their distance beyond `cur`; its first root there is the pair's predicted change.
+/// The earliest over the pairs wins, with its error extrapolated from the roots of the lower
+/// orders (linear r₁, quadratic with the slopes' finite difference as curvature r₂, cubic r₃:
+/// e = |r₃ − r₂|²/|r₂ − r₁|, or |r₃ − r₂| if that is not smaller). If no pair closes within
+/// the range, `linear` when it lies beyond the range, else the end of the range as a bound
+/// (a probe there, predicting again, is safe). `linear` unchanged if it is a bound, or no pair
+/// is listed at both states.
 pub fn refine(prev: &Sample, cur: &Sample, linear: Prediction) -> Prediction {
     let dist = cur.x - prev.x;
     if !(dist > 0.0) || linear.bounded {
