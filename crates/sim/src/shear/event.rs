@@ -10,37 +10,67 @@
 //! predicted change lies beyond the bound, the bound itself is probed first (it is no
 //! prediction of a change, only the point up to which nothing unlisted can close).
 //!
-//! **Error model.** A linear prediction made at distance Δ = x_p − x_lo from the change is off
-//! by about c·Δ² (the path's curvature). c is estimated from the search's own history: a
-//! re-prediction of the same pair from a closer state, and the bracketed change compared with
-//! every earlier prediction of one of its pairs, each give c = |error|/Δ²; the estimate is the
-//! largest of the recent observations ([`HISTORY`]). Before any observation the error is taken
-//! as [`FIRST_ERROR`]·Δ. The margin is [`SAFETY`] times the estimated error e.
+//! **Re-prediction from two states** ([`refine`]). Every relaxed state of the search also gives
+//! each listed network pair's gap h and its slope dh/dx along the relaxed path (the linear
+//! response is the path's tangent). From the second unchanged state of a search on, each pair
+//! listed at both follows the cubic through both gaps and slopes (Hermite), trusted up to
+//! [`REFINE_RANGE`] times the states' distance ahead; the earliest root wins. Its error is
+//! extrapolated from the lower orders (linear, and quadratic with the slopes' difference as
+//! curvature: e₃ ≈ e₂²/e₁). Measured on the reference packings, the re-prediction from a probe
+//! at 0.8 of the way is typically within 1e-9 … 1e-6 (relative) of the change.
+//!
+//! **Error model of a linear prediction.** A linear prediction made at distance Δ = x_p − x_lo
+//! is off by about c·Δ² (the path's curvature). c is estimated from the search's own history
+//! (a re-prediction of the same pair from a closer state, the bracketed change against every
+//! earlier prediction of one of its pairs: c = |error|/Δ²; the largest of the recent
+//! [`HISTORY`] observations; [`FIRST_ERROR`]·Δ before any). The margin is [`SAFETY`] times the
+//! estimated error e, and for a linear prediction at least [`LINEAR_MARGIN`]·Δ: linear errors
+//! reach tens of per cent of Δ, while the re-prediction from a probe 0.8 of the way is precise
+//! enough for the two closing probes in about two searches of three.
 //!
 //! **Probes** (all relaxed from the lower end of the bracket, like every probe of the stepping
-//! search), with t = bracket_tol:
+//! search; [`Purpose`] names them, [`ProbeCounts`] counts them), with t = bracket_tol:
 //! * *end*: when x_p + margin ≤ x_lo·(1 + t), probe x_lo·(1 + t): a change there closes the
 //!   bracket;
 //! * *below*: when the margin fits in half the bracket (margin ≤ t·x_p/2), probe x_p/√(1 + t),
 //!   just below the prediction, so that the end probe from there lies just above it;
 //! * *approach*: otherwise probe x_p − margin (at least halfway from x_lo to x_p) and predict
-//!   again from there: the error shrinks quadratically with the distance.
+//!   again from there.
+//!
+//! A search thus takes three probes when the first re-prediction is precise (approach, below,
+//! end), four when it needs a second approach.
 //!
 //! **Fallbacks.** A probe that already shows a change closes a bracket with the last unchanged
-//! state: the search then bisects it (geometric midpoints, as the stepping search), taking a
-//! predicted probe instead of the midpoint only while the prediction falls inside the bracket,
-//! at most [`BRACKET_PREDICTIONS`] times. A prediction that fails (the state is not rigid to
-//! the linear response, a solver error, no pair predicted to change, an unusable bound) gives
-//! the stepping search's step for that search, x_lo·f (or its first strain from γ = 0). More
-//! than [`MAX_PREDICTED`] predicted probes without a bracket (predictions that keep falling
-//! short, as for a pair that only grazes) also give one stepping step. The first change is never
-//! skipped: every probe lies between the last unchanged state and the first changed one, so
-//! the event search brackets the first strain at which the relaxed path shows a change, at the
-//! same tolerance and with the same classification as the stepping search.
+//! state. Inside it, the search takes (at most [`BRACKET_PREDICTIONS`] times) the root of a
+//! changed network pair's gap — the quadratic through its gap and slope at the lower end and
+//! its gap at the upper end (`bracket_root`) — or a prediction that falls inside, and
+//! otherwise bisects (geometric midpoints, as the stepping search). A prediction that fails
+//! (the state is not rigid to the linear response, a solver error, no pair predicted to
+//! change, an unusable bound) gives the stepping search's step for that search, x_lo·f (or its
+//! first strain from γ = 0). More than [`MAX_PREDICTED`] predicted probes without a bracket
+//! (predictions that keep falling short, as for a pair that only grazes) also give one
+//! stepping step.
+//!
+//! **Closing.** A bracket closes only against a changed state relaxed from its own lower end:
+//! when the lower end has crept up to within t below a changed state relaxed from an earlier,
+//! farther state, that strain is probed again from the lower end, and a changed state that the
+//! path from closer below no longer shows (a long jump across a bistable window lands on the
+//! other branch) is dropped and the search goes on. The first change is never skipped: every
+//! probe lies between the last unchanged state and the first changed one, so the event search
+//! brackets the first strain at which the relaxed path shows a change, at the same tolerance
+//! and with the same classification as the stepping search.
+//!
+//! **Where the relaxations go** (the reference packings, five changes each; `cargo test
+//! --profile ci -p jamkit-sim --test shear_event -- --nocapture` prints the table): about 3.5
+//! probes per change for the approach/below/end sequence, and about 2 per change for the one
+//! search in ten whose change no prediction sees (a former rattler joining, a multi-contact
+//! rearrangement) and which is bisected like the stepping search; the start, G0 and modulus
+//! relaxations (1.4 per change) are the same in both searches.
 
 use super::{midpoint, Phase, RelaxedState, Search, SearchEnd, SearchMode, ShearParams};
 use crate::response::{linear_response, Response, ResponseParams};
-use jamkit_core::{Harmonic, Real};
+use jamkit_core::{Harmonic, Packing, Real};
+use std::collections::HashMap;
 
 /// The relative error assumed for a prediction before any has been checked.
 pub const FIRST_ERROR: Real = 0.1;
@@ -52,6 +82,10 @@ pub const HISTORY: usize = 3;
 pub const MAX_PREDICTED: usize = 12;
 /// Predicted probes allowed inside one bracket before plain bisection takes over.
 pub const BRACKET_PREDICTIONS: usize = 3;
+/// The margin of a linear prediction (one made without an earlier state of the same search)
+/// is at least this fraction of its distance: the re-prediction from the probe there, with
+/// the gaps of both states, is precise enough to bracket the change with two more probes.
+pub const LINEAR_MARGIN: Real = 0.2;
 
 /// What the linear response of a relaxed state says about the next change.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -62,16 +96,31 @@ pub struct Prediction {
     pub pair: (u32, u32),
     /// Whether `x` is the completeness bound, below the predicted change, not the change.
     pub bounded: bool,
+    /// The estimated error of `x` (schedule units) when it comes from the gaps of two relaxed
+    /// states ([`refine`]); `None` for a linear prediction, whose error is modelled.
+    pub error: Option<Real>,
 }
 
-/// Predict the next change from `lo` (at strain `lo.x`, schedule units with x = scale·γ).
+/// The gap h = r − d (R_s) and its derivative along the relaxed path dh/dx (R_s per schedule
+/// unit, from the linear response) of every listed pair between non-rattlers of one relaxed
+/// state at strain `x`.
+#[derive(Clone, Debug, Default)]
+pub struct Sample {
+    /// Strain of the state, schedule units.
+    pub x: Real,
+    /// (h, dh/dx) per pair (i < j).
+    pub gaps: HashMap<(u32, u32), (Real, Real)>,
+}
+
+/// Predict the next change from `lo` (at strain `lo.x`, schedule units with x = scale·γ), with
+/// the gaps of `lo` for [`refine`].
 ///
-/// `Ok(None)` if no pair is predicted to change and the bound is unusable.
+/// The prediction is `None` if no pair is predicted to change and the bound is unusable.
 pub fn predict(
     lo: &RelaxedState,
     scale: Real,
     params: &ResponseParams,
-) -> Result<Option<Prediction>, crate::response::ResponseError> {
+) -> Result<(Option<Prediction>, Sample), crate::response::ResponseError> {
     let r: Response = linear_response(&lo.packing, &Harmonic::default(), params)?;
     let bound = r.make_search_bound;
     let bound_ok = bound.is_finite() && bound > 0.0;
@@ -86,11 +135,248 @@ pub fn predict(
         _ if bound_ok => Some((bound, [0, 0], true)),
         _ => None,
     };
-    Ok(pred.map(|(dg, [i, j], bounded)| Prediction {
-        x: lo.x + scale * dg,
-        pair: (i, j),
-        bounded,
-    }))
+    let gaps = r
+        .pairs
+        .iter()
+        .filter(|q| !q.rattler)
+        .map(|q| ((q.i, q.j), (q.gap, q.u_par / scale)))
+        .collect();
+    Ok((
+        pred.map(|(dg, [i, j], bounded)| Prediction {
+            x: lo.x + scale * dg,
+            pair: (i, j),
+            bounded,
+            error: None,
+        }),
+        Sample { x: lo.x, gaps },
+    ))
+}
+
+/// How far beyond the later of two samples (in units of their distance) [`refine`] trusts
+/// their cubic.
+pub const REFINE_RANGE: Real = 2.0;
+
+/// The first root s ∈ (0, limit] of h(s) = h + d·s + a·s² + b·s³ (a sign change from h's),
+/// if any.
+fn first_root_cubic(h: Real, d: Real, a: Real, b: Real, limit: Real) -> Option<Real> {
+    let f = |s: Real| h + s * (d + s * (a + s * b));
+    let pos = h > 0.0;
+    let crossed = |v: Real| if pos { v <= 0.0 } else { v >= 0.0 };
+    const SCAN: usize = 24;
+    let mut prev = 0.0;
+    for k in 1..=SCAN {
+        let s = limit * k as Real / SCAN as Real;
+        if crossed(f(s)) {
+            let (mut lo, mut hi) = (prev, s);
+            for _ in 0..60 {
+                let mid = 0.5 * (lo + hi);
+                if crossed(f(mid)) {
+                    hi = mid;
+                } else {
+                    lo = mid;
+                }
+            }
+            return Some(hi);
+        }
+        prev = s;
+    }
+    None
+}
+
+/// Refine `linear` (the prediction from `cur`) with the gaps of an earlier unchanged state of
+/// the same search `prev`: every pair listed at both (with the same sign of its gap) follows
+/// the cubic through its gaps and slopes at both (Hermite), trusted up to [`REFINE_RANGE`]
+/// times their distance beyond `cur`; its first root there is the pair's predicted change.
+/// The earliest over the pairs wins, with its error extrapolated from the roots of the lower
+/// orders (linear r₁, quadratic with the slopes' finite difference as curvature r₂, cubic r₃:
+/// e = |r₃ − r₂|²/|r₂ − r₁|, or |r₃ − r₂| if that is not smaller). If no pair closes within
+/// the range, `linear` when it lies beyond the range, else the end of the range as a bound
+/// (a probe there, predicting again, is safe). `linear` unchanged if it is a bound, or no pair
+/// is listed at both states.
+pub fn refine(prev: &Sample, cur: &Sample, linear: Prediction) -> Prediction {
+    let dist = cur.x - prev.x;
+    if !(dist > 0.0) || linear.bounded {
+        return linear;
+    }
+    let range = REFINE_RANGE * dist;
+    let mut best: Option<(Real, (u32, u32), Real)> = None;
+    let mut refined_pairs = 0usize;
+    for (&pair, &(h1, d1)) in &cur.gaps {
+        let Some(&(h0, d0)) = prev.gaps.get(&pair) else {
+            continue;
+        };
+        // the two states lie on one side of the change: same sign of the gap
+        if (h0 > 0.0) != (h1 > 0.0) {
+            continue;
+        }
+        refined_pairs += 1;
+        let big_a = (h0 - h1 + d1 * dist) / (dist * dist);
+        let big_b = (d1 - d0) / dist;
+        let a = 3.0 * big_a - big_b;
+        let b = (2.0 * big_a - big_b) / dist;
+        let limit = best.map_or(range, |(s, _, _)| s.min(range));
+        if let Some(s) = first_root_cubic(h1, d1, a, b, limit) {
+            // the roots of the lower orders: linear, and quadratic with the slopes' finite
+            // difference as curvature; the cubic's error is extrapolated from their
+            // differences (each order gaining the same factor)
+            let far = 4.0 * range;
+            let sl = if d1 != 0.0 && -h1 / d1 > 0.0 {
+                -h1 / d1
+            } else {
+                far
+            };
+            let sq = first_root_cubic(h1, d1, 0.5 * big_b, 0.0, far).unwrap_or(far);
+            let (eq, el) = ((s - sq).abs(), (sq - sl).abs());
+            let err = if el > eq { eq * eq / el } else { eq };
+            best = Some((s, pair, err));
+        }
+    }
+    if refined_pairs == 0 {
+        return linear;
+    }
+    match best {
+        // the cubic's root lies within its range, so before any unrefined prediction
+        Some((s, pair, err)) => Prediction {
+            x: cur.x + s,
+            pair,
+            bounded: false,
+            error: Some(err),
+        },
+        // no pair closes within the cubic's range: the linear prediction, if beyond it
+        None if linear.x - cur.x > range => linear,
+        // else the end of the range, probed as a bound (nothing closes before it)
+        None => Prediction {
+            x: cur.x + range,
+            pair: linear.pair,
+            bounded: true,
+            error: None,
+        },
+    }
+}
+
+/// The gap |r_ij| − (R_i + R_j) of a pair in `p` (nearest image, R_s).
+fn pair_gap(p: &Packing, (i, j): (u32, u32)) -> Real {
+    let (a, b) = (p.frac[i as usize], p.frac[j as usize]);
+    let r = p.cell.min_image([a[0] - b[0], a[1] - b[1]]);
+    r[0].hypot(r[1]) - p.radii[i as usize] - p.radii[j as usize]
+}
+
+/// The strain inside a bracket where the first of `pairs` (the pairs that changed between
+/// `lo` and `hi`) changes, with its estimated error (schedule units): the root of the
+/// quadratic through the pair's gap and slope at `lo` (from `lo_sample`) and its gap at `hi`,
+/// its error estimated as the distance to the secant's root. Only pairs with a slope at `lo`
+/// (network pairs listed there) whose gap changes sign, and roots at least a bracket
+/// tolerance `tol` above `lo` and below `hi`, count; `None` if there is none (a former rattler
+/// joining, a rattler created without a contact lost).
+fn bracket_root(
+    lo: &RelaxedState,
+    hi: &RelaxedState,
+    lo_sample: Option<&Sample>,
+    pairs: &[(u32, u32)],
+    tol: Real,
+) -> Option<(Real, Real)> {
+    let w = hi.x - lo.x;
+    let sample = lo_sample.filter(|s| s.x == lo.x)?;
+    let mut best: Option<(Real, Real)> = None;
+    for &pair in pairs {
+        let Some(&(_, d0)) = sample.gaps.get(&pair) else {
+            continue;
+        };
+        let (g0, g1) = (pair_gap(&lo.packing, pair), pair_gap(&hi.packing, pair));
+        if !(g0.is_finite() && g1.is_finite()) || (g0 > 0.0) == (g1 > 0.0) {
+            continue;
+        }
+        let secant = w * g0 / (g0 - g1);
+        let a = (g1 - g0 - d0 * w) / (w * w);
+        let Some(s) = first_root_cubic(g0, d0, a, 0.0, w) else {
+            continue;
+        };
+        let x = lo.x + s;
+        if x > lo.x * (1.0 + tol) && x < hi.x / (1.0 + tol) && best.is_none_or(|(b, _)| x < b) {
+            best = Some((x, (s - secant).abs()));
+        }
+    }
+    best
+}
+
+/// What an event-search probe was for (one relaxation each).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Purpose {
+    /// Just below a prediction precise enough to bracket it with one more probe.
+    Below,
+    /// At x_lo·(1 + bracket_tol): the probe that closes the bracket above.
+    End,
+    /// Short of an imprecise prediction, to predict again from there.
+    Approach,
+    /// The completeness bound of the prediction (nothing unlisted closes below it).
+    Bound,
+    /// A predicted probe inside a bracket (after a probe showed a change).
+    InBracket,
+    /// A bisection probe (geometric midpoint of the bracket).
+    Bisect,
+    /// A stepping step (the prediction failed or kept falling short).
+    Step,
+}
+
+/// The relaxations of the event search by [`Purpose`], with how many of each showed the change.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ProbeCounts {
+    /// Probes per purpose, indexed by [`ProbeCounts::index`].
+    pub probes: [usize; 7],
+    /// Of those, the probes that showed a change (closed or narrowed a bracket).
+    pub changed: [usize; 7],
+    /// Searches that ended with a bracket.
+    pub searches: usize,
+}
+
+impl ProbeCounts {
+    /// Every purpose, in the order of the arrays.
+    pub const PURPOSES: [Purpose; 7] = [
+        Purpose::Below,
+        Purpose::End,
+        Purpose::Approach,
+        Purpose::Bound,
+        Purpose::InBracket,
+        Purpose::Bisect,
+        Purpose::Step,
+    ];
+
+    /// The array index of `p`.
+    pub fn index(p: Purpose) -> usize {
+        Self::PURPOSES
+            .iter()
+            .position(|&q| q == p)
+            .expect("every purpose is listed")
+    }
+
+    /// Relaxations of the searches themselves (every purpose).
+    pub fn total(&self) -> usize {
+        self.probes.iter().sum()
+    }
+
+    /// Add another run's counts.
+    pub fn add(&mut self, o: &ProbeCounts) {
+        for k in 0..7 {
+            self.probes[k] += o.probes[k];
+            self.changed[k] += o.changed[k];
+        }
+        self.searches += o.searches;
+    }
+}
+
+impl Purpose {
+    /// Lower-case name for tables.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Purpose::Below => "below",
+            Purpose::End => "end",
+            Purpose::Approach => "approach",
+            Purpose::Bound => "bound",
+            Purpose::InBracket => "in_bracket",
+            Purpose::Bisect => "bisect",
+            Purpose::Step => "step",
+        }
+    }
 }
 
 /// A prediction made during the current search, kept to learn the error model.
@@ -110,6 +396,8 @@ pub struct EventSearch {
     pub predictions: usize,
     /// Number of predictions that failed (fell back to a stepping step).
     pub failed: usize,
+    /// The search's relaxations by purpose.
+    pub counts: ProbeCounts,
 }
 
 impl EventSearch {
@@ -121,6 +409,7 @@ impl EventSearch {
             curvature: Vec::new(),
             predictions: 0,
             failed: 0,
+            counts: ProbeCounts::default(),
         }
     }
 
@@ -142,13 +431,20 @@ impl EventSearch {
     }
 
     /// Predict from `lo`, counting failures as `None`.
-    fn predict_from(&mut self, lo: &RelaxedState, scale: Real) -> Option<Prediction> {
+    fn predict_from(
+        &mut self,
+        lo: &RelaxedState,
+        scale: Real,
+    ) -> (Option<Prediction>, Option<Sample>) {
         self.predictions += 1;
-        let p = predict(lo, scale, &self.response).ok().flatten();
+        let (p, sample) = match predict(lo, scale, &self.response) {
+            Ok((p, s)) => (p, Some(s)),
+            Err(_) => (None, None),
+        };
         if p.is_none() {
             self.failed += 1;
         }
-        p
+        (p, sample)
     }
 
     /// The next probe from `lo` (and the bracket's upper end `hi`, once there is one).
@@ -159,7 +455,7 @@ impl EventSearch {
         hi: Option<&RelaxedState>,
         pred: Option<&Prediction>,
         predicted_run: usize,
-    ) -> (Real, Phase) {
+    ) -> (Real, Purpose) {
         let sch = search.schedule;
         let tol = sch.bracket_tol;
         let stepping = || {
@@ -176,35 +472,39 @@ impl EventSearch {
         };
         let Some(p) = pred.filter(|p| p.x > lo.x) else {
             return match hi {
-                Some(h) => (midpoint(lo.x, h.x), Phase::Bisect),
-                None => (stepping(), Phase::Step),
+                Some(h) => (midpoint(lo.x, h.x), Purpose::Bisect),
+                None => (stepping(), Purpose::Step),
             };
         };
         if hi.is_none() && predicted_run >= MAX_PREDICTED {
-            return (stepping(), Phase::Step);
+            return (stepping(), Purpose::Step);
         }
-        let x = if p.bounded {
-            p.x
+        let (x, purpose) = if p.bounded {
+            (p.x, Purpose::Bound)
         } else {
             let delta = p.x - lo.x;
-            let margin = SAFETY * self.error(delta);
+            let margin = match p.error {
+                Some(e) => SAFETY * e,
+                None => (SAFETY * self.error(delta)).max(LINEAR_MARGIN * delta),
+            };
             let end = lo.x * (1.0 + tol);
             if p.x + margin <= end {
-                end
+                (end, Purpose::End)
             } else if margin <= 0.5 * tol * p.x {
                 let below = p.x / (1.0 + tol).sqrt();
                 if below > lo.x {
-                    below
+                    (below, Purpose::Below)
                 } else {
-                    end
+                    (end, Purpose::End)
                 }
             } else {
-                (p.x - margin).max(lo.x + 0.5 * delta)
+                ((p.x - margin).max(lo.x + 0.5 * delta), Purpose::Approach)
             }
         };
         match hi {
-            Some(h) if !(x > lo.x && x < h.x) => (midpoint(lo.x, h.x), Phase::Bisect),
-            _ => (x, Phase::Predict),
+            Some(h) if !(x > lo.x && x < h.x) => (midpoint(lo.x, h.x), Purpose::Bisect),
+            Some(_) if purpose != Purpose::End => (x, Purpose::InBracket),
+            _ => (x, purpose),
         }
     }
 
@@ -222,17 +522,37 @@ impl EventSearch {
         let mut lo = last;
         let mut hi: Option<RelaxedState> = None;
         let mut pred: Option<Option<Prediction>> = None;
+        let mut prev_sample: Option<Sample> = None;
+        let mut lo_sample: Option<Sample> = None;
         let (mut predicted_run, mut in_bracket) = (0usize, 0usize);
+        // the strain of the state each probe was relaxed from, for the upper end's
+        let mut hi_base = Real::NAN;
         loop {
+            // a bracket closes only against a changed state relaxed from its lower end; a
+            // change that the path from closer below no longer shows at that strain (it came
+            // from a longer jump, across a bistable window) is dropped
+            let mut close_at = None;
             if let Some(h) = &hi {
-                if h.x <= lo.x * (1.0 + tol) {
-                    break;
+                if h.x <= lo.x {
+                    hi = None;
+                    in_bracket = 0;
+                } else if h.x <= lo.x * (1.0 + tol) {
+                    if hi_base == lo.x {
+                        break;
+                    }
+                    close_at = Some(h.x);
                 }
             }
             let allowed = hi.is_none() || in_bracket < BRACKET_PREDICTIONS;
             if pred.is_none() && allowed {
-                let p = self.predict_from(&lo, scale);
-                if let Some(p) = p.filter(|p| !p.bounded) {
+                let (lin, sample) = self.predict_from(&lo, scale);
+                let p = match (lin, &prev_sample, &sample) {
+                    (Some(l), Some(a), Some(b)) => Some(refine(a, b, l)),
+                    _ => lin,
+                };
+                prev_sample = sample.clone();
+                lo_sample = sample;
+                if let Some(p) = lin.filter(|p| !p.bounded) {
                     // the previous prediction of the same pair, from farther away
                     if let Some(m) = made
                         .last()
@@ -250,9 +570,34 @@ impl EventSearch {
                 }
                 pred = Some(p);
             }
-            let current = if allowed { pred.flatten() } else { None };
-            let (mut x, phase) =
-                self.next_probe(search, &lo, hi.as_ref(), current.as_ref(), predicted_run);
+            let mut current = if allowed { pred.flatten() } else { None };
+            let inside =
+                |p: &Prediction, h: &RelaxedState| p.error.is_some() && p.x > lo.x && p.x < h.x;
+            if let (Some(h), true) = (&hi, allowed) {
+                let pairs = super::classify(search.reference, &h.analysis)
+                    .map(|c| [c.made, c.broken].concat())
+                    .unwrap_or_default();
+                let refined_inside = current.as_ref().is_some_and(|p| inside(p, h));
+                if let Some((x, err)) = bracket_root(&lo, h, lo_sample.as_ref(), &pairs, tol)
+                    .filter(|_| !refined_inside)
+                {
+                    current = Some(Prediction {
+                        x,
+                        pair: pairs[0],
+                        bounded: false,
+                        error: Some(err),
+                    });
+                }
+            }
+            let (mut x, purpose) = match close_at {
+                Some(x) => (x, Purpose::End),
+                None => self.next_probe(search, &lo, hi.as_ref(), current.as_ref(), predicted_run),
+            };
+            let phase = match purpose {
+                Purpose::Bisect => Phase::Bisect,
+                Purpose::Step => Phase::Step,
+                _ => Phase::Predict,
+            };
             if hi.is_none() && x > sch.max_strain {
                 if lo.x >= sch.max_strain {
                     return Ok(SearchEnd::Stop(super::StopReason::MaxStrain));
@@ -269,7 +614,11 @@ impl EventSearch {
                 Ok(s) => s,
                 Err(reason) => return Ok(SearchEnd::Stop(reason)),
             };
+            let k = ProbeCounts::index(purpose);
+            self.counts.probes[k] += 1;
             if search.changed(&s) {
+                self.counts.changed[k] += 1;
+                hi_base = lo.x;
                 hi = Some(s);
             } else {
                 search.fit_point(&s);
@@ -277,6 +626,7 @@ impl EventSearch {
                 pred = None;
             }
         }
+        self.counts.searches += 1;
         let hi = hi.expect("the loop ends with a bracket");
         // learn from the predictions of a pair that took part in the change
         let x_star = 0.5 * (lo.x + hi.x);
