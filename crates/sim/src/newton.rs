@@ -32,7 +32,12 @@
 //! with its neighbours held) is nudged by 1e-3 R_s along the unstable direction, and the
 //! instability then plays out within the same relaxation (typically an avalanche that FIRE
 //! finishes): a contact change of this kind is one event, not a break followed by a second
-//! change at the next strain. [`Relaxation::nudges`] counts the nudges.
+//! change at the next strain. When a neighbour it does not touch lies closer than that along
+//! the direction (a particle caged between near neighbours, as when a symmetric cross of two
+//! collinear pairs loses one pair's load), the nudge stops just inside contact with it: the
+//! tipped minimum is that contact, within the gap of the saddle, and a full nudge would drive
+//! the particle into the neighbour, from where Newton climbs back to the saddle (the last
+//! `not_converged` cause of issue 9). [`Relaxation::nudges`] counts the nudges.
 //!
 //! **Convergence** uses the same criterion as [`crate::fire`]: the largest net force on a
 //! non-rattler divided by the mean contact force must fall below max(force_tol, c·ε·L/f̄),
@@ -257,7 +262,8 @@ impl Newton {
                     }
                     // a rattler still carries load: at an unstable point it is nudged off
                     // it; otherwise Newton goes on and pushes it out of its overlaps
-                    if !nudged && nudge_unstable_rattler(p, pot, &cs, &ra, &self.eval, load_tol) {
+                    if !nudged && nudge_unstable_rattler(p, nl, pot, &cs, &ra, &self.eval, load_tol)
+                    {
                         nudges += 1;
                         nudged = true;
                         nl.update(p)?;
@@ -527,11 +533,15 @@ pub(crate) fn rattler_load<P: PairPotential>(
 /// [`fire::RATTLER_FORCE_TOL`]·f̄, it carries load (a contact force of at least `tol`·f̄) and
 /// the exact 2×2 Hessian of its loaded contacts (neighbours held fixed),
 /// Σ u''·n̂n̂ᵀ + (u'/r)·(I − n̂n̂ᵀ), has a negative eigenvalue — two (nearly) collinear loaded
-/// contacts, whose tangential terms u'/r < 0 make it tip sideways. It moves by [`NUDGE`]
-/// along the eigenvector, towards its net force, or else away from its unloaded contacts.
+/// contacts, whose tangential terms u'/r < 0 make it tip sideways. It moves along the
+/// eigenvector, towards its net force, or else away from its unloaded contacts, by [`NUDGE`]
+/// — or, if a neighbour it does not touch blocks that way sooner, just into contact with it
+/// ([`blocked_at`]): the tipped minimum is then that contact, and a longer nudge would only
+/// drive the particle into the neighbour, from where Newton climbs back to the saddle.
 /// Returns whether any rattler moved.
 fn nudge_unstable_rattler<P: PairPotential>(
     p: &mut Packing,
+    nl: &NeighborList,
     pot: &P,
     cs: &[Contact],
     ra: &RattlerAnalysis,
@@ -569,7 +579,10 @@ fn nudge_unstable_rattler<P: PairPotential>(
         }
     }
     let c = p.cell;
-    let mut moved = false;
+    // overshoot past the blocking contact: a small overlap that Newton relaxes, well above
+    // the positions' round-off ε·L
+    let round_off = Real::EPSILON * c.lxx().max(c.lyy());
+    let mut moves = Vec::new();
     for m in 0..n {
         let f = e.forces[m];
         if !loaded[m] || f[0].hypot(f[1]) > fire::RATTLER_FORCE_TOL * fmean {
@@ -600,11 +613,51 @@ fn nudge_unstable_rattler<P: PairPotential>(
         } else {
             1.0
         };
-        let x = c.to_cart(p.frac[m]);
-        p.frac[m] = c.to_frac([x[0] + s * NUDGE * v[0], x[1] + s * NUDGE * v[1]]);
-        moved = true;
+        let u = [s * v[0], s * v[1]];
+        let step = match blocked_at(p, nl, m, u) {
+            Some(t) if t < NUDGE => (t * (1.0 + NUDGE_OVERSHOOT) + 1e3 * round_off).min(NUDGE),
+            _ => NUDGE,
+        };
+        moves.push((m, [step * u[0], step * u[1]]));
     }
-    moved
+    for &(m, dx) in &moves {
+        let x = c.to_cart(p.frac[m]);
+        p.frac[m] = c.to_frac([x[0] + dx[0], x[1] + dx[1]]);
+    }
+    !moves.is_empty()
+}
+
+/// Relative overshoot of a nudge past the contact that blocks it (see
+/// [`nudge_unstable_rattler`]).
+const NUDGE_OVERSHOOT: Real = 1e-2;
+
+/// How far particle `m` can move along the unit vector `u` (R_s) before it touches a listed
+/// neighbour it does not touch now: the smallest positive root t of |r + t·w| = d over its
+/// pairs with a gap (w = ±u by the pair's orientation), or `None` if no neighbour lies ahead.
+fn blocked_at(p: &Packing, nl: &NeighborList, m: usize, u: [Real; 2]) -> Option<Real> {
+    let c = p.cell;
+    let mut first: Option<Real> = None;
+    for q in nl.pairs() {
+        let (i, j) = (q.i as usize, q.j as usize);
+        let sign = if i == m {
+            1.0
+        } else if j == m {
+            -1.0
+        } else {
+            continue;
+        };
+        let (si, sj) = (p.frac[i], p.frac[j]);
+        let r = c.to_cart([si[0] - sj[0] + q.shift()[0], si[1] - sj[1] + q.shift()[1]]);
+        let gap2 = r[0] * r[0] + r[1] * r[1] - q.d * q.d;
+        let b = sign * (r[0] * u[0] + r[1] * u[1]);
+        if !(gap2 > 0.0) || !(b < 0.0) || b * b < gap2 {
+            continue; // in contact, moving apart, or passing by
+        }
+        // t² + 2bt + gap2 = 0, smaller root, in the form without cancellation
+        let t = gap2 / (-b + (b * b - gap2).sqrt());
+        first = Some(first.map_or(t, |f: Real| f.min(t)));
+    }
+    first
 }
 
 /// Translate all particles so that the centroid of the network (the non-rattlers of `ra`, or

@@ -1,0 +1,70 @@
+//! Contact-change searches that once ended badly, on the packings that showed it
+//! (tests/data, see its README for how each was made).
+
+use jamkit_core::Packing;
+use jamkit_sim::shear::{
+    find_changes, ChangeEvent, ChangeKind, ShearObserver, ShearParams, StepRecord, StopReason,
+};
+use jamkit_sim::SimError;
+use std::path::Path;
+
+fn data(name: &str) -> Packing {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../tests/data")
+        .join(name);
+    jamkit_io::read_jamkit(&path).unwrap().packing
+}
+
+/// Counts relaxations that did not converge and nudges of loaded rattlers.
+#[derive(Default)]
+struct Watch {
+    unconverged: usize,
+    nudges: usize,
+}
+
+impl ShearObserver for Watch {
+    fn step(&mut self, s: &StepRecord) -> Result<(), SimError> {
+        self.unconverged += !s.relaxation.outcome.converged() as usize;
+        self.nudges += s.relaxation.nudges;
+        Ok(())
+    }
+    fn event(&mut self, _: &ChangeEvent, _: &Packing) -> Result<(), SimError> {
+        Ok(())
+    }
+}
+
+/// Issue 9's last `not_converged` cause (2 of 350 members at N = 16, P0 = 1e-6): in the
+/// second search a bisection probe leaves particle 13 balanced between two collinear loaded
+/// contacts, with its sideways (unstable) direction blocked by particles 2 and 7 about
+/// 1e-9 R_s away. The nudge along that direction used to be 1e-3 R_s, into a neighbour,
+/// and Newton climbed back to the saddle in all four rounds. Now 13 tips into contact with
+/// one of them: the second change is the break of the other one, and the search completes.
+#[test]
+fn a_loaded_rattler_caged_by_near_neighbours_does_not_stop_the_search() {
+    let p = data("N16-P1e-6-s9-00123.jamkit");
+    let params = ShearParams {
+        changes: 5,
+        ..Default::default()
+    };
+    let mut watch = Watch::default();
+    let run = find_changes(&p, &params, &mut watch).unwrap();
+    assert_eq!(run.stop, StopReason::Completed, "{:?}", run.stop);
+    assert_eq!(run.events.len(), 5);
+    assert_eq!(watch.unconverged, 0);
+    assert!(watch.nudges >= 1, "the case needs a nudge");
+    let second = &run.events[1].change;
+    assert_eq!(second.kind, ChangeKind::Break, "{second:?}");
+    assert!(second.made.is_empty(), "{second:?}");
+    assert_eq!(second.broken.len(), 1, "{second:?}");
+    let (i, j) = second.broken[0];
+    assert!(
+        j == 13 && (i == 2 || i == 7),
+        "13 loses one of its two near-degenerate contacts: {second:?}"
+    );
+    // the bracket of that change: its post-change strain, as found when this test was made
+    let gamma = run.events[1].after.gamma;
+    assert!(
+        (gamma / 6.967325127161e-5 - 1.0).abs() < 1e-6,
+        "second change at γ = {gamma:e}"
+    );
+}
