@@ -21,6 +21,7 @@ import pyarrow.parquet as pq
 KEYS = {"n": pa.uint32(), "p0": pa.float64(), "seed": pa.uint64(), "index": pa.uint64()}
 U32, U64, I64, F64, B, S = pa.uint32(), pa.uint64(), pa.int64(), pa.float64(), pa.bool_(), pa.string()
 L32 = pa.list_(pa.uint32())
+LS = pa.list_(pa.string())
 COLUMNS = {
     "packings": dict(file=S, pressure=F64, phi=F64, z=F64, contacts=U32, rattlers=U32,
                      excess_contacts=I64, sigma_xx=F64, sigma_yy=F64, sigma_xy=F64, energy=F64,
@@ -28,7 +29,7 @@ COLUMNS = {
                      converged=B, res_force=F64, res_pressure=F64, res_shear=F64, res_tau=F64,
                      tolerance=F64, floor=F64, protocol=S, create_seconds=F64, g0=F64, g2=F64,
                      **{"lambda": F64}, q=F64, changes_found=U32, shear_stop=S, relaxations=U64,
-                     shear_seconds=F64, problems=S),
+                     shear_seconds=F64, problems=S, shear_boundaries=LS, shear_stops=LS),
     "events": dict(event=U32, kind=S, gamma_before=F64, gamma_after=F64, dalpha_after=F64,
                    made_i=L32, made_j=L32, broken_i=L32, broken_j=L32, n_made=U32, n_broken=U32,
                    rattlers_joined=L32, rattlers_created=L32, contacts_after=U32,
@@ -64,7 +65,7 @@ def load(study_dir, table):
     for f in files:
         t = pq.read_table(f)
         meta = {k.decode(): v.decode() for k, v in (t.schema.metadata or {}).items()}
-        check(meta.get("jamkit.schema_version") == "2", f"{f}: schema version {meta.get('jamkit.schema_version')}")
+        check(meta.get("jamkit.schema_version") == "3", f"{f}: schema version {meta.get('jamkit.schema_version')}")
         check(meta.get("jamkit.table") == table, f"{f}: table {meta.get('jamkit.table')}")
         for k in ("jamkit.version", "jamkit.commit", "jamkit.study", "jamkit.seed", "jamkit.schedule",
                   "jamkit.protocol", "jamkit.tolerances", "jamkit.task"):
@@ -105,6 +106,9 @@ def main():
     for _, r in pk.iterrows():
         k = (r.n, r.p0, r.seed, r["index"])
         check(per_member.get(k, 0) == r.changes_found, f"{r.file}: {per_member.get(k, 0)} events, changes_found {r.changes_found}")
+        if study.get("changes", 0) > 0:
+            check(list(r.shear_boundaries) == boundaries, f"{r.file}: shear_boundaries {list(r.shear_boundaries)}, study {boundaries}")
+            check(len(r.shear_stops) == len(boundaries) and r.shear_stops[0] == r.shear_stop, f"{r.file}: shear_stops {list(r.shear_stops)}, shear_stop {r.shear_stop}")
     if study.get("response"):
         check((re.state == 0).sum() == members, "response: one state-0 row per member")
         check(len(re) == members + len(ev), f"response: {len(re)} rows for {members} members + {len(ev)} events")

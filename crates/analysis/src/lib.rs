@@ -305,6 +305,26 @@ pub fn report_markdown(title: &str, tables: &StudyTables) -> String {
             problems.join("\n")
         );
     }
+    // how the contact-change searches ended, per boundary condition (typed per-search
+    // stops of the packings table; a study with one boundary lists it alone)
+    let mut stops: Vec<(&str, &str, usize)> = Vec::new();
+    for r in &tables.packings {
+        for (b, stop) in r.shear_boundaries.iter().zip(&r.shear_stops) {
+            match stops.iter_mut().find(|(x, y, _)| x == b && y == stop) {
+                Some(e) => e.2 += 1,
+                None => stops.push((b, stop, 1)),
+            }
+        }
+    }
+    if !stops.is_empty() {
+        stops.sort();
+        let _ = writeln!(s, "\n## Contact-change searches\n");
+        let _ = writeln!(s, "| boundary | stop | members |");
+        let _ = writeln!(s, "|---|---|---|");
+        for (b, stop, k) in &stops {
+            let _ = writeln!(s, "| {b} | {stop} | {k} |");
+        }
+    }
     let _ = writeln!(s, "\n## Shear modulus\n");
     let _ = writeln!(
         s,
@@ -379,6 +399,8 @@ mod tests {
             g0: Some(0.1),
             changes_found: 1,
             shear_stop: Some("completed".into()),
+            shear_boundaries: vec!["fixed-area".into()],
+            shear_stops: vec!["completed".into()],
             ..Default::default()
         });
         t.events.push(EventRow {
@@ -445,6 +467,15 @@ mod tests {
         let md = report_markdown("t", &t);
         assert!(md.contains("| 16 | 1e-3 |"), "{md}");
         assert!(!md.contains("without a result"));
+        assert!(md.contains("| fixed-area | completed | 3 |"), "{md}");
+        // a second boundary whose search stopped unconverged is counted under its name
+        t.packings[2].shear_boundaries.push("fixed-pressure".into());
+        t.packings[2].shear_stops.push("not_converged".into());
+        let md = report_markdown("t", &t);
+        assert!(
+            md.contains("| fixed-pressure | not_converged | 1 |"),
+            "{md}"
+        );
         // member 1's response failed
         t.response.retain(|r| r.index != 1 || r.n != 16);
         t.packings[1].problems = Some("linear response: not rigid".into());

@@ -166,32 +166,7 @@ pub fn run(args: Args) -> Result<()> {
         }
         // a member whose creation or shear did not converge: results written, exit 3 (a
         // response that fails on a floppy post-change state is physics, not a failure)
-        let not_converged =
-            jamkit_sim::shear::StopReason::NotConverged(jamkit_sim::Termination::MaxIterations)
-                .as_str();
-        let problems: Vec<String> = tables
-            .packings
-            .iter()
-            .filter(|r| {
-                // the primary boundary's stop is a column; a search under another boundary
-                // that stopped unconverged is listed in `problems` ("… stopped not converged")
-                !r.converged
-                    || r.shear_stop.as_deref() == Some(not_converged)
-                    || r.problems
-                        .as_deref()
-                        .is_some_and(|p| p.contains("stopped not converged"))
-            })
-            .map(|r| {
-                format!(
-                    "  {} (N = {}, P0 = {:e}, index {}): {}",
-                    r.file,
-                    r.n,
-                    r.p0,
-                    r.index,
-                    r.problems.as_deref().unwrap_or("did not converge")
-                )
-            })
-            .collect();
+        let problems = unconverged_members(&tables);
         if !problems.is_empty() {
             const SHOWN: usize = 20;
             let more = problems.len().saturating_sub(SHOWN);
@@ -350,4 +325,64 @@ pub fn run_report(args: ReportArgs) -> Result<()> {
     println!("{}", std::fs::read_to_string(args.dir.join("report.md"))?);
     println!("report: {}", report.display());
     Ok(())
+}
+
+/// One line per member whose creation did not converge or one of whose contact-change
+/// searches (one per boundary condition, the typed `shear_stops` column) stopped
+/// `not_converged`, naming the member and its recorded problems.
+fn unconverged_members(tables: &StudyTables) -> Vec<String> {
+    let not_converged =
+        jamkit_sim::shear::StopReason::NotConverged(jamkit_sim::Termination::MaxIterations)
+            .as_str();
+    tables
+        .packings
+        .iter()
+        .filter(|r| !r.converged || r.shear_stops.iter().any(|s| s == not_converged))
+        .map(|r| {
+            format!(
+                "  {} (N = {}, P0 = {:e}, index {}): {}",
+                r.file,
+                r.n,
+                r.p0,
+                r.index,
+                r.problems.as_deref().unwrap_or("did not converge")
+            )
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use jamkit_io::tables::PackingRow;
+
+    #[test]
+    fn a_search_under_any_boundary_that_stopped_unconverged_is_named() {
+        let row = |index: u64, stops: &[&str]| PackingRow {
+            n: 16,
+            p0: 1e-3,
+            index,
+            file: format!("m{index}"),
+            converged: true,
+            shear_boundaries: ["fixed-area", "fixed-pressure"][..stops.len()]
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
+            shear_stops: stops.iter().map(|s| s.to_string()).collect(),
+            ..Default::default()
+        };
+        let mut t = StudyTables::default();
+        t.packings.push(row(0, &["completed", "lost_rigidity"]));
+        t.packings.push(row(1, &["completed", "not_converged"]));
+        t.packings.push(row(2, &["not_converged"]));
+        t.packings.push(row(3, &[]));
+        let mut bad = row(4, &["completed"]);
+        bad.converged = false;
+        t.packings.push(bad);
+        let named = unconverged_members(&t);
+        assert_eq!(named.len(), 3, "{named:?}");
+        for (line, m) in named.iter().zip(["m1", "m2", "m4"]) {
+            assert!(line.starts_with(&format!("  {m} ")), "{line}");
+        }
+    }
 }

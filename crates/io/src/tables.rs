@@ -26,7 +26,7 @@
 //! energies k·R_s², times s. Particle indices are 0-based.
 
 use crate::{write_atomic, IoError};
-use arrow_array::builder::{ListBuilder, UInt32Builder};
+use arrow_array::builder::{ListBuilder, StringBuilder, UInt32Builder};
 use arrow_array::{
     Array, ArrayRef, BooleanArray, Float64Array, Int64Array, ListArray, RecordBatch, StringArray,
     UInt32Array, UInt64Array,
@@ -42,7 +42,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 /// Version of the table schemas. Readers refuse files of another version.
-pub const SCHEMA_VERSION: u32 = 2;
+pub const SCHEMA_VERSION: u32 = 3;
 
 /// Metadata key of the schema version.
 pub const KEY_SCHEMA_VERSION: &str = "jamkit.schema_version";
@@ -227,6 +227,34 @@ impl Column for Vec<u32> {
     }
 }
 
+impl Column for Vec<String> {
+    fn data_type() -> DataType {
+        DataType::List(Arc::new(Field::new("item", DataType::Utf8, true)))
+    }
+    fn to_array(values: Vec<Self>) -> ArrayRef {
+        let mut b = ListBuilder::new(StringBuilder::new());
+        for v in values {
+            for x in v {
+                b.values().append_value(x);
+            }
+            b.append(true);
+        }
+        Arc::new(b.finish())
+    }
+    fn from_array(a: &dyn Array) -> Result<Vec<Self>, String> {
+        let l = downcast::<ListArray>(a, "list<string>")?;
+        no_nulls(a)?;
+        (0..l.len())
+            .map(|i| {
+                let v = l.value(i);
+                let x = downcast::<StringArray>(v.as_ref(), "list<string>")?;
+                no_nulls(x)?;
+                Ok(x.iter().map(|s| s.unwrap_or_default().to_owned()).collect())
+            })
+            .collect()
+    }
+}
+
 /// One row type of a stored table.
 pub trait TableRow: Sized + Clone {
     /// The table's name (`packings`, `events`, …).
@@ -396,6 +424,12 @@ table! {
         shear_seconds: Option<f64>,
         /// Stages that gave no result, with the reason (`; `-separated); null if none.
         problems: Option<String>,
+        /// The boundary conditions of the member's contact-change searches, in the study's
+        /// order (the primary first; names as in `events.boundary`); empty without searches.
+        shear_boundaries: Vec<String>,
+        /// Why each of those searches ended (`completed`, `max_strain`, `lost_rigidity`,
+        /// `not_converged`), aligned with `shear_boundaries`.
+        shear_stops: Vec<String>,
     }
 }
 

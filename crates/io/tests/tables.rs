@@ -107,6 +107,8 @@ fn packing(n: u32, p0: f64, index: u64) -> PackingRow {
         relaxations: 50,
         shear_seconds: Some(0.5),
         problems: None,
+        shear_boundaries: vec!["fixed-area".into(), "fixed-pressure".into()],
+        shear_stops: vec!["completed".into(), "not_converged".into()],
     }
 }
 

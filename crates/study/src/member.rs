@@ -324,6 +324,8 @@ fn packing_row(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Packi
         relaxations: 0,
         shear_seconds: None,
         problems: None,
+        shear_boundaries: Vec::new(),
+        shear_stops: Vec::new(),
     })
 }
 
@@ -379,6 +381,8 @@ pub fn run_on(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Member
     }
     let t = Instant::now();
     let primary = study.boundary.first().copied().unwrap_or_default();
+    // every search's stop by boundary, the primary first (filled in below)
+    let mut secondary_stops: Vec<(Boundary, StopReason)> = Vec::new();
     // the searches under the other boundary conditions: their events and stress rows only
     for &b in study.boundary.iter().skip(1).filter(|_| study.changes > 0) {
         let params = ShearParams {
@@ -399,6 +403,7 @@ pub fn run_on(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Member
                 run.events.len()
             ));
         }
+        secondary_stops.push((b, run.stop));
         stress.extend(obs.stress);
         events.extend(run.events.iter().map(|e| event_row(key, e, b)));
     }
@@ -422,6 +427,10 @@ pub fn run_on(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Member
         packing.q = run.fit.map(|f| f.q);
         packing.changes_found = run.events.len() as u32;
         packing.shear_stop = Some(run.stop.as_str().into());
+        for (b, stop) in std::iter::once((primary, run.stop)).chain(secondary_stops) {
+            packing.shear_boundaries.push(b.as_str().into());
+            packing.shear_stops.push(stop.as_str().into());
+        }
         packing.relaxations = run.relaxations as u64;
         if matches!(run.stop, StopReason::NotConverged(_)) {
             problems.push(format!(
