@@ -68,3 +68,30 @@ fn a_loaded_rattler_caged_by_near_neighbours_does_not_stop_the_search() {
         "second change at γ = {gamma:e}"
     );
 }
+
+/// The one `not_converged` of a 9,000-member study on the code before the blocked-nudge fix
+/// (N = 16, 32, 64 × P0 = 1e-6 … 1e-1, 500 each, seed 11, 5 changes): after the first
+/// change (a break of six contacts, N_c 32 → 26) a bisection probe of the second search left
+/// a rattler carrying 1.05 f̄ after all four nudge rounds. Now the second change is found —
+/// a break of four contacts of particle 0, to N_c = 22 — and the network is no longer rigid.
+#[test]
+fn a_loaded_rattler_after_a_six_contact_break_does_not_stop_the_search() {
+    let p = data("N16-P1e-6-s11-00134.jamkit");
+    let params = ShearParams {
+        changes: 5,
+        ..Default::default()
+    };
+    let mut watch = Watch::default();
+    let run = find_changes(&p, &params, &mut watch).unwrap();
+    assert_eq!(run.stop, StopReason::LostRigidity, "{:?}", run.stop);
+    assert_eq!(run.events.len(), 2);
+    assert_eq!(watch.unconverged, 0);
+    let second = &run.events[1].change;
+    assert_eq!(second.kind, ChangeKind::Break, "{second:?}");
+    assert_eq!(second.broken, vec![(0, 8), (0, 9), (0, 11), (0, 14)]);
+    let gamma = run.events[1].after.gamma;
+    assert!(
+        (gamma / 1.028829387285e-5 - 1.0).abs() < 1e-6,
+        "second change at γ = {gamma:e}"
+    );
+}
