@@ -282,7 +282,49 @@ pub fn minimize_until<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>
     pot: &P,
     mode: BoxMode,
     params: &FireParams,
+    stop: S,
+) -> Result<Outcome, SimError> {
+    minimize_observed(p, nl, pot, mode, params, stop, |_, _, _| {})
+}
+
+/// The integrator's state at one FIRE iteration, for diagnostics ([`minimize_observed`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FireStep {
+    /// Iteration number (1 for the first step).
+    pub iter: usize,
+    /// The time step about to be taken (√(m/k)).
+    pub dt: Real,
+    /// The mixing α about to be applied.
+    pub alpha: Real,
+    /// Power F·v before the step (particles and box), k·R_s/√(m/k).
+    pub power: Real,
+    /// The box's share Σ w_k·f_k of the power.
+    pub box_power: Real,
+    /// Σ|v_i|² of the particles before the step (R_s²·k/m).
+    pub particle_v2: Real,
+    /// Σ w_k² of the three box coordinates ξ = L·ε before the step (same units).
+    pub box_v2: Real,
+    /// The generalised box forces −∂H/∂ξ (k·R_s).
+    pub box_force: [Real; 3],
+    /// Whether this iteration was an uphill step (P ≤ 0): velocities were zeroed.
+    pub restart: bool,
+}
+
+/// [`minimize_until`] with an observer called every iteration (after the convergence and
+/// stop tests, before the step) with the state, its evaluation and the integrator's state.
+/// On an uphill step the state passed is the one after the half step back.
+pub fn minimize_observed<
+    P: PairPotential,
+    S: FnMut(&Packing, &Evaluation) -> bool,
+    O: FnMut(&Packing, &Evaluation, &FireStep),
+>(
+    p: &mut Packing,
+    nl: &mut NeighborList,
+    pot: &P,
+    mode: BoxMode,
+    params: &FireParams,
     mut stop: S,
+    mut observe: O,
 ) -> Result<Outcome, SimError> {
     params.validate()?;
     p.validate()?;
@@ -350,6 +392,7 @@ pub fn minimize_until<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>
         } else {
             [0.0; 3]
         };
+        let (particle_v2, particle_power) = (v2, power);
         for k in 0..3 {
             power += wbox[k] * fbox[k];
             f2 += fbox[k] * fbox[k];
@@ -385,6 +428,7 @@ pub fn minimize_until<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>
         }
         iter += 1;
         let mut vf = power;
+        let (power0, box_v2) = (power, v2 - particle_v2);
         if power > 0.0 {
             n_pos += 1;
             if n_pos > params.n_delay {
@@ -403,6 +447,21 @@ pub fn minimize_until<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>
             v2 = 0.0;
             vf = 0.0;
         }
+        observe(
+            p,
+            e,
+            &FireStep {
+                iter,
+                dt,
+                alpha,
+                power: power0,
+                box_power: power0 - particle_power,
+                particle_v2,
+                box_v2,
+                box_force: fbox,
+                restart: n_pos == 0,
+            },
+        );
         // semi-implicit Euler v' = v + dt·F, mixed towards F: v'' = (1−α)v' + α|v'|F̂, then
         // x += dt·v''. |v'|² = v² + 2dt v·F + dt² F² needs no extra pass.
         let vnew2 = (v2 + 2.0 * dt * vf + dt * dt * f2).max(0.0);

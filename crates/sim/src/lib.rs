@@ -18,4 +18,7 @@ pub mod shear;
 
 pub use boundary::Boundary;
 pub use error::SimError;
-pub use fire::{minimize, minimize_until, BoxMode, FireParams, Outcome, Residuals, Termination};
+pub use fire::{
+    minimize, minimize_observed, minimize_until, BoxMode, FireParams, FireStep, Outcome, Residuals,
+    Termination,
+};
