@@ -45,6 +45,8 @@ pub fn evaluate_into<P: PairPotential>(
 ///
 /// Why this is possible: the list is sorted by (i, j) with i < j, so once the pass has moved
 /// beyond first index i, no later pair touches any particle k ≤ i.
+// inlined into the caller, so that a caller's reductions in `finalize` stay in registers
+#[inline(always)]
 pub fn evaluate_with<P: PairPotential, F: FnMut(usize, [Real; 2])>(
     p: &Packing,
     nl: &NeighborList,
@@ -57,6 +59,8 @@ pub fn evaluate_with<P: PairPotential, F: FnMut(usize, [Real; 2])>(
 
 /// [`evaluate_with`] without energy and virial (left at zero): forces, contact count and
 /// Σ|u'| only, for minimisation at fixed box, where nothing else is read.
+// inlined into the caller, so that a caller's reductions in `finalize` stay in registers
+#[inline(always)]
 pub fn evaluate_forces_with<P: PairPotential, F: FnMut(usize, [Real; 2])>(
     p: &Packing,
     nl: &NeighborList,
