@@ -64,6 +64,16 @@ fn thread_cpu_seconds() -> Option<f64> {
     Some(ticks / 100.0)
 }
 
+/// CPU time of the whole process, all threads (s), from /proc/self/stat (Linux; 10 ms
+/// ticks): the cost of a multi-threaded case, beside its wall time.
+fn process_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
+}
+
 /// Run the benchmarks.
 pub fn run(args: Args) -> Result<()> {
     let wants = |g: Group| (args.only == Group::All && g != Group::Large) || args.only == g;
@@ -234,25 +244,27 @@ fn same_minimum(a: &Packing, b: &Packing) -> Result<Real> {
     Ok(worst.max(dbox))
 }
 
-/// The large cases, on `--threads` threads (wall time): creation with the Newton tail, peak
-/// memory, and the time to the first contact change under shear (`shear --changes 1`) and of
-/// the linear response of the packing made.
+/// The large cases, on `--threads` threads: creation with the Newton tail, the first contact
+/// change under shear (`shear --changes 1`) and the linear response of the packing made, each
+/// as wall time and CPU time of the whole process (all threads), and the case's peak resident
+/// memory. By default N = 1024 at P0 = 1e-7 (the first contact change near jamming); with
+/// `--full` also N = 16384 at P0 = 1e-5 and 1e-6 and N = 65536 at 1e-5.
 fn bench_large(args: &Args) -> Result<()> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads)
         .build()?;
     println!(
-        "{:<8} {:>6} {:>8} {:>8} {:>10} {:>12} {:>8} {:>10} {:>12} {:>10} {:>12}",
+        "{:<8} {:>6} {:>8} {:>8} {:>16} {:>12} {:>8} {:>16} {:>12} {:>16} {:>10}",
         "case",
         "N",
         "P0",
         "threads",
-        "create s",
+        "create wall/cpu",
         "fire it+nwt",
         "conv",
-        "shear s",
+        "shear wall/cpu",
         "first γ",
-        "response s",
+        "resp. wall/cpu",
         "peak MiB"
     );
     let mut cases: Vec<(usize, Real, bool)> = vec![(1024, 1e-7, true)];
@@ -263,29 +275,36 @@ fn bench_large(args: &Args) -> Result<()> {
             (65536, 1e-5, true),
         ]);
     }
+    // wall and process CPU seconds (all threads) of one phase
+    let phase = |t: Instant, cpu0: Option<f64>| {
+        let wall = t.elapsed().as_secs_f64();
+        let cpu = cpu0
+            .and_then(|c| process_cpu_seconds().map(|d| d - c))
+            .unwrap_or(f64::NAN);
+        format!("{wall:.2}/{cpu:.2}")
+    };
     for (n, p0, shear) in cases {
+        // "5" resets the peak RSS counter to the current RSS (Linux ≥ 4.0), so the peak
+        // printed is this case's; harmless if refused
+        let _ = std::fs::write("/proc/self/clear_refs", "5");
         let mut params = CreateParams::new(n, p0, 1, 0);
         params.protocol = Protocol::Newton;
-        let (c, secs) = pool.install(|| -> Result<(Created, f64)> {
-            let t = Instant::now();
-            let c = create(&params)?;
-            Ok((c, t.elapsed().as_secs_f64()))
-        })?;
+        let (t, cpu0) = (Instant::now(), process_cpu_seconds());
+        let c = pool.install(|| create(&params))?;
+        let create_s = phase(t, cpu0);
         let (shear_s, gamma) = if shear {
-            pool.install(|| -> Result<(f64, Real)> {
-                let sp = ShearParams {
-                    changes: 1,
-                    ..Default::default()
-                };
-                let t = Instant::now();
-                let run = find_changes(&c.packing, &sp, &mut NoObserver)?;
-                let g = run.events.first().map_or(Real::NAN, |e| e.after.gamma);
-                Ok((t.elapsed().as_secs_f64(), g))
-            })?
+            let sp = ShearParams {
+                changes: 1,
+                ..Default::default()
+            };
+            let (t, cpu0) = (Instant::now(), process_cpu_seconds());
+            let run = pool.install(|| find_changes(&c.packing, &sp, &mut NoObserver))?;
+            let g = run.events.first().map_or(Real::NAN, |e| e.after.gamma);
+            (phase(t, cpu0), g)
         } else {
-            (Real::NAN, Real::NAN)
+            ("-".into(), Real::NAN)
         };
-        let t = Instant::now();
+        let (t, cpu0) = (Instant::now(), process_cpu_seconds());
         let resp = pool.install(|| {
             jamkit_sim::response::linear_response(
                 &c.packing,
@@ -293,20 +312,20 @@ fn bench_large(args: &Args) -> Result<()> {
                 &Default::default(),
             )
         });
-        let resp_s = t.elapsed().as_secs_f64();
+        let resp_s = phase(t, cpu0);
         println!(
-            "{:<8} {:>6} {:>8.0e} {:>8} {:>10.2} {:>12} {:>8} {:>10.2} {:>12.4e} {:>10} {:>12.0}",
+            "{:<8} {:>6} {:>8.0e} {:>8} {:>16} {:>12} {:>8} {:>16} {:>12.4e} {:>16} {:>10.0}",
             "large",
             n,
             p0,
             args.threads,
-            secs,
+            create_s,
             format!("{}+{}", c.iterations(), c.newton_steps()),
             c.relax.converged(),
             shear_s,
             gamma,
             match resp {
-                Ok(_) => format!("{resp_s:.2}"),
+                Ok(_) => resp_s,
                 Err(e) => format!("err: {e}"),
             },
             proc_status_mib("VmHWM:").unwrap_or(f64::NAN)
