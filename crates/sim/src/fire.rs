@@ -313,11 +313,53 @@ pub fn minimize_until<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>
     params: &FireParams,
     stop: S,
 ) -> Result<Outcome, SimError> {
+    minimize_observed(p, nl, pot, mode, params, stop, |_, _, _| {})
+}
+
+/// The integrator's state at one FIRE iteration, for diagnostics ([`minimize_observed`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FireStep {
+    /// Iteration number (1 for the first step).
+    pub iter: usize,
+    /// The time step about to be taken (√(m/k)).
+    pub dt: Real,
+    /// The mixing α about to be applied.
+    pub alpha: Real,
+    /// Power F·v before the step (particles and box), k·R_s/√(m/k).
+    pub power: Real,
+    /// The box's share Σ w_k·f_k of the power.
+    pub box_power: Real,
+    /// Σ|v_i|² of the particles before the step (R_s²·k/m).
+    pub particle_v2: Real,
+    /// Σ w_k² of the three box coordinates ξ = L·ε before the step (same units).
+    pub box_v2: Real,
+    /// The generalised box forces −∂H/∂ξ (k·R_s).
+    pub box_force: [Real; 3],
+    /// Whether this iteration was an uphill step (P ≤ 0): velocities were zeroed.
+    pub restart: bool,
+}
+
+/// [`minimize_until`] with an observer called every iteration (after the convergence and
+/// stop tests, before the step) with the state, its evaluation and the integrator's state.
+/// On an uphill step the state passed is the one after the half step back.
+pub fn minimize_observed<
+    P: PairPotential,
+    S: FnMut(&Packing, &Evaluation) -> bool,
+    O: FnMut(&Packing, &Evaluation, &FireStep),
+>(
+    p: &mut Packing,
+    nl: &mut NeighborList,
+    pot: &P,
+    mode: BoxMode,
+    params: &FireParams,
+    stop: S,
+    observe: O,
+) -> Result<Outcome, SimError> {
     let kind = match mode {
         BoxMode::Fixed => Kind::Fixed,
         BoxMode::Free => Kind::Free,
     };
-    minimize_kind(p, nl, pot, kind, params, stop)
+    minimize_kind(p, nl, pot, kind, params, stop, observe)
 }
 
 /// Minimise `p` in place with FIRE over the particles and the free box directions `dirs`
@@ -349,17 +391,22 @@ pub fn minimize_boundary<P: PairPotential>(
     } else {
         Kind::Fixed
     };
-    minimize_kind(p, nl, pot, kind, params, |_, _| false)
+    minimize_kind(p, nl, pot, kind, params, |_, _| false, |_, _, _| {})
 }
 
-/// The FIRE loop of [`minimize_until`] and [`minimize_boundary`].
-fn minimize_kind<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>(
+/// The FIRE loop of [`minimize_observed`] and [`minimize_boundary`].
+fn minimize_kind<
+    P: PairPotential,
+    S: FnMut(&Packing, &Evaluation) -> bool,
+    O: FnMut(&Packing, &Evaluation, &FireStep),
+>(
     p: &mut Packing,
     nl: &mut NeighborList,
     pot: &P,
     mode: Kind,
     params: &FireParams,
     mut stop: S,
+    mut observe: O,
 ) -> Result<Outcome, SimError> {
     params.validate()?;
     p.validate()?;
@@ -449,6 +496,7 @@ fn minimize_kind<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>(
         } else {
             [0.0; 3]
         };
+        let (particle_v2, particle_power) = (v2, power);
         for k in 0..3 {
             power += wbox[k] * fbox[k];
             f2 += fbox[k] * fbox[k];
@@ -486,6 +534,7 @@ fn minimize_kind<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>(
         }
         iter += 1;
         let mut vf = power;
+        let (power0, box_v2) = (power, v2 - particle_v2);
         if power > 0.0 {
             n_pos += 1;
             if n_pos > params.n_delay {
@@ -516,6 +565,21 @@ fn minimize_kind<P: PairPotential, S: FnMut(&Packing, &Evaluation) -> bool>(
             v2 = 0.0;
             vf = 0.0;
         }
+        observe(
+            p,
+            e,
+            &FireStep {
+                iter,
+                dt,
+                alpha,
+                power: power0,
+                box_power: power0 - particle_power,
+                particle_v2,
+                box_v2,
+                box_force: fbox,
+                restart: n_pos == 0,
+            },
+        );
         // semi-implicit Euler v' = v + dt·F, mixed towards F: v'' = (1−α)v' + α|v'|F̂, then
         // x += dt·v''. |v'|² = v² + 2dt v·F + dt² F² needs no extra pass.
         let vnew2 = (v2 + 2.0 * dt * vf + dt * dt * f2).max(0.0);

@@ -19,6 +19,6 @@ pub mod shear;
 pub use boundary::Boundary;
 pub use error::SimError;
 pub use fire::{
-    minimize, minimize_boundary, minimize_until, BoxDirections, BoxMode, FireParams, Outcome,
-    Residuals, Termination,
+    minimize, minimize_boundary, minimize_observed, minimize_until, BoxDirections, BoxMode,
+    FireParams, FireStep, Outcome, Residuals, Termination,
 };
