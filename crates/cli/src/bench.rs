@@ -80,7 +80,7 @@ fn process_cpu_seconds() -> Option<f64> {
 /// Run the benchmarks.
 pub fn run(args: Args) -> Result<()> {
     let wants = |g: Group| (args.only == Group::All && g != Group::Large) || args.only == g;
-    println!("jamkit bench (release build, single thread per case)");
+    println!("jamkit bench (release build, single thread per case; the large group on --threads)");
     if wants(Group::Create) {
         bench_create(&args)?;
     }

@@ -55,14 +55,14 @@ pub struct Args {
     #[arg(long, requires = "to_strain", allow_hyphen_values = true, value_parser = crate::values::steps)]
     pub steps: Option<usize>,
     /// Strain variable of the schedule and of --to-strain.
-    #[arg(long, value_enum, default_value_t = Units::Dalpha)]
-    pub units: Units,
+    #[arg(long, value_enum, default_value_t = StrainUnits::DAlpha)]
+    pub units: StrainUnits,
     /// How each search approaches the next change: `step` (the schedule's steps, then
     /// bisection: the reference code's search) or `event` (jump to the linear-response
     /// prediction of the next change, bisection as fallback; the same changes with far fewer
     /// relaxations).
-    #[arg(long, value_enum, default_value_t = Search::Step)]
-    pub search: Search,
+    #[arg(long, value_enum, default_value_t = SearchMode::Step)]
+    pub search: SearchMode,
     /// First strain of the first search (positive, at most 10).
     #[arg(long, default_value = "1e-8", allow_hyphen_values = true, value_parser = crate::values::strain)]
     pub first_strain: f64,
@@ -100,29 +100,6 @@ pub struct Args {
     /// (the unstrained packing, then the packing just after the previous change).
     #[arg(long)]
     pub predict: bool,
-}
-
-/// The search of `--search`.
-#[derive(
-    Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum, Serialize, serde::Deserialize,
-)]
-#[serde(rename_all = "lowercase")]
-pub enum Search {
-    /// Step through the schedule, then bisect (the reference code's search).
-    #[default]
-    Step,
-    /// Jump to the linear-response prediction of the next change.
-    Event,
-}
-
-/// The strain variable of `--units`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Units {
-    /// The reference code's Δα = (1 + δ)·γ.
-    Dalpha,
-    /// The geometric strain γ.
-    Gamma,
 }
 
 /// A linear-response prediction of the next contact change, from the state at `from_gamma`.
@@ -584,10 +561,10 @@ struct Manifest {
     changes: usize,
     to_strain: Option<f64>,
     steps: Option<usize>,
-    units: Units,
+    units: StrainUnits,
     /// The search mode (absent in manifests written before it existed: `step`).
     #[serde(default)]
-    search: Search,
+    search: SearchMode,
     first_strain: f64,
     first_factor: f64,
     later_factor: Option<f64>,
@@ -655,14 +632,10 @@ fn manifest(a: &Args, p: &jamkit_core::Packing, pot: jamkit_core::Potential) -> 
 }
 
 fn parse_params(a: &Args) -> anyhow::Result<ShearParams> {
-    let units = match a.units {
-        Units::Dalpha => StrainUnits::DAlpha,
-        Units::Gamma => StrainUnits::Gamma,
-    };
     let defaults = Schedule::default();
     let mut params = ShearParams {
         schedule: Schedule {
-            units,
+            units: a.units,
             first_strain: a.first_strain,
             first_factor: a.first_factor,
             later_factor: a.later_factor.unwrap_or(defaults.later_factor),
@@ -670,10 +643,7 @@ fn parse_params(a: &Args) -> anyhow::Result<ShearParams> {
             max_strain: a.max_strain,
             ..defaults
         },
-        search: match a.search {
-            Search::Step => SearchMode::Step,
-            Search::Event => SearchMode::Event,
-        },
+        search: a.search,
         changes: a.changes,
         boundary: a.boundary,
         ..Default::default()

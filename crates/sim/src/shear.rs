@@ -86,13 +86,16 @@ use jamkit_core::{
     RattlerAnalysis, Real,
 };
 
-/// The strain variable of a schedule.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// The strain variable of a schedule (`--units`; serialised as "dalpha" / "gamma").
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "lowercase")]
 pub enum StrainUnits {
+    /// The reference code's Δα = (1 + δ)·γ.
+    #[cfg_attr(feature = "clap", value(name = "dalpha"))]
+    DAlpha,
     /// Geometric strain γ = ΔLyx/Lyy.
     Gamma,
-    /// The reference code's Δα = (1 + δ)·γ.
-    DAlpha,
 }
 
 /// The contact-change search schedule (defaults: the reference code's).
@@ -167,8 +170,11 @@ impl Schedule {
     }
 }
 
-/// How a search moves through strain towards the next contact change.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+/// How a search moves through strain towards the next contact change (`--search`, the study
+/// key `search`; serialised as "step" / "event").
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "lowercase")]
 pub enum SearchMode {
     /// Step through the schedule (×`first_factor`, then ×`later_factor`) and bisect: the
     /// reference code's search.

@@ -81,17 +81,6 @@ impl PotentialName {
     }
 }
 
-/// How the shear search approaches each change (see `jamkit_sim::shear::SearchMode`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum SearchName {
-    /// The reference code's schedule: steps, then bisection.
-    #[default]
-    Step,
-    /// Jumps to the linear-response prediction of the next change, bisection as fallback.
-    Event,
-}
-
 /// A study definition (see the module docs for the file format).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -120,7 +109,7 @@ pub struct Study {
     pub response: bool,
     /// Shear search mode.
     #[serde(default)]
-    pub search: SearchName,
+    pub search: jamkit_sim::shear::SearchMode,
     /// Creation protocol.
     #[serde(default = "direct")]
     pub protocol: ProtocolName,
@@ -212,7 +201,7 @@ impl Study {
             count: 20,
             changes: 3,
             response: true,
-            search: SearchName::Step,
+            search: jamkit_sim::shear::SearchMode::Step,
             protocol: ProtocolName::Direct,
             ladder_start: ladder_start(),
             potential: PotentialName::Harmonic,
@@ -376,10 +365,7 @@ impl Study {
 
     /// The shear search mode.
     pub fn search_mode(&self) -> jamkit_sim::shear::SearchMode {
-        match self.search {
-            SearchName::Step => jamkit_sim::shear::SearchMode::Step,
-            SearchName::Event => jamkit_sim::shear::SearchMode::Event,
-        }
+        self.search
     }
 
     /// The creation protocol.
