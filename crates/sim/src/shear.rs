@@ -176,12 +176,12 @@ impl Schedule {
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum SearchMode {
-    /// Step through the schedule (×`first_factor`, then ×`later_factor`) and bisect: the
+    /// Step through the schedule (×first factor, then ×later factor) and bisect: the
     /// reference code's search.
     #[default]
     Step,
     /// Jump from change to change on the linear-response prediction of the next one, with
-    /// bisection as the fallback (see the module docs and [`event`]).
+    /// bisection as the fallback (described in the shear::event module).
     Event,
 }
 
