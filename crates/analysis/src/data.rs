@@ -254,6 +254,9 @@ pub struct StudyData {
     /// the primary one, whose events are also `events`); empty when the events table has
     /// only one boundary condition.
     pub boundaries: Vec<BoundaryPaths>,
+    /// How the contact-change searches ended: (boundary, stop, members), from the packings
+    /// table's per-search stops ([`crate::search_stops`]).
+    pub search_stops: Vec<(String, String, usize)>,
 }
 
 /// One member with its rows gathered.

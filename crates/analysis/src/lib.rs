@@ -261,6 +261,24 @@ fn est(e: &Estimate) -> String {
     }
 }
 
+/// How the contact-change searches ended, per boundary condition: (boundary, stop, members),
+/// sorted, from the typed per-search stops of the packings table (`shear_boundaries`,
+/// `shear_stops`; a study with one boundary lists it alone). Used by `report.md` and the HTML
+/// report alike.
+pub fn search_stops(packings: &[PackingRow]) -> Vec<(String, String, usize)> {
+    let mut stops: Vec<(String, String, usize)> = Vec::new();
+    for r in packings {
+        for (b, stop) in r.shear_boundaries.iter().zip(&r.shear_stops) {
+            match stops.iter_mut().find(|(x, y, _)| x == b && y == stop) {
+                Some(e) => e.2 += 1,
+                None => stops.push((b.clone(), stop.clone(), 1)),
+            }
+        }
+    }
+    stops.sort();
+    stops
+}
+
 /// The study report as Markdown.
 pub fn report_markdown(title: &str, tables: &StudyTables) -> String {
     let ens = ensembles(tables);
@@ -305,19 +323,8 @@ pub fn report_markdown(title: &str, tables: &StudyTables) -> String {
             problems.join("\n")
         );
     }
-    // how the contact-change searches ended, per boundary condition (typed per-search
-    // stops of the packings table; a study with one boundary lists it alone)
-    let mut stops: Vec<(&str, &str, usize)> = Vec::new();
-    for r in &tables.packings {
-        for (b, stop) in r.shear_boundaries.iter().zip(&r.shear_stops) {
-            match stops.iter_mut().find(|(x, y, _)| x == b && y == stop) {
-                Some(e) => e.2 += 1,
-                None => stops.push((b, stop, 1)),
-            }
-        }
-    }
+    let stops = search_stops(&tables.packings);
     if !stops.is_empty() {
-        stops.sort();
         let _ = writeln!(s, "\n## Contact-change searches\n");
         let _ = writeln!(s, "| boundary | stop | members |");
         let _ = writeln!(s, "|---|---|---|");

@@ -78,6 +78,8 @@ pub struct Report {
     pub figures: Vec<Figure>,
     /// Figures the study cannot support: (paper label, reason).
     pub unsupported: Vec<(String, String)>,
+    /// How the contact-change searches ended: (boundary, stop, members) ([`StudyData::search_stops`]).
+    pub search_stops: Vec<(String, String, usize)>,
 }
 
 /// Error while writing the report.
@@ -248,6 +250,7 @@ pub fn build_report(data: &StudyData) -> Report {
         headline,
         figures: figs,
         unsupported,
+        search_stops: data.search_stops.clone(),
     }
 }
 
@@ -414,6 +417,20 @@ pub fn render_html(r: &Report) -> Result<String, ReportError> {
         );
     }
     s.push_str("</table><p>Numbers: <a href=\"headline.csv\">headline.csv</a>. AD A*² in red: exponentiality rejected at the 5 % level (critical value 1.341).</p>\n");
+    if !r.search_stops.is_empty() {
+        s.push_str(
+            "<h2>Contact-change searches</h2>\n<table><tr><th>boundary</th><th>stop</th><th>members</th></tr>\n",
+        );
+        for (b, stop, k) in &r.search_stops {
+            let _ = writeln!(
+                s,
+                "<tr><td>{}</td><td>{}</td><td>{k}</td></tr>",
+                esc(b),
+                esc(stop)
+            );
+        }
+        s.push_str("</table>\n");
+    }
     s.push_str("<h2>Figures</h2>\n");
     for f in &r.figures {
         let svg = f.to_svg()?;

@@ -99,6 +99,7 @@ pub fn from_tables(title: &str, t: &StudyTables) -> Result<StudyData, ConvertErr
     }
     Ok(StudyData {
         title: title.to_string(),
+        search_stops: crate::search_stops(&t.packings),
         packings: t
             .packings
             .iter()

@@ -171,3 +171,26 @@ fn a_tiny_study_lists_what_it_cannot_show() {
     let html = jamkit_analysis::report::render_html(&r).unwrap();
     assert!(html.contains("no per-contact breaking strains"));
 }
+
+#[test]
+fn the_html_report_tables_the_stops_of_every_boundary() {
+    let mut data = synthetic_study(&SynthSpec {
+        ns: vec![16],
+        ps: vec![1e-3],
+        members: 3,
+        changes: 1,
+        seed: 1,
+        contacts: false,
+    });
+    // the stops of two boundaries, as `from_tables` gathers them (`search_stops`)
+    data.search_stops = vec![
+        ("fixed-area".to_string(), "completed".to_string(), 3),
+        ("fixed-pressure".to_string(), "completed".to_string(), 2),
+        ("fixed-pressure".to_string(), "lost_rigidity".to_string(), 1),
+    ];
+    let r = build_report(&data);
+    assert_eq!(r.search_stops, data.search_stops);
+    let html = jamkit_analysis::report::render_html(&r).unwrap();
+    assert!(html.contains("<h2>Contact-change searches</h2>"));
+    assert!(html.contains("<tr><td>fixed-pressure</td><td>lost_rigidity</td><td>1</td></tr>"));
+}
