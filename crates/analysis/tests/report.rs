@@ -129,20 +129,25 @@ fn headline_numbers_match_a_direct_computation() {
     assert!((upper.fit.exponent - 0.5).abs() < 0.15, "{upper:?}");
 }
 
-#[test]
-fn unwritable_report_directory_is_a_clear_error() {
-    let dir = out_dir("report-blocked");
-    std::fs::create_dir_all(&dir).unwrap();
-    // a file where the report directory should go
-    std::fs::write(dir.join("report"), "not a directory").unwrap();
-    let data = synthetic_study(&SynthSpec {
+/// One ensemble (N = 16, P0 = 1e-3) of three members with one change each and no contacts.
+fn tiny_study() -> StudyData {
+    synthetic_study(&SynthSpec {
         ns: vec![16],
         ps: vec![1e-3],
         members: 3,
         changes: 1,
         seed: 1,
         contacts: false,
-    });
+    })
+}
+
+#[test]
+fn unwritable_report_directory_is_a_clear_error() {
+    let dir = out_dir("report-blocked");
+    std::fs::create_dir_all(&dir).unwrap();
+    // a file where the report directory should go
+    std::fs::write(dir.join("report"), "not a directory").unwrap();
+    let data = tiny_study();
     let e = write_html_report(&dir, &data).unwrap_err();
     assert!(e.to_string().contains("report"), "{e}");
     assert!(e.to_string().contains("cannot write"), "{e}");
@@ -151,14 +156,7 @@ fn unwritable_report_directory_is_a_clear_error() {
 #[test]
 fn a_tiny_study_lists_what_it_cannot_show() {
     // one ensemble, three members, no contacts: most figures are unsupported, none silently
-    let data = synthetic_study(&SynthSpec {
-        ns: vec![16],
-        ps: vec![1e-3],
-        members: 3,
-        changes: 1,
-        seed: 1,
-        contacts: false,
-    });
+    let data = tiny_study();
     let r = build_report(&data);
     let labels: Vec<&str> = r.unsupported.iter().map(|(l, _)| l.as_str()).collect();
     for want in ["4 ", "15 ", "16 ", "11 ", "14 "] {
@@ -174,14 +172,7 @@ fn a_tiny_study_lists_what_it_cannot_show() {
 
 #[test]
 fn the_html_report_tables_the_stops_of_every_boundary() {
-    let mut data = synthetic_study(&SynthSpec {
-        ns: vec![16],
-        ps: vec![1e-3],
-        members: 3,
-        changes: 1,
-        seed: 1,
-        contacts: false,
-    });
+    let mut data = tiny_study();
     // the stops of two boundaries, as `from_tables` gathers them (`search_stops`)
     data.search_stops = vec![
         ("fixed-area".to_string(), "completed".to_string(), 3),

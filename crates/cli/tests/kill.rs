@@ -22,17 +22,6 @@ fn spawn(args: &[&str]) -> Child {
         .expect("start jamkit")
 }
 
-/// Run to completion; stdout.
-fn run(args: &[&str]) -> String {
-    let out = jamkit(args);
-    assert!(
-        out.status.success(),
-        "{args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
-}
-
 /// Start `args` and SIGKILL it `extra` after `progress()` first reaches `at` (polled every
 /// millisecond). Kills are placed by the run's own progress, not by a time measured on
 /// another run, so they land before the end however fast or slow the machine is at the
@@ -182,7 +171,7 @@ fn create_killed_and_resumed_equals_an_uninterrupted_run() {
     };
     let whole_args = args(&whole);
     let whole_args: Vec<&str> = whole_args.iter().map(String::as_str).collect();
-    run(&whole_args);
+    jamkit_ok(&whole_args);
     let killed_args = args(&killed);
     let killed_args: Vec<&str> = killed_args.iter().map(String::as_str).collect();
     std::fs::create_dir_all(&killed).unwrap();
@@ -210,7 +199,7 @@ fn create_killed_and_resumed_equals_an_uninterrupted_run() {
     let foreign = killed.join(".N32-P1e-2-s9-00004.jamkit.jamkit-tmp-elsewhere-1-0");
     std::fs::write(&ours, "partial").unwrap();
     std::fs::write(&foreign, "partial").unwrap();
-    run(&killed_args);
+    jamkit_ok(&killed_args);
     assert!(!ours.exists(), "the dead writer's temporary is removed");
     assert!(
         foreign.exists(),
@@ -232,7 +221,7 @@ fn shear_killed_and_resumed_equals_an_uninterrupted_run() {
     let file = file.to_str().unwrap();
     let (whole, killed) = (base.join("whole"), base.join("killed"));
     let (w, k) = (whole.to_str().unwrap(), killed.to_str().unwrap());
-    let whole_stdout = run(&["shear", file, "--changes", "3", "--out", w]);
+    let whole_stdout = jamkit_ok(&["shear", file, "--changes", "3", "--out", w]);
     let total = lines(&whole.join("steps.csv"));
     let steps = killed.join("steps.csv");
     let mut last_pid = 0;
@@ -260,7 +249,7 @@ fn shear_killed_and_resumed_equals_an_uninterrupted_run() {
         jamkit_io::host_tag()
     ));
     std::fs::write(&ours, "partial").unwrap();
-    let resumed_stdout = run(&["shear", file, "--changes", "3", "--out", k]);
+    let resumed_stdout = jamkit_ok(&["shear", file, "--changes", "3", "--out", k]);
     assert!(!ours.exists(), "the dead writer's temporary is removed");
     assert_eq!(temporaries(&killed), Vec::<PathBuf>::new());
     assert_eq!(resumed_stdout, whole_stdout, "the printed results");
@@ -298,7 +287,7 @@ fn shear_resume_drops_a_partial_row() {
         .collect::<Vec<String>>()
     };
     let wa = args(w);
-    run(&wa.iter().map(String::as_str).collect::<Vec<_>>());
+    jamkit_ok(&wa.iter().map(String::as_str).collect::<Vec<_>>());
     std::fs::create_dir_all(&cut).unwrap();
     for name in ["shear-run.json", "steps.csv"] {
         std::fs::copy(whole.join(name), cut.join(name)).unwrap();
@@ -313,7 +302,7 @@ fn shear_resume_drops_a_partial_row() {
     );
     std::fs::write(cut.join("steps.csv"), partial).unwrap();
     let ca = args(c);
-    run(&ca.iter().map(String::as_str).collect::<Vec<_>>());
+    jamkit_ok(&ca.iter().map(String::as_str).collect::<Vec<_>>());
     assert_eq!(
         std::fs::read_to_string(cut.join("steps.csv")).unwrap(),
         text

@@ -4,16 +4,6 @@
 mod common;
 use common::*;
 
-fn ok(args: &[&str]) -> String {
-    let out = jamkit(args);
-    assert!(
-        out.status.success(),
-        "{args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
-}
-
 fn json(text: &str) -> serde_json::Value {
     serde_json::from_str(text.lines().next().unwrap()).unwrap()
 }
@@ -23,7 +13,7 @@ fn a_hertzian_packing_is_created_sheared_and_probed_as_hertzian() {
     let dir = fresh_dir("potential-hertzian");
     let out = dir.join("ens");
     let o = out.to_str().unwrap();
-    ok(&[
+    jamkit_ok(&[
         "create",
         "--n",
         "16",
@@ -40,13 +30,13 @@ fn a_hertzian_packing_is_created_sheared_and_probed_as_hertzian() {
     assert!(text.lines().any(|l| l == "potential = hertzian"), "{text}");
     let f = file.to_str().unwrap();
     // info evaluates with the recorded potential: the pressure is P0
-    let info = json(&ok(&["info", f, "--json"]));
+    let info = json(&jamkit_ok(&["info", f, "--json"]));
     let p = info["pressure"].as_f64().unwrap();
     assert!((p - 1e-2).abs() < 1e-9, "P = {p}");
     // shear and response default to the header's potential and agree on the modulus
-    let shear = json(&ok(&["shear", f, "--changes", "1", "--json"]));
+    let shear = json(&jamkit_ok(&["shear", f, "--changes", "1", "--json"]));
     let g0 = shear["g0"].as_f64().unwrap();
-    let resp = json(&ok(&["response", f, "--json"]));
+    let resp = json(&jamkit_ok(&["response", f, "--json"]));
     let g = resp["g"].as_f64().unwrap();
     assert!(
         ((g - g0) / g0).abs() < 1e-4,
@@ -62,7 +52,7 @@ fn a_hertzian_packing_is_created_sheared_and_probed_as_hertzian() {
     }
     // the change file of a shear --out run records the potential too
     let sd = dir.join("shear");
-    ok(&[
+    jamkit_ok(&[
         "shear",
         f,
         "--changes",
@@ -74,7 +64,7 @@ fn a_hertzian_packing_is_created_sheared_and_probed_as_hertzian() {
     let change = std::fs::read_to_string(sd.join("change_001.jamkit")).unwrap();
     assert!(change.lines().any(|l| l == "potential = hertzian"));
     // harmonic files keep their names and carry no potential line
-    ok(&[
+    jamkit_ok(&[
         "create",
         "--n",
         "16",

@@ -16,6 +16,17 @@ pub fn jamkit(args: &[&str]) -> Output {
         .expect("run jamkit")
 }
 
+/// Run the built `jamkit` with `args`, which must succeed; its stdout.
+pub fn jamkit_ok(args: &[&str]) -> String {
+    let out = jamkit(args);
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
 /// tests/data/reference of the repository.
 pub fn data_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/reference")
