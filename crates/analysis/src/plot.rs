@@ -131,7 +131,9 @@ pub struct Panel {
     pub series: Vec<Series>,
     /// Text annotations.
     pub notes: Vec<Note>,
-    /// Legend position (inside the axes).
+    /// Preferred legend position (inside the axes). The legend goes to another corner if
+    /// this one would cover data, and the y range grows to make room if every corner would
+    /// (see `place_legend`).
     pub legend: Corner,
     /// An inset panel, drawn in the upper-left or lower-right quarter (see `inset_upper_left`).
     pub inset: Option<Box<Panel>>,
@@ -479,6 +481,7 @@ fn draw_panel<DB: DrawingBackend>(
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     let (x0, x1) = auto_range(p, true);
     let (y0, y1) = auto_range(p, false);
+    let (legend, y1) = place_legend(p, area.dim_in_pixel(), font, (x0, x1), (y0, y1));
     // a label is about four font sizes wide: a narrow panel (an inset) gets fewer of them
     let max_x_labels = (area.dim_in_pixel().0 / (4 * font.max(1))).max(2) as usize;
     let mut b = ChartBuilder::on(area);
@@ -623,7 +626,7 @@ fn draw_panel<DB: DrawingBackend>(
     if any_label {
         chart
             .configure_series_labels()
-            .position(match p.legend {
+            .position(match legend {
                 Corner::UpperLeft => SeriesLabelPosition::UpperLeft,
                 Corner::UpperRight => SeriesLabelPosition::UpperRight,
                 Corner::LowerLeft => SeriesLabelPosition::LowerLeft,
@@ -635,6 +638,140 @@ fn draw_panel<DB: DrawingBackend>(
             .draw()?;
     }
     Ok(())
+}
+
+/// Where a panel's legend goes, and the top of its y range (axis coordinates).
+///
+/// The legend's box is estimated from its labels and the font (in pixels, then as a fraction
+/// of the plot area). A corner is free if no data point, no sampled point of a drawn line and
+/// no marker's extent falls in that box. The preferred corner (`Panel::legend`) is kept if
+/// free, else the first free corner in the order preferred, same side, same height, opposite.
+/// If none is free and the y range is automatic, the range grows upward (by at most the
+/// range itself) until the legend fits above all data in the preferred upper corner;
+/// otherwise the legend goes to the corner that covers the fewest data.
+fn place_legend(
+    p: &Panel,
+    (w, h): (u32, u32),
+    font: u32,
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+) -> (Corner, f64) {
+    let labels: Vec<&str> = p
+        .series
+        .iter()
+        .filter(|s| !s.label.is_empty())
+        .map(|s| s.label.as_str())
+        .collect();
+    if labels.is_empty() || x1 <= x0 || y1 <= y0 {
+        return (p.legend, y1);
+    }
+    let lf = font.saturating_sub(2).max(9) as f64;
+    let chars = labels.iter().map(|l| l.chars().count()).max().unwrap_or(0) as f64;
+    // plot area in pixels: the panel minus the label areas, the margins and the caption
+    let caption = if p.title.is_empty() {
+        0.0
+    } else {
+        font as f64 + 12.0
+    };
+    let pw = (w as f64 - (font * 4 + 10) as f64 - 16.0).max(1.0);
+    let ph = (h as f64 - (font * 3) as f64 - 16.0 - caption).max(1.0);
+    // box of the legend, with the offset from the axes' corner, as fractions of the plot area
+    let fw = ((0.6 * lf * chars + 45.0) / pw).min(1.0);
+    let fh = ((labels.len() as f64 * (lf + 6.0) + 20.0) / ph).min(1.0);
+    // data in plot-area fractions (0..1 both ways), with each marker's radius in fractions
+    let (xl, yl) = (p.x_log, p.y_log);
+    let mut pts: Vec<(f64, f64, f64, f64)> = Vec::new();
+    for s in &p.series {
+        let r = match s.style {
+            Style::Points(_, sz) => sz as f64 + 1.0,
+            Style::ErrorBars(_) => 5.0,
+            Style::Thick(wd) => wd as f64 / 2.0 + 1.0,
+            _ => 2.0,
+        };
+        let t: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .filter_map(|&(x, y)| Some((tr(x, xl)?, tr(y, yl)?)))
+            .map(|(x, y)| ((x - x0) / (x1 - x0), (y - y0) / (y1 - y0)))
+            .collect();
+        let lines = matches!(
+            s.style,
+            Style::Line | Style::Step | Style::Dashed | Style::Thick(_)
+        );
+        for (k, &(x, y)) in t.iter().enumerate() {
+            pts.push((x, y, r / pw, r / ph));
+            if lines && k > 0 {
+                let (xa, ya) = t[k - 1];
+                for j in 1..16 {
+                    let f = j as f64 / 16.0;
+                    pts.push((xa + f * (x - xa), ya + f * (y - ya), r / pw, r / ph));
+                }
+            }
+        }
+    }
+    let hits = |c: Corner, top: f64| -> usize {
+        // the box in fractions of a y range whose top is `top` (≥ 1: the range grown)
+        let (bx0, bx1) = match c {
+            Corner::UpperLeft | Corner::LowerLeft => (0.0, fw),
+            _ => (1.0 - fw, 1.0),
+        };
+        let (by0, by1) = match c {
+            Corner::UpperLeft | Corner::UpperRight => (top - fh * top, top),
+            _ => (0.0, fh * top),
+        };
+        pts.iter()
+            .filter(|&&(x, y, rx, ry)| {
+                x + rx >= bx0 && x - rx <= bx1 && y + ry >= by0 && y - ry <= by1
+            })
+            .count()
+    };
+    let flip_x = |c: Corner| match c {
+        Corner::UpperLeft => Corner::UpperRight,
+        Corner::UpperRight => Corner::UpperLeft,
+        Corner::LowerLeft => Corner::LowerRight,
+        Corner::LowerRight => Corner::LowerLeft,
+    };
+    let flip_y = |c: Corner| match c {
+        Corner::UpperLeft => Corner::LowerLeft,
+        Corner::LowerLeft => Corner::UpperLeft,
+        Corner::UpperRight => Corner::LowerRight,
+        Corner::LowerRight => Corner::UpperRight,
+    };
+    let order = [
+        p.legend,
+        flip_x(p.legend),
+        flip_y(p.legend),
+        flip_x(flip_y(p.legend)),
+    ];
+    if let Some(&c) = order.iter().find(|&&c| hits(c, 1.0) == 0) {
+        return (c, y1);
+    }
+    // a fixed range cannot grow: the corner that covers the least data
+    let least = || {
+        order
+            .iter()
+            .copied()
+            .min_by_key(|&c| hits(c, 1.0))
+            .unwrap_or(p.legend)
+    };
+    if p.y_range.is_some() || fh >= 0.9 {
+        return (least(), y1);
+    }
+    let up = match p.legend {
+        Corner::LowerLeft => Corner::UpperLeft,
+        Corner::LowerRight => Corner::UpperRight,
+        c => c,
+    };
+    // grow the top until the legend's box clears every datum (at most to twice the range)
+    let mut top = 1.0;
+    while top < 2.0 && hits(up, top) > 0 {
+        top += 0.02;
+    }
+    if hits(up, top) > 0 {
+        return (least(), y1);
+    }
+    // the data keep their fractions of the old range; the axis top becomes y0 + top·(y1 − y0)
+    (up, y0 + top * (y1 - y0))
 }
 
 fn staircase(pts: &[(f64, f64)]) -> Vec<(f64, f64)> {
@@ -662,6 +799,43 @@ mod tests {
         assert_eq!(tick_label(-0.8, true, false), "0.16");
         assert_eq!(short_num(1.26e-5), "1.3e-5");
         assert_eq!(short_num(12.0), "12");
+    }
+
+    #[test]
+    fn legend_avoids_data() {
+        let panel = |pts: Vec<(f64, f64)>| Panel {
+            legend: Corner::LowerRight,
+            series: vec![Series::new(
+                "a label",
+                colors::BLUE,
+                Style::Points(Marker::Dot, 4),
+                pts,
+            )],
+            ..Default::default()
+        };
+        let size = (520, 420);
+        // a free preferred corner is kept
+        let p = panel(vec![(0.0, 1.0), (0.5, 0.9)]);
+        assert_eq!(
+            place_legend(&p, size, 15, (0.0, 1.0), (0.0, 1.0)),
+            (Corner::LowerRight, 1.0)
+        );
+        // data in the lower right: the legend moves across
+        let p = panel(vec![(1.0, 0.0), (0.5, 0.5)]);
+        assert_eq!(
+            place_legend(&p, size, 15, (0.0, 1.0), (0.0, 1.0)).0,
+            Corner::LowerLeft
+        );
+        // data in every corner: the range grows and the legend sits above the data
+        let corners = vec![(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)];
+        let p = panel(corners.clone());
+        let (c, top) = place_legend(&p, size, 15, (0.0, 1.0), (0.0, 1.0));
+        assert_eq!(c, Corner::UpperRight);
+        assert!(top > 1.1 && top < 2.0, "{top}");
+        // a fixed range cannot grow: the legend keeps the range
+        let mut p = panel(corners);
+        p.y_range = Some((0.0, 1.0));
+        assert_eq!(place_legend(&p, size, 15, (0.0, 1.0), (0.0, 1.0)).1, 1.0);
     }
 
     #[test]
