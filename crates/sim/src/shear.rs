@@ -714,7 +714,9 @@ impl Search<'_, '_> {
     }
 
     /// The stepping search from `last` (the start, or the state just after the previous
-    /// change): step x → x·f until the network differs, then bisect.
+    /// change): step x → x·f until the network differs, then bisect. A bracket whose upper
+    /// end the path from its lower end does not reproduce is dropped and the steps go on from
+    /// there ([`Search::bisect`]).
     fn step(&mut self, last: RelaxedState) -> Result<SearchEnd, SimError> {
         let sch = self.schedule;
         let (mut x, factor) = if self.k == 0 {
@@ -723,45 +725,73 @@ impl Search<'_, '_> {
             (last.x * sch.later_factor, sch.later_factor)
         };
         let mut lo = last;
-        let hi = loop {
-            if x > sch.max_strain {
-                return Ok(SearchEnd::Stop(StopReason::MaxStrain));
-            }
-            let s = match self.probe(&lo, x, Phase::Step)? {
-                Ok(s) => s,
-                Err(reason) => return Ok(SearchEnd::Stop(reason)),
+        loop {
+            let hi = loop {
+                if x > sch.max_strain {
+                    return Ok(SearchEnd::Stop(StopReason::MaxStrain));
+                }
+                let s = match self.probe(&lo, x, Phase::Step)? {
+                    Ok(s) => s,
+                    Err(reason) => return Ok(SearchEnd::Stop(reason)),
+                };
+                if self.changed(&s) {
+                    break s;
+                }
+                self.fit_point(&s);
+                lo = s;
+                x *= factor;
             };
-            if self.changed(&s) {
-                break s;
+            match self.bisect(lo, hi)? {
+                Ok(end) => return Ok(end),
+                Err(unchanged) => {
+                    lo = unchanged;
+                    x = lo.x * factor;
+                }
             }
-            self.fit_point(&s);
-            lo = s;
-            x *= factor;
-        };
-        self.bisect(lo, hi)
+        }
     }
 
-    /// Bisect the bracket (`lo` unchanged, `hi` changed) in log strain (arithmetically while
-    /// the lower end is γ = 0) until x_hi/x_lo ≤ 1 + bracket_tol.
+    /// Bisect the bracket (`lo` unchanged, `hi` changed: the state of a schedule step from
+    /// `lo`) in log strain (arithmetically while the lower end is γ = 0) until
+    /// x_hi/x_lo ≤ 1 + bracket_tol.
+    ///
+    /// When no bisection probe showed the change, so that the lower end has crept up to within
+    /// the tolerance of the step's own state (relaxed from the far state before the step), the
+    /// step's strain is probed again from the lower end (as the event search closes its
+    /// brackets). If the path from there does not show the change (the step's long jump landed
+    /// on another branch), `Err` returns that unchanged state, from which the steps go on.
+    /// Every other bracket closes as the reference code's does (the upper end relaxed from a
+    /// bisection probe's lower end), so the strain schedule stays the reference code's.
     fn bisect(
         &mut self,
         mut lo: RelaxedState,
         mut hi: RelaxedState,
-    ) -> Result<SearchEnd, SimError> {
-        while hi.x > lo.x * (1.0 + self.schedule.bracket_tol) {
-            let mid = midpoint(lo.x, hi.x);
-            let s = match self.probe(&lo, mid, Phase::Bisect)? {
+    ) -> Result<Result<SearchEnd, RelaxedState>, SimError> {
+        let tol = self.schedule.bracket_tol;
+        // the strain of the state the step's upper end was relaxed from, until a bisection
+        // probe replaces that end
+        let mut step_base = Some(lo.x);
+        loop {
+            let close = hi.x <= lo.x * (1.0 + tol);
+            if close && step_base.is_none_or(|b| b == lo.x) {
+                return Ok(Ok(SearchEnd::Bracket { lo, hi }));
+            }
+            let x = if close { hi.x } else { midpoint(lo.x, hi.x) };
+            let s = match self.probe(&lo, x, Phase::Bisect)? {
                 Ok(s) => s,
-                Err(reason) => return Ok(SearchEnd::Stop(reason)),
+                Err(reason) => return Ok(Ok(SearchEnd::Stop(reason))),
             };
             if self.changed(&s) {
+                step_base = None;
                 hi = s;
             } else {
                 self.fit_point(&s);
                 lo = s;
+                if close {
+                    return Ok(Err(lo));
+                }
             }
         }
-        Ok(SearchEnd::Bracket { lo, hi })
     }
 }
 

@@ -146,3 +146,36 @@ fn event_search_finds_the_stepping_searchs_changes_on_the_reference_packings() {
         "event search: {relax_event} relaxations, stepping {relax_step}"
     );
 }
+
+/// The stepping search once closed its fifth bracket of this packing on the state of a big
+/// schedule step that no probe from the bracket's lower end reproduces (a long jump across a
+/// bistable window onto another branch, a mixed change near Δα 2.2192e-2); re-probed from the
+/// lower end, the change is dropped and the steps go on to the collapse the event search
+/// finds (a break of every contact near Δα 2.26988e-2).
+#[test]
+fn stepping_search_drops_a_step_that_the_path_from_below_does_not_reproduce() {
+    let p = jamkit_sim::create::create(&jamkit_sim::create::CreateParams::new(16, 1e-6, 9, 12))
+        .unwrap()
+        .packing;
+    let step = ShearParams {
+        changes: 5,
+        ..Default::default()
+    };
+    let event = ShearParams {
+        search: SearchMode::Event,
+        ..step.clone()
+    };
+    let (mut ta, mut tb) = (Tally::default(), Tally::default());
+    let a = find_changes(&p, &event, &mut ta).unwrap();
+    let b = find_changes(&p, &step, &mut tb).unwrap();
+    let c = compare(&a.events, &b.events, step.schedule.bracket_tol);
+    assert_eq!(b.events.len(), 5, "{:?}", b.stop);
+    assert_eq!(c.agreed, 5, "{:?}", c.difference);
+    let last = &b.events[4];
+    assert!(last.change.made.is_empty() && last.change.broken.len() > 20);
+    assert!(
+        (last.after.dalpha - 2.26988e-2).abs() < 1e-6,
+        "{}",
+        last.after.dalpha
+    );
+}

@@ -65,7 +65,12 @@
 //! probes per change for the approach/below/end sequence, and about 2 per change for the one
 //! search in ten whose change no prediction sees (a former rattler joining, a multi-contact
 //! rearrangement) and which is bisected like the stepping search; the start, G0 and modulus
-//! relaxations (1.4 per change) are the same in both searches.
+//! relaxations (1.4 per change) are the same in both searches. Every bracket that took
+//! bisection probes is classified ([`Unpredicted`], counted in [`ProbeCounts::unpredicted`]):
+//! on the reference packings and on 20 created ones, about half of the bisections go to
+//! former rattlers joining and nearly as many to brackets that are dropped (a long jump that
+//! the path from closer below does not reproduce), the rest to continuous crossings and rare
+//! losses of stability.
 
 use super::{midpoint, Phase, RelaxedState, Search, SearchEnd, SearchMode, ShearParams};
 use crate::response::{linear_response, Response, ResponseParams};
@@ -110,6 +115,9 @@ pub struct Sample {
     pub x: Real,
     /// (h, dh/dx) per pair (i < j).
     pub gaps: HashMap<(u32, u32), (Real, Real)>,
+    /// The response's lowest non-zero eigenvalue of the particle Hessian relative to its
+    /// largest (its estimate): it falls towards zero as the state nears a loss of stability.
+    pub lambda: Real,
 }
 
 /// Predict the next change from `lo` (at strain `lo.x`, schedule units with x = scale·γ), with
@@ -141,6 +149,7 @@ pub fn predict(
         .filter(|q| !q.rattler)
         .map(|q| ((q.i, q.j), (q.gap, q.u_par / scale)))
         .collect();
+    let lambda = r.lambda_min / r.lambda_max_bound;
     Ok((
         pred.map(|(dg, [i, j], bounded)| Prediction {
             x: lo.x + scale * dg,
@@ -148,7 +157,11 @@ pub fn predict(
             bounded,
             error: None,
         }),
-        Sample { x: lo.x, gaps },
+        Sample {
+            x: lo.x,
+            gaps,
+            lambda,
+        },
     ))
 }
 
@@ -299,6 +312,47 @@ fn bracket_root(
     best
 }
 
+/// The class of a change bracketed by bisection: `lo` (with its response `r`) and `hi` the
+/// final bracket, `change` the change (reference network to `hi`'s), `scale` x per γ.
+fn unpredicted(
+    lo: &RelaxedState,
+    hi: &RelaxedState,
+    change: &super::Classification,
+    r: Option<&Response>,
+    start_lambda: Real,
+    scale: Real,
+) -> Unpredicted {
+    if !change.joined.is_empty() {
+        return Unpredicted::RattlerJoin;
+    }
+    let Some(r) = r else {
+        return Unpredicted::Instability;
+    };
+    if r.lambda_min / r.lambda_max_bound < 0.1 * start_lambda {
+        return Unpredicted::Instability;
+    }
+    let listed: HashMap<(u32, u32), (Real, Real)> = r
+        .pairs
+        .iter()
+        .map(|q| ((q.i, q.j), (q.gap, q.u_par / scale)))
+        .collect();
+    let w = hi.x - lo.x;
+    let mut continuous = false;
+    for pair in change.made.iter().chain(&change.broken) {
+        let Some(&(g0, d0)) = listed.get(pair) else {
+            return Unpredicted::Unlisted;
+        };
+        if g0.abs() <= 10.0 * d0.abs() * w {
+            continuous = true;
+        }
+    }
+    if continuous {
+        Unpredicted::Crossing
+    } else {
+        Unpredicted::Jump
+    }
+}
+
 /// What an event-search probe was for (one relaxation each).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Purpose {
@@ -318,6 +372,62 @@ pub enum Purpose {
     Step,
 }
 
+/// What a change that the search had to bisect was (the changes no prediction bracketed),
+/// judged from the final bracket [x_lo, x_hi] and the linear response of its lower end.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Unpredicted {
+    /// A changed state relaxed from farther below that the path from closer below does not
+    /// show at that strain (a long jump across a bistable window): the bracket was dropped.
+    Dropped,
+    /// The lowest eigenvalue of the particle Hessian at x_lo has fallen to less than a tenth
+    /// of its value at the search's start, or the response of x_lo fails (its Hessian is
+    /// singular to the solver): a loss of stability (saddle node).
+    Instability,
+    /// A former rattler joins the network (its pairs are not network pairs at x_lo).
+    RattlerJoin,
+    /// A changed pair is not listed by the response of x_lo (beyond its gap cutoff).
+    Unlisted,
+    /// Every changed pair is listed, none crosses continuously: at x_lo each of their gaps is
+    /// far (more than ten times its slope times the bracket width) from zero — the relaxed
+    /// state jumps (loss of stability, a saddle node).
+    Jump,
+    /// A listed network pair's gap crosses zero continuously inside the bracket (a change the
+    /// root finding should have caught).
+    Crossing,
+}
+
+impl Unpredicted {
+    /// Every class, in the order of [`ProbeCounts::unpredicted`].
+    pub const ALL: [Unpredicted; 6] = [
+        Unpredicted::Dropped,
+        Unpredicted::Instability,
+        Unpredicted::RattlerJoin,
+        Unpredicted::Unlisted,
+        Unpredicted::Jump,
+        Unpredicted::Crossing,
+    ];
+
+    /// Lower-case name for tables.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Unpredicted::Dropped => "dropped",
+            Unpredicted::Instability => "instability",
+            Unpredicted::RattlerJoin => "rattler_join",
+            Unpredicted::Unlisted => "unlisted",
+            Unpredicted::Jump => "jump",
+            Unpredicted::Crossing => "crossing",
+        }
+    }
+
+    /// The array index of `self` in [`Unpredicted::ALL`].
+    pub fn index(&self) -> usize {
+        Self::ALL
+            .iter()
+            .position(|q| q == self)
+            .expect("every class is listed")
+    }
+}
+
 /// The relaxations of the event search by [`Purpose`], with how many of each showed the change.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct ProbeCounts {
@@ -327,6 +437,11 @@ pub struct ProbeCounts {
     pub changed: [usize; 7],
     /// Searches that ended with a bracket.
     pub searches: usize,
+    /// Brackets closed or dropped after bisection probes, by [`Unpredicted`] class (indexed
+    /// by [`Unpredicted::index`]).
+    pub unpredicted: [usize; 6],
+    /// Their bisection probes, by class.
+    pub unpredicted_bisections: [usize; 6],
 }
 
 impl ProbeCounts {
@@ -359,6 +474,10 @@ impl ProbeCounts {
         for k in 0..7 {
             self.probes[k] += o.probes[k];
             self.changed[k] += o.changed[k];
+        }
+        for k in 0..6 {
+            self.unpredicted[k] += o.unpredicted[k];
+            self.unpredicted_bisections[k] += o.unpredicted_bisections[k];
         }
         self.searches += o.searches;
     }
@@ -525,6 +644,9 @@ impl EventSearch {
         let mut prev_sample: Option<Sample> = None;
         let mut lo_sample: Option<Sample> = None;
         let (mut predicted_run, mut in_bracket) = (0usize, 0usize);
+        // bisection probes of the current bracket, the stability of the search's start
+        let mut bisections = 0usize;
+        let mut start_lambda = Real::NAN;
         // the strain of the state each probe was relaxed from, for the upper end's
         let mut hi_base = Real::NAN;
         loop {
@@ -536,6 +658,12 @@ impl EventSearch {
                 if h.x <= lo.x {
                     hi = None;
                     in_bracket = 0;
+                    if bisections > 0 {
+                        let k = Unpredicted::Dropped.index();
+                        self.counts.unpredicted[k] += 1;
+                        self.counts.unpredicted_bisections[k] += bisections;
+                        bisections = 0;
+                    }
                 } else if h.x <= lo.x * (1.0 + tol) {
                     if hi_base == lo.x {
                         break;
@@ -550,6 +678,9 @@ impl EventSearch {
                     (Some(l), Some(a), Some(b)) => Some(refine(a, b, l)),
                     _ => lin,
                 };
+                if let (true, Some(smp)) = (start_lambda.is_nan(), &sample) {
+                    start_lambda = smp.lambda;
+                }
                 prev_sample = sample.clone();
                 lo_sample = sample;
                 if let Some(p) = lin.filter(|p| !p.bounded) {
@@ -616,6 +747,7 @@ impl EventSearch {
             };
             let k = ProbeCounts::index(purpose);
             self.counts.probes[k] += 1;
+            bisections += (purpose == Purpose::Bisect) as usize;
             if search.changed(&s) {
                 self.counts.changed[k] += 1;
                 hi_base = lo.x;
@@ -631,6 +763,12 @@ impl EventSearch {
         // learn from the predictions of a pair that took part in the change
         let x_star = 0.5 * (lo.x + hi.x);
         let change = super::classify(search.reference, &hi.analysis);
+        if let (Some(c), true) = (&change, bisections > 0) {
+            let r = linear_response(&lo.packing, &Harmonic::default(), &self.response).ok();
+            let class = unpredicted(&lo, &hi, c, r.as_ref(), start_lambda, scale);
+            self.counts.unpredicted[class.index()] += 1;
+            self.counts.unpredicted_bisections[class.index()] += bisections;
+        }
         if let Some(c) = change {
             for m in &made {
                 let d = x_star - m.from;

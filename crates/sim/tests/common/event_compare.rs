@@ -2,7 +2,7 @@
 //! and the stepping search): shared by `tests/shear_event.rs` and `examples/event_compare.rs`.
 
 use jamkit_core::Real;
-use jamkit_sim::shear::event::ProbeCounts;
+use jamkit_sim::shear::event::{ProbeCounts, Unpredicted};
 use jamkit_sim::shear::{ChangeEvent, ChangeRun, Phase, ShearObserver, StepRecord};
 use jamkit_sim::SimError;
 
@@ -183,6 +183,16 @@ impl Breakdown {
             Some(self.search_only(1)),
         );
         row("total", Some(self.total[0]), Some(self.total[1]));
+        for c in Unpredicted::ALL {
+            let k = c.index();
+            out.push_str(&format!(
+                "  bisected: {:<12} {:>4} searches, {:>5} bisections ({:.3} per change)\n",
+                c.as_str(),
+                self.event.unpredicted[k],
+                self.event.unpredicted_bisections[k],
+                per(self.event.unpredicted_bisections[k], 0)
+            ));
+        }
         let ratio = |a: Real, b: Real| a / b;
         out.push_str(&format!(
             "  changes found: event {}, step {}; linear-response predictions per change (event) {:.2}\n",
