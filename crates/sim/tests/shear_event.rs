@@ -140,9 +140,9 @@ fn event_search_finds_the_stepping_searchs_changes_on_the_reference_packings() {
         explained.len() <= 2,
         "more differences than investigated: {explained:#?}"
     );
-    // measured: 3.53 (total, every relaxation of both runs)
+    // measured: 3.77 (total, every relaxation of both runs; 4.52 search only)
     assert!(
-        relax_step as Real >= 3.5 * relax_event as Real,
+        relax_step as Real >= 3.75 * relax_event as Real,
         "event search: {relax_event} relaxations, stepping {relax_step}"
     );
 }

@@ -44,7 +44,12 @@
 //! state. Inside it, the search takes (at most [`BRACKET_PREDICTIONS`] times) the root of a
 //! changed network pair's gap — the quadratic through its gap and slope at the lower end and
 //! its gap at the upper end (`bracket_root`) — or a prediction that falls inside, and
-//! otherwise bisects (geometric midpoints, as the stepping search). A prediction that fails
+//! otherwise bisects (geometric midpoints, as the stepping search). Once a bisection probe
+//! was unchanged, one probe just below the upper end ([`Purpose::Creep`]) tests whether the
+//! upper end is a change at all: an upper end relaxed from far below can have jumped onto
+//! another branch while the path from closer below stays on the old one up to that strain;
+//! then the creep probe and the re-probe of the upper end's strain drop it after two probes,
+//! not after a bisection all the way up (about 17). A prediction that fails
 //! (the state is not rigid to the linear response, a solver error, no pair predicted to
 //! change, an unusable bound) gives the stepping search's step for that search, x_lo·f (or its
 //! first strain from γ = 0). More than [`MAX_PREDICTED`] predicted probes without a bracket
@@ -67,10 +72,11 @@
 //! rearrangement) and which is bisected like the stepping search; the start, G0 and modulus
 //! relaxations (1.4 per change) are the same in both searches. Every bracket that took
 //! bisection probes is classified ([`Unpredicted`], counted in [`ProbeCounts::unpredicted`]):
-//! on the reference packings and on 20 created ones, about half of the bisections go to
-//! former rattlers joining and nearly as many to brackets that are dropped (a long jump that
-//! the path from closer below does not reproduce), the rest to continuous crossings and rare
-//! losses of stability.
+//! on the reference packings and on 20 created ones, before the creep probe about half of the
+//! bisections went to former rattlers joining and nearly as many to brackets that were
+//! dropped (a long jump that the path from closer below does not reproduce), the rest to
+//! continuous crossings and rare losses of stability; the creep probe cuts the dropped ones'
+//! share from 0.75–0.86 to 0.11–0.18 bisections per change.
 
 use super::{midpoint, Phase, RelaxedState, Search, SearchEnd, SearchMode, ShearParams};
 use crate::response::{linear_response, Response, ResponseParams};
@@ -368,6 +374,10 @@ pub enum Purpose {
     InBracket,
     /// A bisection probe (geometric midpoint of the bracket).
     Bisect,
+    /// Just below the upper end of a bracket, once a bisection probe below it was unchanged:
+    /// an upper end that came from a long jump onto another branch is then dropped after this
+    /// probe and the re-probe of its strain, not after a bisection all the way up.
+    Creep,
     /// A stepping step (the prediction failed or kept falling short).
     Step,
 }
@@ -432,9 +442,9 @@ impl Unpredicted {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct ProbeCounts {
     /// Probes per purpose, indexed by [`ProbeCounts::index`].
-    pub probes: [usize; 7],
+    pub probes: [usize; 8],
     /// Of those, the probes that showed a change (closed or narrowed a bracket).
-    pub changed: [usize; 7],
+    pub changed: [usize; 8],
     /// Searches that ended with a bracket.
     pub searches: usize,
     /// Brackets closed or dropped after bisection probes, by [`Unpredicted`] class (indexed
@@ -446,13 +456,14 @@ pub struct ProbeCounts {
 
 impl ProbeCounts {
     /// Every purpose, in the order of the arrays.
-    pub const PURPOSES: [Purpose; 7] = [
+    pub const PURPOSES: [Purpose; 8] = [
         Purpose::Below,
         Purpose::End,
         Purpose::Approach,
         Purpose::Bound,
         Purpose::InBracket,
         Purpose::Bisect,
+        Purpose::Creep,
         Purpose::Step,
     ];
 
@@ -471,7 +482,7 @@ impl ProbeCounts {
 
     /// Add another run's counts.
     pub fn add(&mut self, o: &ProbeCounts) {
-        for k in 0..7 {
+        for k in 0..8 {
             self.probes[k] += o.probes[k];
             self.changed[k] += o.changed[k];
         }
@@ -493,6 +504,7 @@ impl Purpose {
             Purpose::Bound => "bound",
             Purpose::InBracket => "in_bracket",
             Purpose::Bisect => "bisect",
+            Purpose::Creep => "creep",
             Purpose::Step => "step",
         }
     }
@@ -647,6 +659,8 @@ impl EventSearch {
         // bisection probes of the current bracket, the stability of the search's start
         let mut bisections = 0usize;
         let mut start_lambda = Real::NAN;
+        // in the current bracket: unchanged bisection probes, whether a creep was tried
+        let (mut lifted, mut crept) = (0usize, false);
         // the strain of the state each probe was relaxed from, for the upper end's
         let mut hi_base = Real::NAN;
         loop {
@@ -658,6 +672,8 @@ impl EventSearch {
                 if h.x <= lo.x {
                     hi = None;
                     in_bracket = 0;
+                    lifted = 0;
+                    crept = false;
                     if bisections > 0 {
                         let k = Unpredicted::Dropped.index();
                         self.counts.unpredicted[k] += 1;
@@ -720,12 +736,19 @@ impl EventSearch {
                     });
                 }
             }
-            let (mut x, purpose) = match close_at {
+            let (mut x, mut purpose) = match close_at {
                 Some(x) => (x, Purpose::End),
                 None => self.next_probe(search, &lo, hi.as_ref(), current.as_ref(), predicted_run),
             };
+            if let (Purpose::Bisect, Some(h)) = (purpose, &hi) {
+                let near = h.x / (1.0 + tol).sqrt();
+                if lifted > 0 && !crept && near > lo.x * (1.0 + tol) {
+                    crept = true;
+                    (x, purpose) = (near, Purpose::Creep);
+                }
+            }
             let phase = match purpose {
-                Purpose::Bisect => Phase::Bisect,
+                Purpose::Bisect | Purpose::Creep => Phase::Bisect,
                 Purpose::Step => Phase::Step,
                 _ => Phase::Predict,
             };
@@ -748,6 +771,7 @@ impl EventSearch {
             let k = ProbeCounts::index(purpose);
             self.counts.probes[k] += 1;
             bisections += (purpose == Purpose::Bisect) as usize;
+            lifted += (purpose == Purpose::Bisect && !search.changed(&s)) as usize;
             if search.changed(&s) {
                 self.counts.changed[k] += 1;
                 hi_base = lo.x;
