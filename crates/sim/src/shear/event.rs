@@ -76,7 +76,8 @@
 //! bisections went to former rattlers joining and nearly as many to brackets that were
 //! dropped (a long jump that the path from closer below does not reproduce), the rest to
 //! continuous crossings and rare losses of stability; the creep probe cuts the dropped ones'
-//! share from 0.75–0.86 to 0.11–0.18 bisections per change.
+//! share from 0.75–0.86 to 0.1–0.3 bisections per change; former rattlers joining (0.8–0.9
+//! per change) are now the main cost that no prediction avoids.
 
 use super::{midpoint, Phase, RelaxedState, Search, SearchEnd, SearchMode, ShearParams};
 use crate::response::{linear_response, Response, ResponseParams};
