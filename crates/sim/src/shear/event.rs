@@ -44,7 +44,12 @@
 //! state. Inside it, the search takes (at most [`BRACKET_PREDICTIONS`] times) the root of a
 //! changed network pair's gap — the quadratic through its gap and slope at the lower end and
 //! its gap at the upper end (`bracket_root`) — or a prediction that falls inside, and
-//! otherwise bisects (geometric midpoints, as the stepping search). A prediction that fails
+//! otherwise bisects (geometric midpoints, as the stepping search). Once a bisection probe
+//! was unchanged, one probe just below the upper end ([`Purpose::Creep`]) tests whether the
+//! upper end is a change at all: an upper end relaxed from far below can have jumped onto
+//! another branch while the path from closer below stays on the old one up to that strain;
+//! then the creep probe and the re-probe of the upper end's strain drop it after two probes,
+//! not after a bisection all the way up (about 17). A prediction that fails
 //! (the state is not rigid to the linear response, a solver error, no pair predicted to
 //! change, an unusable bound) gives the stepping search's step for that search, x_lo·f (or its
 //! first strain from γ = 0). More than [`MAX_PREDICTED`] predicted probes without a bracket
@@ -65,7 +70,14 @@
 //! probes per change for the approach/below/end sequence, and about 2 per change for the one
 //! search in ten whose change no prediction sees (a former rattler joining, a multi-contact
 //! rearrangement) and which is bisected like the stepping search; the start, G0 and modulus
-//! relaxations (1.4 per change) are the same in both searches.
+//! relaxations (1.4 per change) are the same in both searches. Every bracket that took
+//! bisection probes is classified ([`Unpredicted`], counted in [`ProbeCounts::unpredicted`]):
+//! on the reference packings and on 20 created ones, before the creep probe about half of the
+//! bisections went to former rattlers joining and nearly as many to brackets that were
+//! dropped (a long jump that the path from closer below does not reproduce), the rest to
+//! continuous crossings and rare losses of stability; the creep probe cuts the dropped ones'
+//! share from 0.75–0.86 to 0.1–0.3 bisections per change; former rattlers joining (0.8–0.9
+//! per change) are now the main cost that no prediction avoids.
 
 use super::{midpoint, Phase, RelaxedState, Search, SearchEnd, SearchMode, ShearParams};
 use crate::response::{linear_response, Response, ResponseParams};
@@ -110,6 +122,9 @@ pub struct Sample {
     pub x: Real,
     /// (h, dh/dx) per pair (i < j).
     pub gaps: HashMap<(u32, u32), (Real, Real)>,
+    /// The response's lowest non-zero eigenvalue of the particle Hessian relative to its
+    /// largest (its estimate): it falls towards zero as the state nears a loss of stability.
+    pub lambda: Real,
 }
 
 /// Predict the next change from `lo` (at strain `lo.x`, schedule units with x = scale·γ), with
@@ -141,6 +156,7 @@ pub fn predict(
         .filter(|q| !q.rattler)
         .map(|q| ((q.i, q.j), (q.gap, q.u_par / scale)))
         .collect();
+    let lambda = r.lambda_min / r.lambda_max_bound;
     Ok((
         pred.map(|(dg, [i, j], bounded)| Prediction {
             x: lo.x + scale * dg,
@@ -148,7 +164,11 @@ pub fn predict(
             bounded,
             error: None,
         }),
-        Sample { x: lo.x, gaps },
+        Sample {
+            x: lo.x,
+            gaps,
+            lambda,
+        },
     ))
 }
 
@@ -299,6 +319,47 @@ fn bracket_root(
     best
 }
 
+/// The class of a change bracketed by bisection: `lo` (with its response `r`) and `hi` the
+/// final bracket, `change` the change (reference network to `hi`'s), `scale` x per γ.
+fn unpredicted(
+    lo: &RelaxedState,
+    hi: &RelaxedState,
+    change: &super::Classification,
+    r: Option<&Response>,
+    start_lambda: Real,
+    scale: Real,
+) -> Unpredicted {
+    if !change.joined.is_empty() {
+        return Unpredicted::RattlerJoin;
+    }
+    let Some(r) = r else {
+        return Unpredicted::Instability;
+    };
+    if r.lambda_min / r.lambda_max_bound < 0.1 * start_lambda {
+        return Unpredicted::Instability;
+    }
+    let listed: HashMap<(u32, u32), (Real, Real)> = r
+        .pairs
+        .iter()
+        .map(|q| ((q.i, q.j), (q.gap, q.u_par / scale)))
+        .collect();
+    let w = hi.x - lo.x;
+    let mut continuous = false;
+    for pair in change.made.iter().chain(&change.broken) {
+        let Some(&(g0, d0)) = listed.get(pair) else {
+            return Unpredicted::Unlisted;
+        };
+        if g0.abs() <= 10.0 * d0.abs() * w {
+            continuous = true;
+        }
+    }
+    if continuous {
+        Unpredicted::Crossing
+    } else {
+        Unpredicted::Jump
+    }
+}
+
 /// What an event-search probe was for (one relaxation each).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Purpose {
@@ -314,30 +375,96 @@ pub enum Purpose {
     InBracket,
     /// A bisection probe (geometric midpoint of the bracket).
     Bisect,
+    /// Just below the upper end of a bracket, once a bisection probe below it was unchanged:
+    /// an upper end that came from a long jump onto another branch is then dropped after this
+    /// probe and the re-probe of its strain, not after a bisection all the way up.
+    Creep,
     /// A stepping step (the prediction failed or kept falling short).
     Step,
+}
+
+/// What a change that the search had to bisect was (the changes no prediction bracketed),
+/// judged from the final bracket [x_lo, x_hi] and the linear response of its lower end.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Unpredicted {
+    /// A changed state relaxed from farther below that the path from closer below does not
+    /// show at that strain (a long jump across a bistable window): the bracket was dropped.
+    Dropped,
+    /// The lowest eigenvalue of the particle Hessian at x_lo has fallen to less than a tenth
+    /// of its value at the search's start, or the response of x_lo fails (its Hessian is
+    /// singular to the solver): a loss of stability (saddle node).
+    Instability,
+    /// A former rattler joins the network (its pairs are not network pairs at x_lo).
+    RattlerJoin,
+    /// A changed pair is not listed by the response of x_lo (beyond its gap cutoff).
+    Unlisted,
+    /// Every changed pair is listed, none crosses continuously: at x_lo each of their gaps is
+    /// far (more than ten times its slope times the bracket width) from zero — the relaxed
+    /// state jumps (loss of stability, a saddle node).
+    Jump,
+    /// A listed network pair's gap crosses zero continuously inside the bracket (a change the
+    /// root finding should have caught).
+    Crossing,
+}
+
+impl Unpredicted {
+    /// Every class, in the order of [`ProbeCounts::unpredicted`].
+    pub const ALL: [Unpredicted; 6] = [
+        Unpredicted::Dropped,
+        Unpredicted::Instability,
+        Unpredicted::RattlerJoin,
+        Unpredicted::Unlisted,
+        Unpredicted::Jump,
+        Unpredicted::Crossing,
+    ];
+
+    /// Lower-case name for tables.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Unpredicted::Dropped => "dropped",
+            Unpredicted::Instability => "instability",
+            Unpredicted::RattlerJoin => "rattler_join",
+            Unpredicted::Unlisted => "unlisted",
+            Unpredicted::Jump => "jump",
+            Unpredicted::Crossing => "crossing",
+        }
+    }
+
+    /// The array index of `self` in [`Unpredicted::ALL`].
+    pub fn index(&self) -> usize {
+        Self::ALL
+            .iter()
+            .position(|q| q == self)
+            .expect("every class is listed")
+    }
 }
 
 /// The relaxations of the event search by [`Purpose`], with how many of each showed the change.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct ProbeCounts {
     /// Probes per purpose, indexed by [`ProbeCounts::index`].
-    pub probes: [usize; 7],
+    pub probes: [usize; 8],
     /// Of those, the probes that showed a change (closed or narrowed a bracket).
-    pub changed: [usize; 7],
+    pub changed: [usize; 8],
     /// Searches that ended with a bracket.
     pub searches: usize,
+    /// Brackets closed or dropped after bisection probes, by [`Unpredicted`] class (indexed
+    /// by [`Unpredicted::index`]).
+    pub unpredicted: [usize; 6],
+    /// Their bisection probes, by class.
+    pub unpredicted_bisections: [usize; 6],
 }
 
 impl ProbeCounts {
     /// Every purpose, in the order of the arrays.
-    pub const PURPOSES: [Purpose; 7] = [
+    pub const PURPOSES: [Purpose; 8] = [
         Purpose::Below,
         Purpose::End,
         Purpose::Approach,
         Purpose::Bound,
         Purpose::InBracket,
         Purpose::Bisect,
+        Purpose::Creep,
         Purpose::Step,
     ];
 
@@ -356,9 +483,13 @@ impl ProbeCounts {
 
     /// Add another run's counts.
     pub fn add(&mut self, o: &ProbeCounts) {
-        for k in 0..7 {
+        for k in 0..8 {
             self.probes[k] += o.probes[k];
             self.changed[k] += o.changed[k];
+        }
+        for k in 0..6 {
+            self.unpredicted[k] += o.unpredicted[k];
+            self.unpredicted_bisections[k] += o.unpredicted_bisections[k];
         }
         self.searches += o.searches;
     }
@@ -374,6 +505,7 @@ impl Purpose {
             Purpose::Bound => "bound",
             Purpose::InBracket => "in_bracket",
             Purpose::Bisect => "bisect",
+            Purpose::Creep => "creep",
             Purpose::Step => "step",
         }
     }
@@ -525,6 +657,11 @@ impl EventSearch {
         let mut prev_sample: Option<Sample> = None;
         let mut lo_sample: Option<Sample> = None;
         let (mut predicted_run, mut in_bracket) = (0usize, 0usize);
+        // bisection probes of the current bracket, the stability of the search's start
+        let mut bisections = 0usize;
+        let mut start_lambda = Real::NAN;
+        // in the current bracket: unchanged bisection probes, whether a creep was tried
+        let (mut lifted, mut crept) = (0usize, false);
         // the strain of the state each probe was relaxed from, for the upper end's
         let mut hi_base = Real::NAN;
         loop {
@@ -536,6 +673,14 @@ impl EventSearch {
                 if h.x <= lo.x {
                     hi = None;
                     in_bracket = 0;
+                    lifted = 0;
+                    crept = false;
+                    if bisections > 0 {
+                        let k = Unpredicted::Dropped.index();
+                        self.counts.unpredicted[k] += 1;
+                        self.counts.unpredicted_bisections[k] += bisections;
+                        bisections = 0;
+                    }
                 } else if h.x <= lo.x * (1.0 + tol) {
                     if hi_base == lo.x {
                         break;
@@ -550,6 +695,9 @@ impl EventSearch {
                     (Some(l), Some(a), Some(b)) => Some(refine(a, b, l)),
                     _ => lin,
                 };
+                if let (true, Some(smp)) = (start_lambda.is_nan(), &sample) {
+                    start_lambda = smp.lambda;
+                }
                 prev_sample = sample.clone();
                 lo_sample = sample;
                 if let Some(p) = lin.filter(|p| !p.bounded) {
@@ -589,12 +737,19 @@ impl EventSearch {
                     });
                 }
             }
-            let (mut x, purpose) = match close_at {
+            let (mut x, mut purpose) = match close_at {
                 Some(x) => (x, Purpose::End),
                 None => self.next_probe(search, &lo, hi.as_ref(), current.as_ref(), predicted_run),
             };
+            if let (Purpose::Bisect, Some(h)) = (purpose, &hi) {
+                let near = h.x / (1.0 + tol).sqrt();
+                if lifted > 0 && !crept && near > lo.x * (1.0 + tol) {
+                    crept = true;
+                    (x, purpose) = (near, Purpose::Creep);
+                }
+            }
             let phase = match purpose {
-                Purpose::Bisect => Phase::Bisect,
+                Purpose::Bisect | Purpose::Creep => Phase::Bisect,
                 Purpose::Step => Phase::Step,
                 _ => Phase::Predict,
             };
@@ -616,6 +771,8 @@ impl EventSearch {
             };
             let k = ProbeCounts::index(purpose);
             self.counts.probes[k] += 1;
+            bisections += (purpose == Purpose::Bisect) as usize;
+            lifted += (purpose == Purpose::Bisect && !search.changed(&s)) as usize;
             if search.changed(&s) {
                 self.counts.changed[k] += 1;
                 hi_base = lo.x;
@@ -631,6 +788,12 @@ impl EventSearch {
         // learn from the predictions of a pair that took part in the change
         let x_star = 0.5 * (lo.x + hi.x);
         let change = super::classify(search.reference, &hi.analysis);
+        if let (Some(c), true) = (&change, bisections > 0) {
+            let r = linear_response(&lo.packing, &Harmonic::default(), &self.response).ok();
+            let class = unpredicted(&lo, &hi, c, r.as_ref(), start_lambda, scale);
+            self.counts.unpredicted[class.index()] += 1;
+            self.counts.unpredicted_bisections[class.index()] += bisections;
+        }
         if let Some(c) = change {
             for m in &made {
                 let d = x_star - m.from;
