@@ -15,22 +15,29 @@
 //! just after change K, in jamkit's own format, written before its row in events.csv). Rows
 //! are flushed one by one, so a killed run keeps what it had. `DIR/shear-run.json` records the
 //! input file's fingerprint and every parameter; rerunning the same command with the same
-//! `--out` resumes: the run is recomputed (it is deterministic), every row already stored is
-//! checked against the recomputation instead of being written again, the rows that are missing
-//! are appended, and hidden temporary files of the killed run are removed, so the directory
-//! ends exactly as after an uninterrupted run. A different input or parameter is refused.
+//! `--out` resumes. A search continues after the last change stored completely (its
+//! change file, its row of events.csv and the step rows up to its modulus probe; module
+//! `resume`): the rows of the unfinished search are dropped and computed anew from the stored
+//! post-change packing, so the directory ends as after an uninterrupted run — bit for bit
+//! with `--search step` at fixed area; with `--search event` or a free box the later changes
+//! agree to the bracket tolerance (the event search's probe history and the free-box
+//! relaxer's Jacobian start afresh). Fixed steps are recomputed and every stored row is
+//! checked. Hidden temporary files of the killed run are removed; a different input or
+//! parameter (the manifest) or a damaged stored file is refused, naming the file.
 //! A run that stops because a relaxation did not converge prints its results, then exits with
 //! code 3. `--json` prints one JSON object
 //! at the end (keys `events`, `g0`, …). Strains: γ (geometric) and Δα = (1 + δ)·γ (the
 //! reference code's); stresses and moduli in units k, energies k·R_s².
+
+mod resume;
 
 use crate::info::load;
 use anyhow::{bail, Context};
 use jamkit_io::{write_jamkit, CsvAppender, JamkitPacking, Metadata};
 use jamkit_sim::response::{linear_response, ResponseParams};
 use jamkit_sim::shear::{
-    find_changes, shear_steps, ChangeEvent, ChangeKind, Phase, Schedule, SearchMode, ShearObserver,
-    ShearParams, StateSummary, StepRecord, StopReason, StrainUnits,
+    continue_changes, find_changes, shear_steps, ChangeEvent, ChangeKind, Phase, Schedule,
+    SearchMode, ShearObserver, ShearParams, StateSummary, StepRecord, StopReason, StrainUnits,
 };
 use jamkit_sim::{SimError, Termination};
 use serde::Serialize;
@@ -144,7 +151,7 @@ fn predict(
 }
 
 /// One row of steps.csv.
-#[derive(Serialize)]
+#[derive(Serialize, serde::Deserialize)]
 struct StepRow {
     search: usize,
     phase: Phase,
@@ -255,7 +262,7 @@ impl From<&ChangeEvent> for EventJson {
 }
 
 /// One row of events.csv: the event with both sides flattened.
-#[derive(Serialize)]
+#[derive(Serialize, serde::Deserialize)]
 struct EventRow {
     index: usize,
     kind: ChangeKind,
@@ -349,6 +356,8 @@ struct Writer {
     one_plus_delta: f64,
     /// The pair potential of the run.
     potential: jamkit_core::Potential,
+    /// Whether the box is free under shear (not fixed area).
+    free_box: bool,
     /// With `--predict`: the prediction for the next change, and those of the changes so far.
     pending: Option<Result<PredictionJson, String>>,
     predictions: Vec<Result<PredictionJson, String>>,
@@ -437,6 +446,14 @@ impl ShearObserver for Writer {
                 if self.potential != jamkit_core::Potential::Harmonic {
                     extra.push(("potential".into(), self.potential.name().into()));
                 }
+                // where a resumed run continues from (`resume`)
+                extra.push((resume::SCHEDULE_STRAIN.into(), format!("{:?}", e.x_after)));
+                if self.free_box {
+                    extra.push((
+                        resume::ROBUST_RELAXATIONS.into(),
+                        e.robust_relaxations.to_string(),
+                    ));
+                }
                 let meta = Metadata {
                     created_by: Some(format!("jamkit {} shear", env!("CARGO_PKG_VERSION"))),
                     extra,
@@ -497,6 +514,33 @@ impl ResumableTable {
             next: 0,
             appender,
         })
+    }
+
+    /// Keep only the first `n` stored rows (file and memory); rows after them are written
+    /// anew.
+    fn keep(&mut self, n: usize) -> anyhow::Result<()> {
+        if n >= self.stored.len() {
+            self.next = self.stored.len().min(n);
+            return Ok(());
+        }
+        let bytes = std::fs::read(&self.path)
+            .with_context(|| format!("cannot read {}", self.path.display()))?;
+        // the header line and n data lines
+        let end = bytes
+            .iter()
+            .enumerate()
+            .filter(|&(_, &b)| b == b'\n')
+            .nth(n)
+            .map_or(bytes.len(), |(k, _)| k + 1);
+        std::fs::OpenOptions::new()
+            .write(true)
+            .open(&self.path)
+            .and_then(|f| f.set_len(end as u64))
+            .with_context(|| format!("cannot truncate {}", self.path.display()))?;
+        self.stored.truncate(n);
+        self.next = n;
+        self.appender = CsvAppender::open(&self.path)?;
+        Ok(())
     }
 
     /// Whether the next row is one already stored.
@@ -654,15 +698,26 @@ fn parse_params(a: &Args) -> anyhow::Result<ShearParams> {
     Ok(params)
 }
 
+/// The opened output tables, and with a search stored up to a change, where it continues.
+struct Outputs {
+    steps: ResumableTable,
+    events: Option<ResumableTable>,
+    stored: Option<resume::StoredRun>,
+}
+
 /// Create (or resume) the output directory: check or write its manifest, remove stale
-/// temporary files, open the tables.
+/// temporary files, open the tables. A stored search is cut back to its last complete change
+/// (`resume`), which the run continues from; stored fixed steps are recomputed and checked.
+/// `input` is the sheared packing and `scale` x/γ of the schedule.
 fn open_outputs(
     dir: &Path,
     search: bool,
     source: &str,
     run: Manifest,
     quiet: bool,
-) -> anyhow::Result<(ResumableTable, Option<ResumableTable>)> {
+    input: &jamkit_core::Packing,
+    scale: f64,
+) -> anyhow::Result<Outputs> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     for stale in jamkit_io::remove_stale_temps(dir)? {
         if !quiet {
@@ -681,8 +736,8 @@ fn open_outputs(
         })?;
         if stored.run != run {
             bail!(
-                "{} holds a shear run of {} with other parameters or input ({:?}; now {:?}); choose another --out directory (earlier results are never overwritten)",
-                dir.display(),
+                "{} records a shear run of {} with other parameters or input ({:?}; now {:?}); choose another --out directory (earlier results are never overwritten)",
+                manifest_path.display(),
                 stored.source,
                 stored.run,
                 run
@@ -708,21 +763,59 @@ fn open_outputs(
             format!("{}\n", serde_json::to_string_pretty(&file)?).as_bytes(),
         )?;
     }
-    let steps = ResumableTable::open(dir.join("steps.csv"))?;
-    let events = if search {
-        Some(ResumableTable::open(dir.join("events.csv"))?)
-    } else {
-        None
-    };
-    if !quiet && (!steps.stored.is_empty() || events.as_ref().is_some_and(|e| !e.stored.is_empty()))
-    {
+    let mut steps = ResumableTable::open(dir.join("steps.csv"))?;
+    if !search {
+        if !quiet && !steps.stored.is_empty() {
+            eprintln!(
+                "resuming {}: {} step row(s) stored; recomputing and checking them",
+                dir.display(),
+                steps.stored.len()
+            );
+        }
+        return Ok(Outputs {
+            steps,
+            events: None,
+            stored: None,
+        });
+    }
+    let mut events = ResumableTable::open(dir.join("events.csv"))?;
+    if steps.stored.is_empty() && events.stored.is_empty() {
+        return Ok(Outputs {
+            steps,
+            events: Some(events),
+            stored: None,
+        });
+    }
+    let stored = resume::stored_run(dir, &steps.stored, &events.stored, input, scale)?;
+    let (step_rows, changes) = stored
+        .as_ref()
+        .map_or((0, 0), |s| (s.step_rows, s.event_rows));
+    steps.keep(step_rows)?;
+    events.keep(changes)?;
+    // a change file of the unfinished search (written just before its row)
+    for entry in std::fs::read_dir(dir).with_context(|| format!("cannot list {}", dir.display()))? {
+        let path = entry?.path();
+        let name = path.file_name().map(|n| n.to_string_lossy().into_owned());
+        let index = name
+            .as_deref()
+            .and_then(|n| n.strip_prefix("change_")?.strip_suffix(".jamkit"))
+            .and_then(|k| k.parse::<usize>().ok());
+        if index.is_some_and(|k| k > changes) {
+            std::fs::remove_file(&path)
+                .with_context(|| format!("cannot remove {}", path.display()))?;
+        }
+    }
+    if !quiet {
         eprintln!(
-            "resuming {}: {} step row(s) stored; recomputing and checking them",
-            dir.display(),
-            steps.stored.len()
+            "resuming {}: continuing after change {changes} ({step_rows} step row(s) kept)",
+            dir.display()
         );
     }
-    Ok((steps, events))
+    Ok(Outputs {
+        steps,
+        events: Some(events),
+        stored,
+    })
 }
 
 #[derive(Serialize)]
@@ -765,20 +858,26 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     crate::info::neighbours(&a.file, &p)?;
     let search = a.to_strain.is_none();
     let source = a.file.display().to_string();
-    let (steps, events) = match &a.out {
+    let one_plus_delta = 1.0 + p.cell.delta();
+    let scale = match a.units {
+        StrainUnits::DAlpha => one_plus_delta,
+        StrainUnits::Gamma => 1.0,
+    };
+    let (steps, events, stored) = match &a.out {
         Some(dir) => {
-            let (s, e) = open_outputs(
+            let o = open_outputs(
                 dir,
                 search,
                 &source,
                 manifest(&a, &p, params.potential),
                 a.json,
+                &p,
+                scale,
             )?;
-            (Some(s), e)
+            (Some(o.steps), o.events, o.stored)
         }
-        None => (None, None),
+        None => (None, None, None),
     };
-    let one_plus_delta = 1.0 + p.cell.delta();
     let mut writer = Writer {
         steps,
         events,
@@ -787,6 +886,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         quiet: a.json,
         one_plus_delta,
         potential: params.potential,
+        free_box: params.boundary != jamkit_sim::Boundary::FixedArea,
         pending: (a.predict && search).then(|| predict(&p, params.potential, 0.0, one_plus_delta)),
         predictions: Vec::new(),
     };
@@ -830,8 +930,24 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             "step(s)",
         );
     }
-    let run = find_changes(&p, &params, &mut writer)
-        .with_context(|| format!("{source}: shear failed"))?;
+    let run = match stored {
+        None => find_changes(&p, &params, &mut writer),
+        Some(stored) => {
+            if let Some(first) = writer.pending.take() {
+                // the predictions the killed run made, again: from the input packing, then
+                // from the packing after each stored change
+                writer.predictions.push(first);
+                let events = &stored.resume.run.events;
+                for (e, after) in events.iter().zip(&stored.afters) {
+                    let pred = predict(after, params.potential, e.after.gamma, one_plus_delta);
+                    writer.predictions.push(pred);
+                }
+                writer.pending = writer.predictions.pop();
+            }
+            continue_changes(&p, stored.resume, &params, &mut writer)
+        }
+    }
+    .with_context(|| format!("{source}: shear failed"))?;
     writer.finish()?;
     if a.json {
         let out = SearchJson {

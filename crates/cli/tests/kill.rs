@@ -309,3 +309,139 @@ fn shear_resume_drops_a_partial_row() {
     );
     let _ = std::fs::remove_dir_all(&base);
 }
+
+/// The rows of a CSV table as fields.
+fn csv_rows(path: &Path) -> Vec<Vec<String>> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .map(|l| l.split(',').map(str::to_owned).collect())
+        .collect()
+}
+
+/// Whether two CSV fields agree: equal text, or numbers within `rel` of each other.
+fn close(a: &str, b: &str, rel: f64) -> bool {
+    match (a.parse::<f64>(), b.parse::<f64>()) {
+        _ if a == b => true,
+        (Ok(x), Ok(y)) => (x - y).abs() <= rel * x.abs().max(y.abs()),
+        _ => false,
+    }
+}
+
+/// The event search under a free box, killed just after one of its changes is stored and
+/// resumed (each time), continues from that change: the same changes (classes, pairs, counts
+/// exactly; strains and stresses within the bracket tolerance, as the event search's probe
+/// history starts afresh), every change file present, no temporary left.
+#[test]
+fn an_event_search_under_a_free_box_continues_after_its_last_stored_change() {
+    let base = fresh_dir("kill-shear-event");
+    let file = reference_packing("N16~P1e-3~0001.txt");
+    let file = file.to_str().unwrap();
+    let (whole, killed) = (base.join("whole"), base.join("killed"));
+    let (w, k) = (whole.to_str().unwrap(), killed.to_str().unwrap());
+    let args = |d: &str| -> Vec<String> {
+        [
+            "shear",
+            file,
+            "--changes",
+            "4",
+            "--search",
+            "event",
+            "--boundary",
+            "fixed-pressure",
+            "--out",
+            d,
+        ]
+        .map(String::from)
+        .to_vec()
+    };
+    let wa = args(w);
+    jamkit_ok(&wa.iter().map(String::as_str).collect::<Vec<_>>());
+    let ka = args(k);
+    let ka: Vec<&str> = ka.iter().map(String::as_str).collect();
+    let events = killed.join("events.csv");
+    let mut interrupted = false;
+    for (stored, f) in (2..5).zip(fractions(5, 3)) {
+        // kill once change `stored - 1` is in events.csv, a few ms into the next search
+        let extra = Duration::from_secs_f64(0.004 * f);
+        let (_, running) = kill_at(&ka, || lines(&events), stored, extra);
+        interrupted |= running && lines(&events) < 5;
+    }
+    assert!(interrupted, "no kill landed before the end of the run");
+    jamkit_ok(&ka);
+    assert_eq!(temporaries(&killed), Vec::<PathBuf>::new());
+    let (a, b) = (csv_rows(&whole.join("events.csv")), csv_rows(&events));
+    assert_eq!(a.len(), 5, "4 changes");
+    assert_eq!(a.len(), b.len());
+    for (ra, rb) in a.iter().zip(&b) {
+        for (x, y) in ra.iter().zip(rb) {
+            assert!(close(x, y, 1e-5), "{x} vs {y}\n{ra:?}\n{rb:?}");
+        }
+    }
+    for c in 1..=4 {
+        assert!(killed.join(format!("change_{c:03}.jamkit")).exists());
+    }
+    let _ = std::fs::remove_dir_all(&base);
+}
+
+/// A stored run that does not fit is refused with the file named: another option (its
+/// manifest), a damaged events table, a change file of another run.
+#[test]
+fn a_mismatched_or_damaged_stored_shear_run_is_refused() {
+    let base = fresh_dir("kill-shear-refused");
+    let file = reference_packing("N16~P1e-3~0001.txt");
+    let file = file.to_str().unwrap();
+    let dir = base.join("run");
+    let d = dir.to_str().unwrap();
+    jamkit_ok(&["shear", file, "--changes", "2", "--out", d]);
+    let refused = |args: &[&str], names: &str| {
+        let out = Command::new(env!("CARGO_BIN_EXE_jamkit"))
+            .args(args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(names), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    };
+    refused(
+        &[
+            "shear",
+            file,
+            "--changes",
+            "2",
+            "--search",
+            "event",
+            "--out",
+            d,
+        ],
+        "shear-run.json",
+    );
+    let other = reference_packing("N16~P1e-3~0002.txt");
+    refused(
+        &[
+            "shear",
+            other.to_str().unwrap(),
+            "--changes",
+            "2",
+            "--out",
+            d,
+        ],
+        "shear-run.json",
+    );
+    let events = dir.join("events.csv");
+    let good = std::fs::read_to_string(&events).unwrap();
+    std::fs::write(&events, good.replacen(",break,", ",brake,", 1)).unwrap();
+    refused(&["shear", file, "--changes", "2", "--out", d], "events.csv");
+    std::fs::write(&events, &good).unwrap();
+    let change = dir.join("change_001.jamkit");
+    let text = std::fs::read_to_string(&change).unwrap();
+    std::fs::write(&change, text.replace("change = 1", "change = 7")).unwrap();
+    refused(
+        &["shear", file, "--changes", "2", "--out", d],
+        "change_001.jamkit",
+    );
+    std::fs::write(&change, text).unwrap();
+    jamkit_ok(&["shear", file, "--changes", "2", "--out", d]);
+    let _ = std::fs::remove_dir_all(&base);
+}

@@ -79,6 +79,7 @@
 pub mod event;
 
 use crate::boundary::{Boundary, BoxRelaxer};
+use crate::fire::Outcome;
 use crate::newton::{Newton, NewtonParams, Relaxation};
 use crate::{SimError, Termination};
 use jamkit_core::{
@@ -401,6 +402,12 @@ pub struct ChangeEvent {
     pub modulus_after: Option<Real>,
     /// Whether the post-change network is still rigid (see the module docs).
     pub rigid: bool,
+    /// The strain of the post-change state in the schedule's units, exactly (x_hi of the
+    /// bracket: where the next search starts; `after.gamma` is it divided by the scale).
+    pub x_after: Real,
+    /// Free-box relaxations of the run that took the robust (FIRE) path, up to and including
+    /// the search of this change (0 at fixed area).
+    pub robust_relaxations: usize,
 }
 
 /// Least-squares fit σxy − σxy(0) = G2·γ + λ·γ² before the first change.
@@ -490,6 +497,10 @@ pub struct ChangeRun {
     pub stop: StopReason,
     /// Number of relaxations.
     pub relaxations: usize,
+    /// Of those, the free-box relaxations whose fast (nested Newton) path failed and that took
+    /// the robust path, FIRE over particles and the free box directions
+    /// ([`crate::boundary`]); 0 at fixed area.
+    pub robust_relaxations: usize,
     /// Number of linear-response predictions of the next change (the event search; 0 for
     /// stepping).
     pub predictions: usize,
@@ -575,17 +586,11 @@ impl<'a> ShearPath<'a> {
     /// [`crate::boundary`]). The first call sets τ₀ from its state relaxed at fixed box.
     pub fn relax_at(&mut self, base: &Packing, x: Real) -> Result<RelaxedState, SimError> {
         let gamma = x / self.scale;
-        let mut p = base.clone();
-        let q = crate::boundary::box_coords(&self.cell0, &base.cell);
-        p.set_cell_affine(crate::boundary::boundary_cell(&self.cell0, gamma, q)?);
-        let pot = self.params.potential;
-        let mut relaxation = self
-            .newton
-            .relax(&mut p, &mut self.nl, &pot, &self.params.relax)?;
+        let (mut p, mut relaxation) = self.affine_relaxed(base, gamma)?;
         if self.tau0.is_none() {
-            let obs = Observables::from_evaluation(&p, &evaluate(&p, &self.nl, &pot));
-            self.tau0 = Some(obs.tau);
+            self.tau0 = Some(self.tau_of(&p));
         }
+        let pot = self.params.potential;
         if let Some(fb) = self.free_box.as_mut() {
             fb.tau0 = self.tau0.expect("set above");
             let usable = relaxation.outcome.converged()
@@ -607,6 +612,37 @@ impl<'a> ShearPath<'a> {
             }
         }
         self.relaxations += 1;
+        Ok(self.state(p, x, relaxation))
+    }
+
+    /// `base` displaced affinely into the box at strain γ (at `base`'s own area and aspect
+    /// under a free box) and relaxed there at fixed box.
+    fn affine_relaxed(
+        &mut self,
+        base: &Packing,
+        gamma: Real,
+    ) -> Result<(Packing, Relaxation), SimError> {
+        let mut p = base.clone();
+        let q = crate::boundary::box_coords(&self.cell0, &base.cell);
+        p.set_cell_affine(crate::boundary::boundary_cell(&self.cell0, gamma, q)?);
+        let pot = self.params.potential;
+        let relaxation = self
+            .newton
+            .relax(&mut p, &mut self.nl, &pot, &self.params.relax)?;
+        Ok((p, relaxation))
+    }
+
+    /// The deviatoric stress τ (k) of `p` (the neighbour list must be valid for it).
+    fn tau_of(&self, p: &Packing) -> Real {
+        let pot = self.params.potential;
+        Observables::from_evaluation(p, &evaluate(p, &self.nl, &pot)).tau
+    }
+
+    /// The relaxed state `p` at strain `x` (schedule units): its network and mechanical state
+    /// (the neighbour list must be valid for `p`).
+    fn state(&self, p: Packing, x: Real, relaxation: Relaxation) -> RelaxedState {
+        let gamma = x / self.scale;
+        let pot = self.params.potential;
         let analysis = rattler_analysis(p.n(), &contacts(&p, &self.nl));
         let obs = Observables::from_evaluation(&p, &evaluate(&p, &self.nl, &pot));
         let summary = StateSummary {
@@ -622,13 +658,41 @@ impl<'a> ShearPath<'a> {
             z: analysis.z(),
             rattlers: analysis.n_rattlers,
         };
-        Ok(RelaxedState {
+        RelaxedState {
             x,
             packing: p,
             analysis,
             summary,
             relaxation,
-        })
+        }
+    }
+
+    /// A stored relaxed state `p` at strain `x` taken up as it is (not relaxed again, not
+    /// counted): it was a converged relaxation when it was written, and its outcome says so
+    /// with zero iterations.
+    fn loaded_state(&mut self, p: Packing, x: Real) -> Result<RelaxedState, SimError> {
+        self.nl.update(&p)?;
+        let relaxation = Relaxation {
+            outcome: Outcome {
+                reason: Termination::Converged,
+                iterations: 0,
+                evaluations: 0,
+                neighbor_builds: 0,
+                residuals: Default::default(),
+                tolerance: self.params.relax.force_tol,
+                floor: 0.0,
+            },
+            cg_iterations: 0,
+            fire_fallback: false,
+            nudges: 0,
+        };
+        Ok(self.state(p, x, relaxation))
+    }
+
+    /// Store the path's relaxation counts in `run`.
+    fn count_into(&self, run: &mut ChangeRun) {
+        run.relaxations = self.relaxations;
+        run.robust_relaxations = self.robust_relaxations();
     }
 }
 
@@ -808,7 +872,10 @@ pub fn is_rigid_under(a: &RattlerAnalysis, boundary: Boundary) -> bool {
     n > 0 && a.contacts >= boundary.min_rigid_contacts(n)
 }
 
-fn fit_quadratic(points: &[(Real, Real)], gamma_star: Real) -> Option<QuadraticFit> {
+/// The least-squares fit σxy − σxy(0) = G2·γ + λ·γ² to `points` (γ, σxy − σxy(0)) (k), with
+/// Q = λ·γ*/G2 at `gamma_star`; `None` with fewer than two points or a singular system. The
+/// search fits the G0 point and every unchanged probe of the first search, in their order.
+pub fn fit_quadratic(points: &[(Real, Real)], gamma_star: Real) -> Option<QuadraticFit> {
     if points.len() < 2 || gamma_star.is_nan() || gamma_star <= 0.0 {
         return None;
     }
@@ -858,18 +925,19 @@ pub fn find_changes(
         events: Vec::new(),
         stop: StopReason::Completed,
         relaxations: 0,
+        robust_relaxations: 0,
         predictions: 0,
         event_probes: event::ProbeCounts::default(),
     };
     record(observer, 0, Phase::Start, &start, &start.analysis)?;
     if !start.relaxation.outcome.converged() {
         run.stop = not_converged(&start.relaxation);
-        run.relaxations = path.relaxations;
+        path.count_into(&mut run);
         return Ok(run);
     }
     if !is_rigid_under(&start.analysis, params.boundary) {
         run.stop = StopReason::LostRigidity;
-        run.relaxations = path.relaxations;
+        path.count_into(&mut run);
         return Ok(run);
     }
     // G0 probe; if the network already changes there (γ* below the probe strain, as at very
@@ -890,19 +958,105 @@ pub fn find_changes(
         }
         g0_x /= 10.0;
     }
-    let mut reference = start.analysis.clone();
-    let mut last = start;
-    let mut fit = FitPoints {
+    let fit = FitPoints {
         points: fit_points,
         sxy0: run.start.stress[1],
     };
+    search_from(&mut path, params, observer, run, fit, start)
+}
+
+/// A search run stored up to and including one of its changes, for [`continue_changes`].
+#[derive(Clone, Debug)]
+pub struct Resume {
+    /// The run so far: its start, G0, fit, events (at least one; the last is the change to
+    /// continue after), `relaxations` and `robust_relaxations` up to and including the last
+    /// event's modulus probe. `stop` is ignored; `predictions` and `event_probes` are added
+    /// to.
+    pub run: ChangeRun,
+    /// The relaxed packing just after the last change of `run.events` (the upper end of its
+    /// bracket, as handed to [`ShearObserver::event`]).
+    pub after: Packing,
+}
+
+/// Continue a contact-change search of `packing` after the last change of `resume` (a run of
+/// [`find_changes`] with the same `params`, stopped after that change): the remaining
+/// searches start from `resume.after` at the event's exact strain
+/// ([`ChangeEvent::x_after`]), as in an uninterrupted run, and only their steps and events
+/// are streamed to `observer`. The returned run holds the stored events and the new ones.
+///
+/// At fixed area with the stepping search the continuation is bit-identical to an
+/// uninterrupted run. State that an uninterrupted run carries from search to search and a
+/// stored run does not keep — the event search's curvature history, the free-box relaxer's
+/// box Jacobian — starts afresh, so there the later relaxations agree only to their tolerance
+/// and the event search may place its probes differently (the same changes, brackets within
+/// the schedule's `bracket_tol`). Under a free aspect τ₀ is recomputed from `packing` (one
+/// fixed-box relaxation, not counted).
+pub fn continue_changes(
+    packing: &Packing,
+    resume: Resume,
+    params: &ShearParams,
+    observer: &mut dyn ShearObserver,
+) -> Result<ChangeRun, SimError> {
+    params.schedule.validate()?;
+    params.relax.validate()?;
+    packing.validate()?;
+    resume.after.validate()?;
+    let Some((x, rigid)) = resume.run.events.last().map(|e| (e.x_after, e.rigid)) else {
+        return Err(SimError::InvalidParameter {
+            name: "resume",
+            value: "0 events".into(),
+            why: "a search continues after a stored change",
+        });
+    };
+    if resume.after.n() != packing.n() {
+        return Err(SimError::InvalidParameter {
+            name: "resume.after",
+            value: format!("{} particles", resume.after.n()),
+            why: "must have the particles of the sheared packing",
+        });
+    }
+    let mut run = resume.run;
+    let mut path = ShearPath::new(packing, params);
+    if !rigid {
+        run.stop = StopReason::LostRigidity;
+        return Ok(run);
+    }
+    if path.free_box.is_some() {
+        let (p, _) = path.affine_relaxed(packing, 0.0)?;
+        path.tau0 = Some(path.tau_of(&p));
+    }
+    path.relaxations = run.relaxations;
+    if let Some(fb) = path.free_box.as_mut() {
+        fb.robust_relaxations = run.robust_relaxations;
+    }
+    let last = path.loaded_state(resume.after, x)?;
+    run.stop = StopReason::Completed;
+    let fit = FitPoints {
+        points: Vec::new(),
+        sxy0: run.start.stress[1],
+    };
+    search_from(&mut path, params, observer, run, fit, last)
+}
+
+/// The searches of a run from `last` (the relaxed start, or the state just after the last of
+/// `run.events`) until `params.changes` changes are found or the run stops.
+fn search_from(
+    path: &mut ShearPath,
+    params: &ShearParams,
+    observer: &mut dyn ShearObserver,
+    mut run: ChangeRun,
+    mut fit: FitPoints,
+    mut last: RelaxedState,
+) -> Result<ChangeRun, SimError> {
+    let sch = &params.schedule;
+    let mut reference = last.analysis.clone();
     let mut event_search = match params.search {
         SearchMode::Step => None,
         SearchMode::Event => Some(event::EventSearch::new(params)),
     };
-    for k in 0..params.changes {
+    for k in run.events.len()..params.changes {
         let mut search = Search {
-            path: &mut path,
+            path: &mut *path,
             schedule: sch,
             observer: &mut *observer,
             k,
@@ -943,6 +1097,8 @@ pub fn find_changes(
             after: hi.summary,
             modulus_after,
             rigid,
+            x_after: hi.x,
+            robust_relaxations: path.robust_relaxations(),
         };
         observer.event(&event, &hi.packing)?;
         run.events.push(event);
@@ -953,10 +1109,10 @@ pub fn find_changes(
         reference = hi.analysis.clone();
         last = hi;
     }
-    run.relaxations = path.relaxations;
+    path.count_into(&mut run);
     if let Some(e) = event_search {
-        run.predictions = e.predictions;
-        run.event_probes = e.counts;
+        run.predictions += e.predictions;
+        run.event_probes.add(&e.counts);
     }
     Ok(run)
 }
@@ -1238,6 +1394,94 @@ mod tests {
             "largest displacement relative to the centroid {worst_rel:e}"
         );
         assert!(worst < 1e-9, "largest displacement {worst:e}");
+    }
+
+    /// Keeps the packing after each change and the relaxations done by then.
+    #[derive(Default)]
+    struct Keep {
+        steps: usize,
+        at: Vec<(Packing, usize)>,
+    }
+
+    impl ShearObserver for Keep {
+        fn step(&mut self, _: &StepRecord) -> Result<(), SimError> {
+            self.steps += 1;
+            Ok(())
+        }
+        fn event(&mut self, _: &ChangeEvent, after: &Packing) -> Result<(), SimError> {
+            self.at.push((after.clone(), self.steps));
+            Ok(())
+        }
+    }
+
+    /// An uninterrupted run, and the same run continued after each of its changes but the
+    /// last from what a stored run keeps.
+    fn whole_and_continued(made: &Packing, params: &ShearParams) -> (ChangeRun, Vec<ChangeRun>) {
+        let mut keep = Keep::default();
+        let whole = find_changes(made, params, &mut keep).unwrap();
+        assert!(whole.events.len() >= 2, "{:?}", whole.stop);
+        let continued = (1..whole.events.len())
+            .map(|k| {
+                let (after, relaxations) = keep.at[k - 1].clone();
+                let run = ChangeRun {
+                    events: whole.events[..k].to_vec(),
+                    relaxations,
+                    robust_relaxations: whole.events[k - 1].robust_relaxations,
+                    stop: StopReason::MaxStrain,
+                    predictions: 0,
+                    event_probes: event::ProbeCounts::default(),
+                    ..whole.clone()
+                };
+                continue_changes(made, Resume { run, after }, params, &mut NoObserver).unwrap()
+            })
+            .collect();
+        (whole, continued)
+    }
+
+    #[test]
+    fn a_continued_stepping_search_is_the_uninterrupted_one() {
+        let made = create(&CreateParams::new(32, 1e-2, 11, 0)).unwrap().packing;
+        let params = ShearParams {
+            changes: 4,
+            ..Default::default()
+        };
+        let (whole, continued) = whole_and_continued(&made, &params);
+        for c in continued {
+            assert_eq!(c.events, whole.events);
+            assert_eq!((c.stop, c.relaxations), (whole.stop, whole.relaxations));
+            assert_eq!((c.g0.to_bits(), c.fit), (whole.g0.to_bits(), whole.fit));
+        }
+    }
+
+    #[test]
+    fn a_continued_event_search_under_a_free_box_finds_the_same_changes() {
+        let made = create(&CreateParams::new(32, 1e-2, 11, 0)).unwrap().packing;
+        let params = ShearParams {
+            changes: 4,
+            search: SearchMode::Event,
+            boundary: Boundary::FixedPressure,
+            ..Default::default()
+        };
+        let tol = params.schedule.bracket_tol;
+        let (whole, continued) = whole_and_continued(&made, &params);
+        let mut worst: Real = 0.0;
+        for c in continued {
+            assert_eq!(c.stop, whole.stop);
+            assert_eq!(c.events.len(), whole.events.len());
+            for (a, b) in c.events.iter().zip(&whole.events) {
+                assert_eq!(a.change, b.change);
+                let rel = (a.x_after - b.x_after).abs() / b.x_after;
+                assert!(
+                    rel <= 2.0 * tol,
+                    "change {}: x {} vs {}",
+                    a.index,
+                    a.x_after,
+                    b.x_after
+                );
+                worst = worst.max(rel);
+            }
+        }
+        eprintln!("largest relative difference of a post-change strain: {worst:e}");
     }
 
     #[test]
