@@ -29,7 +29,8 @@ COLUMNS = {
                      converged=B, res_force=F64, res_pressure=F64, res_shear=F64, res_tau=F64,
                      tolerance=F64, floor=F64, protocol=S, create_seconds=F64, g0=F64, g2=F64,
                      **{"lambda": F64}, q=F64, changes_found=U32, shear_stop=S, relaxations=U64,
-                     shear_seconds=F64, problems=S, shear_boundaries=LS, shear_stops=LS),
+                     shear_seconds=F64, problems=S, shear_boundaries=LS, shear_stops=LS,
+                     shear_robust_relaxations=L32),
     "events": dict(event=U32, kind=S, gamma_before=F64, gamma_after=F64, dalpha_after=F64,
                    made_i=L32, made_j=L32, broken_i=L32, broken_j=L32, n_made=U32, n_broken=U32,
                    rattlers_joined=L32, rattlers_created=L32, contacts_after=U32,
@@ -65,7 +66,7 @@ def load(study_dir, table):
     for f in files:
         t = pq.read_table(f)
         meta = {k.decode(): v.decode() for k, v in (t.schema.metadata or {}).items()}
-        check(meta.get("jamkit.schema_version") == "3", f"{f}: schema version {meta.get('jamkit.schema_version')}")
+        check(meta.get("jamkit.schema_version") == "4", f"{f}: schema version {meta.get('jamkit.schema_version')}")
         check(meta.get("jamkit.table") == table, f"{f}: table {meta.get('jamkit.table')}")
         for k in ("jamkit.version", "jamkit.commit", "jamkit.study", "jamkit.seed", "jamkit.schedule",
                   "jamkit.protocol", "jamkit.tolerances", "jamkit.task"):
@@ -109,6 +110,7 @@ def main():
         if study.get("changes", 0) > 0:
             check(list(r.shear_boundaries) == boundaries, f"{r.file}: shear_boundaries {list(r.shear_boundaries)}, study {boundaries}")
             check(len(r.shear_stops) == len(boundaries) and r.shear_stops[0] == r.shear_stop, f"{r.file}: shear_stops {list(r.shear_stops)}, shear_stop {r.shear_stop}")
+            check(len(r.shear_robust_relaxations) == len(boundaries), f"{r.file}: shear_robust_relaxations {list(r.shear_robust_relaxations)}, study {boundaries}")
     if study.get("response"):
         check((re.state == 0).sum() == members, "response: one state-0 row per member")
         check(len(re) == members + len(ev), f"response: {len(re)} rows for {members} members + {len(ev)} events")

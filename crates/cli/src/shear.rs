@@ -835,6 +835,8 @@ struct SearchJson {
     fit: Option<FitJson>,
     stop: StopReason,
     relaxations: usize,
+    /// Free-box relaxations that took the robust (FIRE) path (0 at fixed area).
+    robust_relaxations: usize,
     start: Side,
     events: Vec<EventJson>,
 }
@@ -963,6 +965,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             }),
             stop: run.stop,
             relaxations: run.relaxations,
+            robust_relaxations: run.robust_relaxations,
             start: (&run.start).into(),
             events: run
                 .events
@@ -1014,8 +1017,16 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 None => {}
             }
         }
+        let robust = if params.boundary == jamkit_sim::Boundary::FixedArea {
+            String::new()
+        } else {
+            format!(
+                " ({} on the free box's robust path)",
+                run.robust_relaxations
+            )
+        };
         println!(
-            "stop: {} after {} relaxations",
+            "stop: {} after {} relaxations{robust}",
             run.stop.as_str(),
             run.relaxations
         );

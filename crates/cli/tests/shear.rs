@@ -265,3 +265,60 @@ fn event_search_writes_the_same_events() {
         relax(&vs)
     );
 }
+
+/// The free-box relaxer's robust-path count is reported: 0 at fixed area; under a free
+/// aspect (a packing where the nested Newton fails now and then) positive, at most the
+/// relaxations, on the stop line and in each change file as the count up to that change.
+#[test]
+fn robust_relaxations_are_reported() {
+    let file = reference_packing("N16~P1e-1~0001.txt");
+    let f = file.to_str().unwrap();
+    let json = |boundary: &str| -> serde_json::Value {
+        let text = jamkit_ok(&[
+            "shear",
+            f,
+            "--changes",
+            "5",
+            "--boundary",
+            boundary,
+            "--json",
+        ]);
+        serde_json::from_str(&text).unwrap()
+    };
+    let fixed = json("fixed-area");
+    assert_eq!(fixed["robust_relaxations"].as_u64(), Some(0));
+    let free = json("fixed-shear-stress");
+    let robust = free["robust_relaxations"].as_u64().unwrap();
+    let all = free["relaxations"].as_u64().unwrap();
+    assert!(robust > 0 && robust <= all, "{robust} of {all}");
+    let dir = fresh_dir("shear-robust");
+    let d = dir.to_str().unwrap();
+    let text = jamkit_ok(&[
+        "shear",
+        f,
+        "--changes",
+        "5",
+        "--boundary",
+        "fixed-shear-stress",
+        "--out",
+        d,
+    ]);
+    assert!(
+        text.contains(&format!("({robust} on the free box's robust path)")),
+        "{text}"
+    );
+    let counts: Vec<u64> = (1..=free["events"].as_array().unwrap().len())
+        .map(|k| {
+            let change =
+                std::fs::read_to_string(dir.join(format!("change_{k:03}.jamkit"))).unwrap();
+            let line = change
+                .lines()
+                .find_map(|l| l.strip_prefix("robust_relaxations = "))
+                .expect("the count in the change file");
+            line.parse().unwrap()
+        })
+        .collect();
+    assert!(counts.windows(2).all(|w| w[0] <= w[1]), "{counts:?}");
+    assert!(counts.last().is_some_and(|&c| c <= robust), "{counts:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -42,7 +42,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 /// Version of the table schemas. Readers refuse files of another version.
-pub const SCHEMA_VERSION: u32 = 3;
+pub const SCHEMA_VERSION: u32 = 4;
 
 /// Metadata key of the schema version.
 pub const KEY_SCHEMA_VERSION: &str = "jamkit.schema_version";
@@ -430,6 +430,10 @@ table! {
         /// Why each of those searches ended (`completed`, `max_strain`, `lost_rigidity`,
         /// `not_converged`), aligned with `shear_boundaries`.
         shear_stops: Vec<String>,
+        /// Relaxations of each of those searches that took the free-box relaxer's robust path
+        /// (FIRE over particles and the free box directions, after the nested Newton failed),
+        /// aligned with `shear_boundaries`; 0 at fixed area.
+        shear_robust_relaxations: Vec<u32>,
     }
 }
 

@@ -109,6 +109,7 @@ fn packing(n: u32, p0: f64, index: u64) -> PackingRow {
         problems: None,
         shear_boundaries: vec!["fixed-area".into(), "fixed-pressure".into()],
         shear_stops: vec!["completed".into(), "not_converged".into()],
+        shear_robust_relaxations: vec![0, 3],
     }
 }
 

@@ -326,6 +326,7 @@ fn packing_row(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Packi
         problems: None,
         shear_boundaries: Vec::new(),
         shear_stops: Vec::new(),
+        shear_robust_relaxations: Vec::new(),
     })
 }
 
@@ -382,7 +383,7 @@ pub fn run_on(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Member
     let t = Instant::now();
     let primary = study.boundary.first().copied().unwrap_or_default();
     // every search's stop by boundary, the primary first (filled in below)
-    let mut secondary_stops: Vec<(Boundary, StopReason)> = Vec::new();
+    let mut secondary_stops: Vec<(Boundary, StopReason, usize)> = Vec::new();
     // the searches under the other boundary conditions: their events and stress rows only
     for &b in study.boundary.iter().skip(1).filter(|_| study.changes > 0) {
         let params = ShearParams {
@@ -403,7 +404,7 @@ pub fn run_on(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Member
                 run.events.len()
             ));
         }
-        secondary_stops.push((b, run.stop));
+        secondary_stops.push((b, run.stop, run.robust_relaxations));
         stress.extend(obs.stress);
         events.extend(run.events.iter().map(|e| event_row(key, e, b)));
     }
@@ -427,9 +428,11 @@ pub fn run_on(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Member
         packing.q = run.fit.map(|f| f.q);
         packing.changes_found = run.events.len() as u32;
         packing.shear_stop = Some(run.stop.as_str().into());
-        for (b, stop) in std::iter::once((primary, run.stop)).chain(secondary_stops) {
+        let primary_stop = (primary, run.stop, run.robust_relaxations);
+        for (b, stop, robust) in std::iter::once(primary_stop).chain(secondary_stops) {
             packing.shear_boundaries.push(b.as_str().into());
             packing.shear_stops.push(stop.as_str().into());
+            packing.shear_robust_relaxations.push(robust as u32);
         }
         packing.relaxations = run.relaxations as u64;
         if matches!(run.stop, StopReason::NotConverged(_)) {
