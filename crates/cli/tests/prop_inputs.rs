@@ -20,51 +20,13 @@ const TOKENS: &[&str] = &[
     "[extra]", "n = ", "count = ", "pressure", "\u{feff}", "é", "'", "\\",
 ];
 
-#[derive(Clone, Debug)]
-enum Edit {
-    Delete { at: usize, len: usize },
-    Insert { at: usize, token: usize },
-    DropLine { line: usize },
-    DuplicateLine { line: usize },
-}
+#[path = "../../../tests/bad-input/mutate.rs"]
+mod mutate;
+use mutate::edit;
 
-fn edit() -> impl Strategy<Value = Edit> {
-    prop_oneof![
-        (any::<usize>(), 1usize..8).prop_map(|(at, len)| Edit::Delete { at, len }),
-        (any::<usize>(), 0..TOKENS.len()).prop_map(|(at, token)| Edit::Insert { at, token }),
-        any::<usize>().prop_map(|line| Edit::DropLine { line }),
-        any::<usize>().prop_map(|line| Edit::DuplicateLine { line }),
-    ]
-}
-
-fn mutate(text: &str, edits: &[Edit]) -> String {
-    let mut chars: Vec<char> = text.chars().collect();
-    for e in edits {
-        match *e {
-            Edit::Delete { at, len } if !chars.is_empty() => {
-                let at = at % chars.len();
-                let end = (at + len).min(chars.len());
-                chars.drain(at..end);
-            }
-            Edit::Delete { .. } => {}
-            Edit::Insert { at, token } => {
-                let at = at % (chars.len() + 1);
-                chars.splice(at..at, TOKENS[token].chars());
-            }
-            Edit::DropLine { line } | Edit::DuplicateLine { line } => {
-                let s: String = chars.iter().collect();
-                let mut lines: Vec<&str> = s.split('\n').collect();
-                let k = line % lines.len();
-                if matches!(e, Edit::DropLine { .. }) {
-                    lines.remove(k);
-                } else {
-                    lines.insert(k, lines[k]);
-                }
-                chars = lines.join("\n").chars().collect();
-            }
-        }
-    }
-    chars.into_iter().collect()
+/// Apply the edits to `text` with this test's tokens.
+fn mutate(text: &str, edits: &[mutate::Edit]) -> String {
+    mutate::mutate(text, edits, TOKENS)
 }
 
 /// Run jamkit with a timeout; the exit code, or an error naming the failure.
@@ -108,7 +70,7 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 40, failure_persistence: None, ..ProptestConfig::default() })]
 
     #[test]
-    fn mutated_study_files_never_panic(edits in proptest::collection::vec(edit(), 1..5)) {
+    fn mutated_study_files_never_panic(edits in proptest::collection::vec(edit(TOKENS.len(), 8), 1..5)) {
         let dir = scratch();
         let file = dir.join("study.toml");
         let out = dir.join("study-out");
@@ -121,7 +83,7 @@ proptest! {
     #[test]
     fn mutated_packings_never_panic_when_evaluated(
         reference in any::<bool>(),
-        edits in proptest::collection::vec(edit(), 1..5),
+        edits in proptest::collection::vec(edit(TOKENS.len(), 8), 1..5),
     ) {
         let name = if reference { "ref_valid.txt" } else { "nat_valid.jamkit" };
         let base = std::fs::read_to_string(

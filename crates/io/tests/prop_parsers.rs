@@ -61,67 +61,13 @@ const TOKENS: &[&str] = &[
     "1.4",
 ];
 
-#[derive(Clone, Debug)]
-enum Edit {
-    Delete { at: usize, len: usize },
-    Insert { at: usize, token: usize },
-    DuplicateLine { line: usize },
-    DropLine { line: usize },
-    SwapLines { a: usize, b: usize },
-    Truncate { at: usize },
-}
+#[path = "../../../tests/bad-input/mutate.rs"]
+mod mutate;
+use mutate::edit;
 
-fn edit() -> impl Strategy<Value = Edit> {
-    prop_oneof![
-        (any::<usize>(), 1usize..12).prop_map(|(at, len)| Edit::Delete { at, len }),
-        (any::<usize>(), 0..TOKENS.len()).prop_map(|(at, token)| Edit::Insert { at, token }),
-        any::<usize>().prop_map(|line| Edit::DuplicateLine { line }),
-        any::<usize>().prop_map(|line| Edit::DropLine { line }),
-        (any::<usize>(), any::<usize>()).prop_map(|(a, b)| Edit::SwapLines { a, b }),
-        any::<usize>().prop_map(|at| Edit::Truncate { at }),
-    ]
-}
-
-/// Apply the edits to `text` (character positions, so the result stays UTF-8).
-fn mutate(text: &str, edits: &[Edit]) -> String {
-    let mut chars: Vec<char> = text.chars().collect();
-    for e in edits {
-        match *e {
-            Edit::Delete { at, len } if !chars.is_empty() => {
-                let at = at % chars.len();
-                let end = (at + len).min(chars.len());
-                chars.drain(at..end);
-            }
-            Edit::Insert { at, token } => {
-                let at = at % (chars.len() + 1);
-                chars.splice(at..at, TOKENS[token].chars());
-            }
-            Edit::DuplicateLine { line } | Edit::DropLine { line } => {
-                let s: String = chars.iter().collect();
-                let mut lines: Vec<&str> = s.split('\n').collect();
-                let k = line % lines.len();
-                if matches!(e, Edit::DropLine { .. }) {
-                    lines.remove(k);
-                } else {
-                    lines.insert(k, lines[k]);
-                }
-                chars = lines.join("\n").chars().collect();
-            }
-            Edit::SwapLines { a, b } => {
-                let s: String = chars.iter().collect();
-                let mut lines: Vec<&str> = s.split('\n').collect();
-                let n = lines.len();
-                lines.swap(a % n, b % n);
-                chars = lines.join("\n").chars().collect();
-            }
-            Edit::Truncate { at } => {
-                let at = at % (chars.len() + 1);
-                chars.truncate(at);
-            }
-            Edit::Delete { .. } => {}
-        }
-    }
-    chars.into_iter().collect()
+/// Apply the edits to `text` with this test's tokens.
+fn mutate(text: &str, edits: &[mutate::Edit]) -> String {
+    mutate::mutate(text, edits, TOKENS)
 }
 
 fn corpus_file(name: &str) -> String {
@@ -155,12 +101,12 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 600, failure_persistence: None, ..ProptestConfig::default() })]
 
     #[test]
-    fn mutated_jamkit_files_never_panic(edits in proptest::collection::vec(edit(), 1..8)) {
+    fn mutated_jamkit_files_never_panic(edits in proptest::collection::vec(edit(TOKENS.len(), 12), 1..8)) {
         exercise(&mutate(&corpus_file("nat_valid.jamkit"), &edits));
     }
 
     #[test]
-    fn mutated_reference_files_never_panic(edits in proptest::collection::vec(edit(), 1..8)) {
+    fn mutated_reference_files_never_panic(edits in proptest::collection::vec(edit(TOKENS.len(), 12), 1..8)) {
         exercise(&mutate(&corpus_file("ref_valid.txt"), &edits));
         exercise(&mutate(&corpus_file("ref_two_blocks.txt"), &edits));
     }

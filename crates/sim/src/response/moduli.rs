@@ -9,33 +9,22 @@ use jamkit_core::{Packing, Real};
 
 use super::SHEAR;
 
-/// Moduli of one packing (units k), both routes, and the per-particle strain responses.
+/// Moduli of one packing, both routes, and the per-particle strain responses: each field is
+/// the same-named field of [`super::Response`], which documents its definition and units
+/// (the one place; this is moved into it field by field).
 pub(super) struct Moduli {
-    /// Non-affine displacement per unit strain, per particle (R_s); zero for rattlers.
     pub nonaffine: [Vec<[Real; 2]>; N_STRAIN],
-    /// Elastic constants C (k).
     pub elastic: [[Real; N_STRAIN]; N_STRAIN],
-    /// dσ_s/dε_t (k).
     pub stress_response: [[Real; N_STRAIN]; N_STRAIN],
-    /// Network stress [σ_xx, σ_xy, σ_yy] (k).
     pub stress: [Real; 3],
-    /// Network pressure (k).
     pub pressure: Real,
-    /// G, energy route (k).
     pub g: Real,
-    /// G, stress route (k).
     pub g_stress: Real,
-    /// K, energy route (k).
     pub bulk: Real,
-    /// K, stress route (k).
     pub bulk_stress: Real,
-    /// μ, energy route (k).
     pub pure_shear: Real,
-    /// μ, stress route (k).
     pub pure_shear_stress: Real,
-    /// Eigenvalues of C, ascending (k).
     pub elastic_eigenvalues: [Real; N_STRAIN],
-    /// Whether C is positive definite.
     pub stable: bool,
 }
 
