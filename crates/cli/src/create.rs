@@ -122,7 +122,7 @@ pub struct SummaryRow {
     /// FIRE iterations, both stages.
     pub iterations: u64,
     /// Why the final stage stopped.
-    pub termination: String,
+    pub termination: jamkit_sim::Termination,
     /// Largest non-rattler net force / mean contact force.
     pub res_force: Real,
     /// |P − P0| / P0.
@@ -163,7 +163,7 @@ pub fn summary_row(path: &Path, jp: &JamkitPacking) -> Result<SummaryRow> {
         meta: Some(jp.meta.clone()),
     };
     let s = crate::info::summarise(path, &loaded)?;
-    let rec = jamkit_io::CreationRecord::from_metadata(&jp.meta)
+    let rec = jamkit_sim::create::CreationRecord::from_header(&jp.meta.extra)
         .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     Ok(SummaryRow {
         file: path
@@ -194,7 +194,7 @@ pub fn summary_row(path: &Path, jp: &JamkitPacking) -> Result<SummaryRow> {
         tolerance: rec.tolerance,
         floor: rec.floor,
         seconds: rec.seconds,
-        protocol: rec.protocol,
+        protocol: rec.protocol.name(),
     })
 }
 
@@ -403,7 +403,7 @@ pub fn run(args: Args) -> Result<()> {
     let bad: Vec<&SummaryRow> = report
         .rows
         .iter()
-        .filter(|r| r.termination != "converged")
+        .filter(|r| r.termination != jamkit_sim::Termination::Converged)
         .collect();
     if !args.quiet {
         eprintln!(
@@ -418,7 +418,7 @@ pub fn run(args: Args) -> Result<()> {
         let list: Vec<String> = bad
             .iter()
             .take(20)
-            .map(|r| format!("{} ({})", r.file, r.termination))
+            .map(|r| format!("{} ({})", r.file, r.termination.as_str()))
             .collect();
         let more = if bad.len() > list.len() {
             format!(", and {} more", bad.len() - list.len())

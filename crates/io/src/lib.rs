@@ -32,8 +32,7 @@ mod text;
 
 pub use error::IoError;
 pub use native::{
-    format_jamkit, parse_jamkit, potential_of, read_jamkit, write_jamkit, CreationRecord,
-    JamkitPacking, Metadata,
+    format_jamkit, parse_jamkit, potential_of, read_jamkit, write_jamkit, JamkitPacking, Metadata,
 };
 pub use reference::{
     format_reference_block, parse_reference, parse_reference_all, read_reference,

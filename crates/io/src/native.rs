@@ -33,7 +33,7 @@
 
 use crate::text::{count, display_name, number, read_text, strip_bom, write_atomic};
 use crate::IoError;
-use jamkit_core::{Cell, Packing, Real};
+use jamkit_core::{Cell, Packing};
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -368,71 +368,6 @@ mod tests {
     }
 }
 
-/// The creation record that `jamkit create` and studies write into a packing file's header
-/// (`iterations`, `termination`, the residuals, `tolerance`, `floor`, `protocol`, `seconds`;
-/// written by `jamkit_sim::create::Created::header_record`), read back typed.
-#[derive(Clone, Debug, PartialEq)]
-pub struct CreationRecord {
-    /// FIRE iterations of all stages.
-    pub iterations: u64,
-    /// How the final minimisation ended (`converged`, …; `unknown` when absent).
-    pub termination: String,
-    /// Largest non-rattler net force relative to the mean contact force.
-    pub res_force: Real,
-    /// |P − P0| / P0.
-    pub res_pressure: Real,
-    /// |σxy| / P0.
-    pub res_shear: Real,
-    /// |τ| / P0.
-    pub res_tau: Real,
-    /// Tolerance applied (max of 1e-12 and the round-off floor).
-    pub tolerance: Real,
-    /// The round-off floor c·ε·L/f̄ (relative, like the residuals).
-    pub floor: Real,
-    /// Creation protocol (`direct` when absent: files written before protocols existed).
-    pub protocol: String,
-    /// Wall time of the creation (s).
-    pub seconds: Real,
-    /// The pair potential (`harmonic` when absent).
-    pub potential: jamkit_core::Potential,
-}
-
-impl CreationRecord {
-    /// Read the record from a header's `key = value` lines; the error names the missing or
-    /// malformed key.
-    pub fn from_metadata(meta: &Metadata) -> Result<Self, String> {
-        let extra = |k: &str| {
-            meta.extra
-                .iter()
-                .find(|(key, _)| key == k)
-                .map(|(_, v)| v.as_str())
-        };
-        fn parse<T: std::str::FromStr>(k: &str, v: Option<&str>) -> Result<T, String> {
-            let v = v.ok_or_else(|| format!("creation record lacks `{k}`"))?;
-            v.parse()
-                .map_err(|_| format!("`{k} = {v}` is not a number"))
-        }
-        Ok(Self {
-            iterations: parse("iterations", extra("iterations"))?,
-            termination: extra("termination").unwrap_or("unknown").to_owned(),
-            res_force: parse("res_force", extra("res_force"))?,
-            res_pressure: parse("res_pressure", extra("res_pressure"))?,
-            res_shear: parse("res_shear", extra("res_shear"))?,
-            res_tau: parse("res_tau", extra("res_tau"))?,
-            tolerance: parse("tolerance", extra("tolerance"))?,
-            floor: parse("floor", extra("floor"))?,
-            protocol: extra("protocol").unwrap_or("direct").to_owned(),
-            seconds: parse("seconds", extra("seconds"))?,
-            potential: potential_of(meta)?,
-        })
-    }
-
-    /// Whether the final minimisation met its criteria.
-    pub fn converged(&self) -> bool {
-        self.termination == "converged"
-    }
-}
-
 /// The pair potential a header records (`potential = harmonic|hertzian`; harmonic, the
 /// model's, when the key is absent); the error names an unknown value.
 pub fn potential_of(meta: &Metadata) -> Result<jamkit_core::Potential, String> {
@@ -445,7 +380,7 @@ pub fn potential_of(meta: &Metadata) -> Result<jamkit_core::Potential, String> {
 }
 
 #[cfg(test)]
-mod creation_record_tests {
+mod potential_tests {
     use super::*;
 
     fn meta(pairs: &[(&str, &str)]) -> Metadata {
@@ -458,64 +393,17 @@ mod creation_record_tests {
         }
     }
 
-    const FULL: [(&str, &str); 10] = [
-        ("iterations", "1234"),
-        ("termination", "converged"),
-        ("res_force", "1e-13"),
-        ("res_pressure", "2e-14"),
-        ("res_shear", "3e-15"),
-        ("res_tau", "4e-16"),
-        ("tolerance", "1e-12"),
-        ("floor", "5e-13"),
-        ("protocol", "newton"),
-        ("seconds", "0.25"),
-    ];
-
     #[test]
-    fn a_full_record_reads_typed() {
-        let r = CreationRecord::from_metadata(&meta(&FULL)).unwrap();
-        assert_eq!(r.iterations, 1234);
-        assert!(r.converged());
-        assert_eq!((r.res_force, r.res_tau, r.floor), (1e-13, 4e-16, 5e-13));
-        assert_eq!((r.protocol.as_str(), r.seconds), ("newton", 0.25));
-        // no `potential` key: the model's harmonic potential
-        assert_eq!(r.potential, jamkit_core::Potential::Harmonic);
-        let mut hertz = FULL.to_vec();
-        hertz.push(("potential", "hertzian"));
-        let r = CreationRecord::from_metadata(&meta(&hertz)).unwrap();
-        assert_eq!(r.potential, jamkit_core::Potential::Hertzian);
-        hertz.push(("potential", "lj"));
-        let e = CreationRecord::from_metadata(&meta(&hertz[..]))
-            .map(|r| r.potential)
-            .unwrap();
-        // the first `potential` line counts
-        assert_eq!(e, jamkit_core::Potential::Hertzian);
+    fn the_recorded_potential_is_read() {
+        assert_eq!(
+            potential_of(&meta(&[])),
+            Ok(jamkit_core::Potential::Harmonic)
+        );
+        assert_eq!(
+            potential_of(&meta(&[("potential", "hertzian"), ("potential", "lj")])),
+            Ok(jamkit_core::Potential::Hertzian)
+        );
         let e = potential_of(&meta(&[("potential", "lj")])).unwrap_err();
         assert!(e.contains("potential = lj"), "{e}");
-    }
-
-    #[test]
-    fn a_missing_or_malformed_key_is_named() {
-        let without: Vec<_> = FULL
-            .iter()
-            .copied()
-            .filter(|(k, _)| *k != "floor")
-            .collect();
-        let e = CreationRecord::from_metadata(&meta(&without)).unwrap_err();
-        assert!(e.contains("`floor`"), "{e}");
-        let mut bad = FULL;
-        bad[0] = ("iterations", "many");
-        let e = CreationRecord::from_metadata(&meta(&bad)).unwrap_err();
-        assert!(e.contains("iterations = many"), "{e}");
-        // older files: no protocol means the direct protocol
-        let old: Vec<_> = FULL
-            .iter()
-            .copied()
-            .filter(|(k, _)| *k != "protocol")
-            .collect();
-        assert_eq!(
-            CreationRecord::from_metadata(&meta(&old)).unwrap().protocol,
-            "direct"
-        );
     }
 }

@@ -91,6 +91,109 @@ impl Protocol {
             Protocol::Ladder { start } => format!("ladder({start:e})"),
         }
     }
+
+    /// The protocol a [`Protocol::name`] names (`None` for anything else, or a ladder whose
+    /// start is not a positive number).
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "direct" => Some(Protocol::Direct),
+            "newton" => Some(Protocol::Newton),
+            _ => {
+                let start: Real = name
+                    .strip_prefix("ladder(")?
+                    .strip_suffix(')')?
+                    .parse()
+                    .ok()?;
+                (start.is_finite() && start > 0.0).then_some(Protocol::Ladder { start })
+            }
+        }
+    }
+}
+
+/// The creation record of a packing file's header ([`Created::header_record`]), read back
+/// typed.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CreationRecord {
+    /// FIRE iterations of all stages.
+    pub iterations: u64,
+    /// How the final minimisation ended.
+    pub termination: crate::Termination,
+    /// Largest non-rattler net force relative to the mean contact force.
+    pub res_force: Real,
+    /// |P − P0| / P0.
+    pub res_pressure: Real,
+    /// |σxy| / P0.
+    pub res_shear: Real,
+    /// |τ| / P0.
+    pub res_tau: Real,
+    /// Tolerance applied (max of 1e-12 and the round-off floor).
+    pub tolerance: Real,
+    /// The round-off floor c·ε·L/f̄ (relative, like the residuals).
+    pub floor: Real,
+    /// Creation protocol ([`Protocol::Direct`] when absent: files written before protocols
+    /// existed).
+    pub protocol: Protocol,
+    /// Wall time of the creation (s).
+    pub seconds: Real,
+    /// The pair potential (harmonic when absent).
+    pub potential: Potential,
+}
+
+impl CreationRecord {
+    /// Read the record from a header's `key = value` lines (the first of a repeated key
+    /// counts); the error names the missing or malformed key.
+    pub fn from_header(extra: &[(String, String)]) -> Result<Self, String> {
+        let get = |k: &str| {
+            extra
+                .iter()
+                .find(|(key, _)| key == k)
+                .map(|(_, v)| v.as_str())
+        };
+        let need = |k: &str| get(k).ok_or_else(|| format!("creation record lacks `{k}`"));
+        fn number<T: std::str::FromStr>(k: &str, v: &str) -> Result<T, String> {
+            v.parse()
+                .map_err(|_| format!("`{k} = {v}` is not a number"))
+        }
+        let num = |k: &str| -> Result<Real, String> { number(k, need(k)?) };
+        let termination = need("termination")?;
+        let termination = {
+            use serde::de::{value::Error, IntoDeserializer};
+            use serde::Deserialize;
+            crate::Termination::deserialize(IntoDeserializer::<Error>::into_deserializer(
+                termination,
+            ))
+            .map_err(|_| format!("`termination = {termination}` is not a known termination"))?
+        };
+        let protocol = match get("protocol") {
+            None => Protocol::Direct,
+            Some(v) => Protocol::from_name(v)
+                .ok_or_else(|| format!("`protocol = {v}` is not a known creation protocol"))?,
+        };
+        let potential = match get("potential") {
+            None => Potential::Harmonic,
+            Some(v) => Potential::from_name(v).ok_or_else(|| {
+                format!("`potential = {v}` is not a known pair potential (harmonic or hertzian)")
+            })?,
+        };
+        Ok(Self {
+            iterations: number("iterations", need("iterations")?)?,
+            termination,
+            res_force: num("res_force")?,
+            res_pressure: num("res_pressure")?,
+            res_shear: num("res_shear")?,
+            res_tau: num("res_tau")?,
+            tolerance: num("tolerance")?,
+            floor: num("floor")?,
+            protocol,
+            seconds: num("seconds")?,
+            potential,
+        })
+    }
+
+    /// Whether the final minimisation met its criteria.
+    pub fn converged(&self) -> bool {
+        self.termination == crate::Termination::Converged
+    }
 }
 
 impl CreateParams {
@@ -338,4 +441,98 @@ pub fn create(params: &CreateParams) -> Result<Created, SimError> {
         hybrid,
         potential: pot,
     })
+}
+
+#[cfg(test)]
+mod creation_record_tests {
+    use super::*;
+    use crate::Termination;
+
+    fn pairs(kv: &[(&str, &str)]) -> Vec<(String, String)> {
+        kv.iter()
+            .map(|(k, v)| (k.to_string(), v.to_string()))
+            .collect()
+    }
+
+    const FULL: [(&str, &str); 10] = [
+        ("iterations", "1234"),
+        ("termination", "converged"),
+        ("res_force", "1e-13"),
+        ("res_pressure", "2e-14"),
+        ("res_shear", "3e-15"),
+        ("res_tau", "4e-16"),
+        ("tolerance", "1e-12"),
+        ("floor", "5e-13"),
+        ("protocol", "newton"),
+        ("seconds", "0.25"),
+    ];
+
+    #[test]
+    fn a_full_record_reads_typed() {
+        let r = CreationRecord::from_header(&pairs(&FULL)).unwrap();
+        assert_eq!(r.iterations, 1234);
+        assert!(r.converged());
+        assert_eq!((r.res_force, r.res_tau, r.floor), (1e-13, 4e-16, 5e-13));
+        assert_eq!((r.protocol, r.seconds), (Protocol::Newton, 0.25));
+        // no `potential` key: the model's harmonic potential
+        assert_eq!(r.potential, Potential::Harmonic);
+        let mut hertz = FULL.to_vec();
+        hertz.push(("potential", "hertzian"));
+        hertz.push(("potential", "lj"));
+        // the first `potential` line counts
+        let r = CreationRecord::from_header(&pairs(&hertz)).unwrap();
+        assert_eq!(r.potential, Potential::Hertzian);
+        let mut stopped = FULL;
+        stopped[1] = ("termination", "max_iterations");
+        let r = CreationRecord::from_header(&pairs(&stopped)).unwrap();
+        assert_eq!(r.termination, Termination::MaxIterations);
+        assert!(!r.converged());
+    }
+
+    #[test]
+    fn protocol_names_read_back() {
+        for p in [
+            Protocol::Direct,
+            Protocol::Newton,
+            Protocol::Ladder { start: 1e-4 },
+            Protocol::Ladder { start: 3.7e-2 },
+        ] {
+            assert_eq!(Protocol::from_name(&p.name()), Some(p));
+        }
+        for bad in ["ladder(-1)", "ladder()", "ladder(1e-4", "fire", ""] {
+            assert_eq!(Protocol::from_name(bad), None, "{bad}");
+        }
+    }
+
+    #[test]
+    fn a_missing_or_malformed_key_is_named() {
+        let without: Vec<_> = FULL
+            .iter()
+            .copied()
+            .filter(|(k, _)| *k != "floor")
+            .collect();
+        let e = CreationRecord::from_header(&pairs(&without)).unwrap_err();
+        assert!(e.contains("`floor`"), "{e}");
+        for (k, v) in [
+            ("iterations", "many"),
+            ("termination", "tired"),
+            ("protocol", "fire"),
+            ("potential", "lj"),
+        ] {
+            let mut bad: Vec<_> = FULL.iter().copied().filter(|(key, _)| *key != k).collect();
+            bad.push((k, v));
+            let e = CreationRecord::from_header(&pairs(&bad)).unwrap_err();
+            assert!(e.contains(&format!("{k} = {v}")), "{e}");
+        }
+        // older files: no protocol means the direct protocol
+        let old: Vec<_> = FULL
+            .iter()
+            .copied()
+            .filter(|(k, _)| *k != "protocol")
+            .collect();
+        assert_eq!(
+            CreationRecord::from_header(&pairs(&old)).unwrap().protocol,
+            Protocol::Direct
+        );
+    }
 }

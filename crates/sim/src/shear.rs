@@ -905,6 +905,13 @@ pub fn fit_quadratic(points: &[(Real, Real)], gamma_star: Real) -> Option<Quadra
     })
 }
 
+/// Refuse an invalid schedule, relaxation setting or packing.
+fn check_inputs(packing: &Packing, params: &ShearParams) -> Result<(), SimError> {
+    params.schedule.validate()?;
+    params.relax.validate()?;
+    Ok(packing.validate()?)
+}
+
 /// Search `params.changes` successive contact changes of `packing` under simple shear (see
 /// the module docs), streaming steps and events to `observer`.
 pub fn find_changes(
@@ -912,9 +919,7 @@ pub fn find_changes(
     params: &ShearParams,
     observer: &mut dyn ShearObserver,
 ) -> Result<ChangeRun, SimError> {
-    params.schedule.validate()?;
-    params.relax.validate()?;
-    packing.validate()?;
+    check_inputs(packing, params)?;
     let sch = &params.schedule;
     let mut path = ShearPath::new(packing, params);
     let start = path.relax_at(packing, 0.0)?;
@@ -989,7 +994,7 @@ pub struct Resume {
 /// stored run does not keep — the event search's curvature history, the free-box relaxer's
 /// box Jacobian — starts afresh, so there the later relaxations agree only to their tolerance
 /// and the event search may place its probes differently (the same changes, brackets within
-/// the schedule's `bracket_tol`). Under a free aspect τ₀ is recomputed from `packing` (one
+/// the schedule's `bracket_tol`). Under a free box τ₀ is recomputed from `packing` (one
 /// fixed-box relaxation, not counted).
 pub fn continue_changes(
     packing: &Packing,
@@ -997,9 +1002,7 @@ pub fn continue_changes(
     params: &ShearParams,
     observer: &mut dyn ShearObserver,
 ) -> Result<ChangeRun, SimError> {
-    params.schedule.validate()?;
-    params.relax.validate()?;
-    packing.validate()?;
+    check_inputs(packing, params)?;
     resume.after.validate()?;
     let Some((x, rigid)) = resume.run.events.last().map(|e| (e.x_after, e.rigid)) else {
         return Err(SimError::InvalidParameter {

@@ -271,7 +271,7 @@ fn packing_row(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Packi
     let pot = study.potential.potential();
     let p = &jp.packing;
     let file = format!("{}/{}.jamkit", crate::PACKINGS_DIR, study.member_name(m));
-    let rec = jamkit_io::CreationRecord::from_metadata(&jp.meta)
+    let rec = jamkit_sim::create::CreationRecord::from_header(&jp.meta.extra)
         .map_err(|e| StudyError::Conflict(format!("{file}: {e}")))?;
     if rec.potential != pot {
         return Err(StudyError::Conflict(format!(
@@ -313,8 +313,8 @@ fn packing_row(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Packi
         tolerance: rec.tolerance,
         floor: rec.floor,
         create_seconds: rec.seconds,
-        termination: rec.termination,
-        protocol: rec.protocol,
+        termination: rec.termination.as_str().into(),
+        protocol: rec.protocol.name(),
         g0: None,
         g2: None,
         lambda: None,
