@@ -178,87 +178,15 @@ struct StepRow {
     tolerance: f64,
 }
 
-/// One side of a change, for JSON.
-#[derive(Serialize, Clone, Copy)]
-struct Side {
-    gamma: f64,
-    dalpha: f64,
-    contacts: usize,
-    z: f64,
-    rattlers: usize,
-    sigma_xx: f64,
-    sigma_xy: f64,
-    sigma_yy: f64,
-    pressure: f64,
-    tau: f64,
-    area: f64,
-    delta: f64,
-    energy: f64,
-}
-
-impl From<&StateSummary> for Side {
-    fn from(s: &StateSummary) -> Self {
-        Self {
-            gamma: s.gamma,
-            dalpha: s.dalpha,
-            contacts: s.contacts,
-            z: s.z,
-            rattlers: s.rattlers,
-            sigma_xx: s.stress[0],
-            sigma_xy: s.stress[1],
-            sigma_yy: s.stress[2],
-            pressure: s.pressure,
-            tau: s.tau,
-            area: s.area,
-            delta: s.delta,
-            energy: s.energy,
-        }
-    }
-}
-
-/// One change, for JSON.
+/// One change, for JSON: the event as the simulation serialises it, and with `--predict` its
+/// prediction.
 #[derive(Serialize)]
-struct EventJson {
-    index: usize,
-    kind: ChangeKind,
-    strain_before: f64,
-    strain_after: f64,
-    dalpha_before: f64,
-    dalpha_after: f64,
-    made: Vec<[u32; 2]>,
-    broken: Vec<[u32; 2]>,
-    joined: Vec<u32>,
-    became_rattlers: Vec<u32>,
-    modulus_after: Option<f64>,
-    rigid: bool,
-    before: Side,
-    after: Side,
+struct EventJson<'a> {
+    #[serde(flatten)]
+    event: &'a ChangeEvent,
     /// With `--predict`: the linear-response prediction of this change (null if none).
     #[serde(skip_serializing_if = "Option::is_none")]
     predicted: Option<PredictionJson>,
-}
-
-impl From<&ChangeEvent> for EventJson {
-    fn from(e: &ChangeEvent) -> Self {
-        let pairs = |v: &[(u32, u32)]| v.iter().map(|&(i, j)| [i, j]).collect();
-        Self {
-            index: e.index,
-            kind: e.change.kind,
-            strain_before: e.before.gamma,
-            strain_after: e.after.gamma,
-            dalpha_before: e.before.dalpha,
-            dalpha_after: e.after.dalpha,
-            made: pairs(&e.change.made),
-            broken: pairs(&e.change.broken),
-            joined: e.change.joined.clone(),
-            became_rattlers: e.change.became_rattlers.clone(),
-            modulus_after: e.modulus_after,
-            rigid: e.rigid,
-            before: (&e.before).into(),
-            after: (&e.after).into(),
-            predicted: None,
-        }
-    }
 }
 
 /// One row of events.csv: the event with both sides flattened.
@@ -827,7 +755,7 @@ struct FitJson {
 }
 
 #[derive(Serialize)]
-struct SearchJson {
+struct SearchJson<'a> {
     file: String,
     n: usize,
     p0: f64,
@@ -837,17 +765,17 @@ struct SearchJson {
     relaxations: usize,
     /// Free-box relaxations that took the robust (FIRE) path (0 at fixed area).
     robust_relaxations: usize,
-    start: Side,
-    events: Vec<EventJson>,
+    start: StateSummary,
+    events: Vec<EventJson<'a>>,
 }
 
 #[derive(Serialize)]
-struct StepsJson {
+struct StepsJson<'a> {
     file: String,
     n: usize,
     p0: f64,
     stop: StopReason,
-    steps: Vec<Side>,
+    steps: &'a [StateSummary],
 }
 
 /// Run `jamkit shear`.
@@ -902,7 +830,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 n: p.n(),
                 p0: p.p0,
                 stop: run.stop,
-                steps: run.states.iter().map(Side::from).collect(),
+                steps: &run.states,
             };
             println!("{}", serde_json::to_string(&out)?);
         } else {
@@ -966,15 +894,14 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             stop: run.stop,
             relaxations: run.relaxations,
             robust_relaxations: run.robust_relaxations,
-            start: (&run.start).into(),
+            start: run.start,
             events: run
                 .events
                 .iter()
                 .enumerate()
-                .map(|(k, e)| {
-                    let mut j = EventJson::from(e);
-                    j.predicted = writer.predictions.get(k).and_then(|p| p.clone().ok());
-                    j
+                .map(|(k, e)| EventJson {
+                    event: e,
+                    predicted: writer.predictions.get(k).and_then(|p| p.clone().ok()),
                 })
                 .collect(),
         };

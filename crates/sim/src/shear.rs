@@ -256,6 +256,29 @@ pub struct StateSummary {
     pub rattlers: usize,
 }
 
+/// Serialised flat, as in `jamkit shear --json`: gamma, dalpha, contacts, z, rattlers,
+/// sigma_xx, sigma_xy, sigma_yy, pressure, tau, area, delta, energy.
+impl serde::Serialize for StateSummary {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeStruct;
+        let mut m = s.serialize_struct("StateSummary", 13)?;
+        m.serialize_field("gamma", &self.gamma)?;
+        m.serialize_field("dalpha", &self.dalpha)?;
+        m.serialize_field("contacts", &self.contacts)?;
+        m.serialize_field("z", &self.z)?;
+        m.serialize_field("rattlers", &self.rattlers)?;
+        m.serialize_field("sigma_xx", &self.stress[0])?;
+        m.serialize_field("sigma_xy", &self.stress[1])?;
+        m.serialize_field("sigma_yy", &self.stress[2])?;
+        m.serialize_field("pressure", &self.pressure)?;
+        m.serialize_field("tau", &self.tau)?;
+        m.serialize_field("area", &self.area)?;
+        m.serialize_field("delta", &self.delta)?;
+        m.serialize_field("energy", &self.energy)?;
+        m.end()
+    }
+}
+
 /// What a relaxed step was for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -408,6 +431,32 @@ pub struct ChangeEvent {
     /// Free-box relaxations of the run that took the robust (FIRE) path, up to and including
     /// the search of this change (0 at fixed area).
     pub robust_relaxations: usize,
+}
+
+/// Serialised as one change of `jamkit shear --json`: index, kind, strain_before/after (γ),
+/// dalpha_before/after, made and broken ([i, j] pairs), joined, became_rattlers,
+/// modulus_after (null if none), rigid, before and after (each a [`StateSummary`]). The
+/// resume data (`x_after`, `robust_relaxations`) are not part of it.
+impl serde::Serialize for ChangeEvent {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeStruct;
+        let mut m = s.serialize_struct("ChangeEvent", 14)?;
+        m.serialize_field("index", &self.index)?;
+        m.serialize_field("kind", &self.change.kind)?;
+        m.serialize_field("strain_before", &self.before.gamma)?;
+        m.serialize_field("strain_after", &self.after.gamma)?;
+        m.serialize_field("dalpha_before", &self.before.dalpha)?;
+        m.serialize_field("dalpha_after", &self.after.dalpha)?;
+        m.serialize_field("made", &self.change.made)?;
+        m.serialize_field("broken", &self.change.broken)?;
+        m.serialize_field("joined", &self.change.joined)?;
+        m.serialize_field("became_rattlers", &self.change.became_rattlers)?;
+        m.serialize_field("modulus_after", &self.modulus_after)?;
+        m.serialize_field("rigid", &self.rigid)?;
+        m.serialize_field("before", &self.before)?;
+        m.serialize_field("after", &self.after)?;
+        m.end()
+    }
 }
 
 /// Least-squares fit σxy − σxy(0) = G2·γ + λ·γ² before the first change.
