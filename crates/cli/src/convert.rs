@@ -50,7 +50,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         Target::Jamkit => {
             let mut meta = loaded.meta.unwrap_or_else(|| Metadata {
-                created_by: Some(format!("jamkit {} convert", env!("CARGO_PKG_VERSION"))),
+                created_by: Some(jamkit_study::created_by("convert")),
                 ..Default::default()
             });
             // a file converted twice records only its latest source

@@ -251,7 +251,7 @@ pub fn make_one(args: &Args, k: u64) -> Result<SummaryRow> {
         meta: Metadata {
             seed: Some(args.seed),
             index: Some(k),
-            created_by: Some(format!("jamkit {} create", env!("CARGO_PKG_VERSION"))),
+            created_by: Some(jamkit_study::created_by("create")),
             extra: c.header_record(&params.protocol, secs),
         },
     };

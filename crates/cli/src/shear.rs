@@ -383,7 +383,7 @@ impl ShearObserver for Writer {
                     ));
                 }
                 let meta = Metadata {
-                    created_by: Some(format!("jamkit {} shear", env!("CARGO_PKG_VERSION"))),
+                    created_by: Some(jamkit_study::created_by("shear")),
                     extra,
                     ..Default::default()
                 };

@@ -44,6 +44,20 @@ fn creates_writes_and_resumes() {
         assert_eq!(r[17], "converged");
     }
     let first = std::fs::read(dir.join("N16-P1e-2-s5-00001.jamkit")).unwrap();
+    // the file names the version and the git commit of the build that wrote it
+    let text = String::from_utf8_lossy(&first);
+    let by = text
+        .lines()
+        .find_map(|l| l.strip_prefix("created_by = "))
+        .expect("a created_by line");
+    assert_eq!(
+        by,
+        format!(
+            "jamkit {} (commit {}) create",
+            env!("CARGO_PKG_VERSION"),
+            jamkit_study::GIT_COMMIT
+        )
+    );
     // a "killed" run: remove one packing; the rerun remakes exactly it, bit for bit, and
     // extends the ensemble
     std::fs::remove_file(dir.join("N16-P1e-2-s5-00001.jamkit")).unwrap();

@@ -10,7 +10,7 @@
 //! lyy = 9.569336627546414
 //! seed = 17
 //! index = 3
-//! created_by = jamkit 0.1.0 create
+//! created_by = jamkit 0.1.0 (commit 3aa2e70…) create
 //! 0.9237 0.7581 1.0
 //! 0.0021 0.2234 1.0
 //! 0.4377 0.0491 1.4

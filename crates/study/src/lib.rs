@@ -39,6 +39,16 @@ pub const STUDY_FILE: &str = "study.toml";
 
 /// The git commit this crate was built from ("unknown" outside a git checkout).
 pub const GIT_COMMIT: &str = env!("JAMKIT_GIT_COMMIT");
+
+/// The `created_by` line of a packing file written by a jamkit command: the version, the
+/// git commit of the build and the command, e.g. `jamkit 0.1.0 (commit 3aa2e70…) create`.
+pub fn created_by(command: &str) -> String {
+    format!(
+        "jamkit {} (commit {}) {command}",
+        env!("CARGO_PKG_VERSION"),
+        GIT_COMMIT
+    )
+}
 /// The jamkit version.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
 

@@ -43,7 +43,7 @@ pub fn create_packing(study: &Study, m: &MemberKey) -> Result<JamkitPacking, Stu
         meta: Metadata {
             seed: Some(study.seed),
             index: Some(m.index),
-            created_by: Some(format!("jamkit {} study", env!("CARGO_PKG_VERSION"))),
+            created_by: Some(crate::created_by("study")),
             extra: c.header_record(&params.protocol, secs),
         },
     })
