@@ -86,6 +86,7 @@ pub fn run(args: Args) -> Result<()> {
     }
     if wants(Group::Fire) {
         bench_fire()?;
+        bench_fire_free(&args)?;
     }
     if wants(Group::Shear) {
         bench_shear(&args)?;
@@ -390,6 +391,42 @@ fn bench_fire() -> Result<()> {
             out.iterations,
             per(secs),
             per(cpu)
+        );
+    }
+    Ok(())
+}
+
+/// Cost of one free-box FIRE iteration of creation near jamming (P0 = 1e-5, the paper's
+/// protocol): member 0 created with its free-box stage capped at a fixed number of iterations
+/// (so the trajectory, and the work, are the same from run to run), `--repeat` times; thread
+/// CPU time per iteration, minimum and median over the runs (µs). The iterations include the
+/// overlap resolution, the neighbour-list rebuilds and the convergence checks.
+fn bench_fire_free(args: &Args) -> Result<()> {
+    println!(
+        "{:<10} {:>6} {:>8} {:>12} {:>12} {:>14} {:>7}",
+        "case", "N", "P0", "iterations", "cpu µs/it min", "cpu µs/it median", "runs"
+    );
+    for (n, cap) in [(256usize, 40_000usize), (1024, 15_000)] {
+        let p0 = 1e-5;
+        let mut params = CreateParams::new(n, p0, 1, 0);
+        params.fire.max_iter = cap;
+        let mut per = Vec::new();
+        let mut iterations = 0;
+        for _ in 0..args.repeat {
+            let (c, secs) = timed_create(&params)?;
+            iterations = c.iterations();
+            per.push(secs * 1e6 / iterations as f64);
+        }
+        per.sort_by(f64::total_cmp);
+        println!(
+            "{:<10} {:>6} {:>8.0e} {:>12} {:>12.2} {:>14.2} {:>7}",
+            "fire-free",
+            n,
+            p0,
+            iterations,
+            per[0],
+            per[per.len() / 2],
+            per.len()
         );
     }
     Ok(())
