@@ -10,6 +10,8 @@
 //!
 //! * `pos`: every initial fractional coordinate moved by ε·u, u uniform in [−1, 1) from a
 //!   stream of its own (so the random initial state is otherwise the same);
+//! * `free`: the same kick after the fixed-box overlap resolution, at the start of the
+//!   free-box stage (does the free-box FIRE run alone amplify round-off?);
 //! * `dt`: FIRE's Δt_max multiplied by 1 + ε (every stage).
 //!
 //! For each (ensemble, kind, ε) it prints how many members end in the same minimum (distance
@@ -22,7 +24,7 @@
 //! ```text
 //! cargo run --profile ci -p jamkit-sim --example roundoff_sensitivity -- \
 //!     [--members 50] [--ensembles 64:1e-6,256:1e-5] \
-//!     [--perturb pos:1e-15,pos:1e-12,pos:1e-9,dt:1e-15] [--seed 1]
+//!     [--perturb pos:1e-15,pos:1e-12,pos:1e-9,dt:1e-15] [--seed 1]   (kinds: pos, free, dt)
 //! ```
 //! Members run in parallel on rayon's pool (`RAYON_NUM_THREADS=1` for one core).
 
@@ -40,6 +42,9 @@ enum Kind {
     Pos,
     /// Δt_max × (1 + ε).
     Dt,
+    /// Fractional positions moved by ε·u after the overlap resolution, at the start of the
+    /// free-box stage.
+    Free,
 }
 
 impl Kind {
@@ -47,6 +52,7 @@ impl Kind {
         match self {
             Kind::Pos => "pos",
             Kind::Dt => "dt",
+            Kind::Free => "free",
         }
     }
 }
@@ -63,21 +69,30 @@ struct Member {
     iterations: usize,
 }
 
-/// `create` with `Protocol::Direct`, stage by stage, with the initial positions perturbed by
-/// `pos_eps` (0: none).
-fn make(cp: &CreateParams, pos_eps: Real) -> Result<(Packing, bool, usize), String> {
+/// Move every fractional coordinate by ε·u, u uniform in [−1, 1) from a stream of its own.
+fn kick(p: &mut Packing, cp: &CreateParams, eps: Real) {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(
+        member_seed(cp.seed, cp.n, cp.p0, cp.index) ^ 0x5EED_0F0F_F5E7,
+    );
+    for s in &mut p.frac {
+        for c in s.iter_mut() {
+            *c += eps * (2.0 * rng.random::<Real>() - 1.0);
+        }
+    }
+}
+
+/// `create` with `Protocol::Direct`, stage by stage, with the positions perturbed by
+/// `eps` (0: none) at the start (`after_resolve` false) or after the overlap resolution.
+fn make(
+    cp: &CreateParams,
+    pos_eps: Real,
+    after_resolve: bool,
+) -> Result<(Packing, bool, usize), String> {
     let err = |e: jamkit_sim::SimError| e.to_string();
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(member_seed(cp.seed, cp.n, cp.p0, cp.index));
     let mut p = random_packing(cp.n, cp.phi_init, cp.p0, &mut rng).map_err(err)?;
-    if pos_eps > 0.0 {
-        let mut kick = Xoshiro256PlusPlus::seed_from_u64(
-            member_seed(cp.seed, cp.n, cp.p0, cp.index) ^ 0x5EED_0F0F_F5E7,
-        );
-        for s in &mut p.frac {
-            for c in s.iter_mut() {
-                *c += pos_eps * (2.0 * kick.random::<Real>() - 1.0);
-            }
-        }
+    if pos_eps > 0.0 && !after_resolve {
+        kick(&mut p, cp, pos_eps);
     }
     let mut nl = NeighborList::new(cp.skin);
     let pot = cp.potential;
@@ -95,13 +110,16 @@ fn make(cp: &CreateParams, pos_eps: Real) -> Result<(Packing, bool, usize), Stri
         e.contacts == 0 || e.force_sum / (e.contacts as Real) < limit
     })
     .map_err(err)?;
+    if pos_eps > 0.0 && after_resolve {
+        kick(&mut p, cp, pos_eps);
+    }
     let out = fire::minimize(&mut p, &mut nl, &pot, BoxMode::Free, &cp.fire).map_err(err)?;
     p.wrap();
     Ok((p, out.converged(), res.iterations + out.iterations))
 }
 
-fn member(cp: &CreateParams, pos_eps: Real) -> Result<Member, String> {
-    let (p, converged, iterations) = make(cp, pos_eps)?;
+fn member(cp: &CreateParams, pos_eps: Real, after_resolve: bool) -> Result<Member, String> {
+    let (p, converged, iterations) = make(cp, pos_eps, after_resolve)?;
     let mut nl = NeighborList::new(0.3);
     nl.build(&p).map_err(|e| e.to_string())?;
     let ra = rattler_analysis(p.n(), &contacts(&p, &nl));
@@ -241,8 +259,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 let kind = match k.trim() {
                     "pos" => Kind::Pos,
                     "dt" => Kind::Dt,
+                    "free" => Kind::Free,
                     other => {
-                        return Err(format!("unknown kind {other:?} for --perturb (pos or dt)"))
+                        return Err(format!(
+                            "unknown kind {other:?} for --perturb (pos, free or dt)"
+                        ))
                     }
                 };
                 Ok((kind, parse("--perturb", e)?))
@@ -269,7 +290,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let params = |k: u64, s: u64| CreateParams::new(n, p0, s, k);
         let base: Vec<Member> = (0..members)
             .into_par_iter()
-            .map(|k| member(&params(k, seed), 0.0))
+            .map(|k| member(&params(k, seed), 0.0, false))
             .collect::<Result<_, _>>()?;
         // the replica is the library's protocol, bit for bit
         for k in 0..members.min(3) {
@@ -281,7 +302,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         let other: Vec<Member> = (0..members)
             .into_par_iter()
-            .map(|k| member(&params(k, seed + 1000), 0.0))
+            .map(|k| member(&params(k, seed + 1000), 0.0, false))
             .collect::<Result<_, _>>()?;
         let unconverged = base.iter().filter(|m| !m.converged).count();
         let mean_it = base.iter().map(|m| m.iterations).sum::<usize>() as Real / members as Real;
@@ -289,6 +310,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "N={n} P0={p0:e}: {members} members, mean FIRE iterations {mean_it:.0}, unconverged {unconverged}, {:.0} s",
             t.elapsed().as_secs_f64()
         );
+        let mut line = "    original: mean ± sd".to_string();
+        for (name, get) in [
+            ("phi", (|m: &Member| m.phi) as fn(&Member) -> Real),
+            ("Z", |m| m.z),
+            ("G", |m| m.g),
+            ("gamma*", |m| m.gamma),
+        ] {
+            let v: Vec<Real> = base.iter().map(get).filter(|x| x.is_finite()).collect();
+            let mean = v.iter().sum::<Real>() / v.len() as Real;
+            let sd = (v.iter().map(|x| (x - mean) * (x - mean)).sum::<Real>()
+                / (v.len() - 1) as Real)
+                .sqrt();
+            line += &format!("  {name} {mean:.5e} ± {sd:.2e}");
+        }
+        println!("{line}");
         ks_line("independent seeds", &base, &other);
         println!(
             "    {:<5} {:>7} {:>8} {:>8} | {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7}",
@@ -310,10 +346,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 .map(|k| {
                     let mut cp = params(k, seed);
                     match kind {
-                        Kind::Pos => member(&cp, e),
+                        Kind::Pos => member(&cp, e, false),
+                        Kind::Free => member(&cp, e, true),
                         Kind::Dt => {
                             cp.fire.dt_max *= 1.0 + e;
-                            member(&cp, 0.0)
+                            member(&cp, 0.0, false)
                         }
                     }
                 })
