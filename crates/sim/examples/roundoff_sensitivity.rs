@@ -27,6 +27,20 @@
 //!     [--perturb pos:1e-15,pos:1e-12,pos:1e-9,dt:1e-15] [--seed 1]   (kinds: pos, free, dt)
 //! ```
 //! Members run in parallel on rayon's pool (`RAYON_NUM_THREADS=1` for one core).
+//!
+//! Measured (seed 1; same minimum / members; every KS test passed at 1%, p ≥ 0.15):
+//!
+//! | N, P0 | members | pos 1e-15 | pos 1e-12 | pos 1e-9 | dt 1e-15 | free 1e-15 |
+//! |---|---|---|---|---|---|---|
+//! | 64, 1e-6 | 50 | 50 | 48 | 48 | 47 | – |
+//! | 64, 1e-5 | 20 | 17 | – | – | – | 17 |
+//! | 128, 1e-5 | 20 | 11 | – | – | – | 9 |
+//! | 256, 1e-5 | 50 | 1 | 2 | 2 | 0 | – |
+//! | 256, 1e-6 | 20 | 0 | – | – | – | 1 |
+//!
+//! Members either agree to < 1e-10 R_s or end with another rattler set (another minimum:
+//! φ, Z, G and γ* then differ by about half an ensemble standard deviation); nothing lies in
+//! between. So at N ≥ 256 the same-minimum bar cannot be met by any path that changes a bit.
 
 use jamkit_core::{contacts, rattler_analysis, Harmonic, NeighborList, Packing, Potential, Real};
 use jamkit_sim::create::{create, member_seed, random_packing, CreateParams};
