@@ -38,9 +38,9 @@
 //! | 256, 1e-5 | 50 | 1 | 2 | 2 | 0 | – |
 //! | 256, 1e-6 | 20 | 0 | – | – | – | 1 |
 //!
-//! Members either agree to < 1e-10 R_s or end with another rattler set (another minimum:
-//! φ, Z, G and γ* then differ by about half an ensemble standard deviation); nothing lies in
-//! between. So at N ≥ 256 the same-minimum bar cannot be met by any path that changes a bit.
+//! Members either agree to < 1e-8 R_s (mostly < 1e-10) or end at least 1e-3 R_s apart,
+//! nearly always with another rattler set (another minimum: φ, Z, G and γ* then differ by
+//! about half an ensemble standard deviation); no distance falls in between. So at N ≥ 256 the same-minimum bar cannot be met by any path that changes a bit.
 
 use jamkit_core::{contacts, rattler_analysis, Harmonic, NeighborList, Packing, Potential, Real};
 use jamkit_sim::create::{create, member_seed, random_packing, CreateParams};
