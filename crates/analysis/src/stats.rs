@@ -201,6 +201,79 @@ pub const AD_EXP_LEVELS: [f64; 5] = [0.15, 0.10, 0.05, 0.025, 0.01];
 /// Critical values of the *modified* statistic A*² = A²·(1 + 0.6/n) at [`AD_EXP_LEVELS`].
 pub const AD_EXP_CRITICAL: [f64; 5] = [0.922, 1.078, 1.341, 1.606, 1.957];
 
+/// Result of the two-sample Kolmogorov–Smirnov test.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct KolmogorovSmirnov {
+    /// Sizes of the two samples (finite values only).
+    pub n: usize,
+    /// Size of the second sample.
+    pub m: usize,
+    /// The statistic D = sup |F_a − F_b| of the two empirical CDFs.
+    pub d: f64,
+    /// The asymptotic critical value at the 1 % level, 1.628·√((n + m)/(n·m)).
+    pub critical_1pct: f64,
+    /// Approximate p-value Q_KS((√nₑ + 0.12 + 0.11/√nₑ)·D), nₑ = n·m/(n + m) (Stephens'
+    /// small-sample correction of the Kolmogorov distribution).
+    pub p_value: f64,
+}
+
+/// Q_KS(λ) = 2 Σ_{k≥1} (−1)^(k−1) exp(−2k²λ²), the Kolmogorov distribution's tail
+/// (1 for λ below 1e-3, where the series does not converge but the tail is 1 to all digits).
+pub fn kolmogorov_q(lambda: f64) -> f64 {
+    if lambda < 1e-3 {
+        return 1.0;
+    }
+    let mut q = 0.0;
+    for k in 1..=100 {
+        let k = k as f64;
+        let term = 2.0 * (-2.0 * k * k * lambda * lambda).exp();
+        q += if k as u64 % 2 == 1 { term } else { -term };
+        if term < 1e-17 {
+            break;
+        }
+    }
+    q.clamp(0.0, 1.0)
+}
+
+/// Two-sample Kolmogorov–Smirnov test of "a and b are drawn from the same distribution"
+/// (non-finite values are left out). Needs at least one finite value in each sample.
+pub fn ks_two_sample(a: &[f64], b: &[f64]) -> Result<KolmogorovSmirnov, StatError> {
+    const WHAT: &str = "two-sample Kolmogorov–Smirnov test";
+    let clean = |v: &[f64]| {
+        let mut v: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+        v.sort_by(f64::total_cmp);
+        v
+    };
+    let (a, b) = (clean(a), clean(b));
+    if a.is_empty() || b.is_empty() {
+        return Err(StatError::TooFew {
+            what: WHAT,
+            need: 1,
+            got: a.len().min(b.len()),
+        });
+    }
+    let (n, m) = (a.len() as f64, b.len() as f64);
+    let (mut i, mut j, mut d) = (0usize, 0usize, 0.0f64);
+    while i < a.len() && j < b.len() {
+        let x = a[i].min(b[j]);
+        while i < a.len() && a[i] <= x {
+            i += 1;
+        }
+        while j < b.len() && b[j] <= x {
+            j += 1;
+        }
+        d = d.max((i as f64 / n - j as f64 / m).abs());
+    }
+    let ne = n * m / (n + m);
+    Ok(KolmogorovSmirnov {
+        n: a.len(),
+        m: b.len(),
+        d,
+        critical_1pct: 1.628 * ((n + m) / (n * m)).sqrt(),
+        p_value: kolmogorov_q((ne.sqrt() + 0.12 + 0.11 / ne.sqrt()) * d),
+    })
+}
+
 /// Result of the Anderson–Darling exponentiality test.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AndersonDarling {
@@ -668,6 +741,30 @@ pub fn exponential(r: &mut impl Rng, mean: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn kolmogorov_smirnov() {
+        // the Kolmogorov distribution's tabulated quantiles: P(K > 1.628) = 0.01,
+        // P(K > 1.358) = 0.05, P(K > 1.224) = 0.10
+        assert!((kolmogorov_q(1.628) - 0.01).abs() < 2e-4);
+        assert!((kolmogorov_q(1.358) - 0.05).abs() < 5e-4);
+        assert!((kolmogorov_q(1.224) - 0.10).abs() < 5e-4);
+        assert_eq!(kolmogorov_q(0.0), 1.0);
+        // disjoint samples: D = 1; one sample: D = 0 and p = 1
+        let t = ks_two_sample(&[1.0, 2.0, 3.0], &[4.0, 5.0, 6.0, f64::NAN]).unwrap();
+        assert_eq!((t.n, t.m, t.d), (3, 3, 1.0));
+        let x: Vec<f64> = (0..50).map(|k| (k as f64 * 0.37).sin()).collect();
+        let t = ks_two_sample(&x, &x).unwrap();
+        assert_eq!((t.d, t.p_value), (0.0, 1.0));
+        // interleaved halves of one sequence: D = 1/25 (one step), far from rejection
+        let (even, odd): (Vec<f64>, Vec<f64>) = (0..50)
+            .map(|k| k as f64)
+            .partition(|v| (*v as u64).is_multiple_of(2));
+        let t = ks_two_sample(&even, &odd).unwrap();
+        assert!((t.d - 0.04).abs() < 1e-12 && t.p_value > 0.99, "{t:?}");
+        assert!((t.critical_1pct - 1.628 * (50.0f64 / 625.0).sqrt()).abs() < 1e-12);
+        assert!(ks_two_sample(&[], &[1.0]).is_err());
+    }
 
     #[test]
     fn quantiles_match_hand_computation() {

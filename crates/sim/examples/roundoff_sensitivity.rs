@@ -188,42 +188,6 @@ fn distance(a: &Member, b: &Member) -> Real {
     worst.max(dbox)
 }
 
-/// Two-sample Kolmogorov–Smirnov: D, the asymptotic 1% critical value 1.628·√((n+m)/(n·m)),
-/// and the asymptotic p-value Q_KS((√nₑ + 0.12 + 0.11/√nₑ)·D), nₑ = n·m/(n+m).
-/// Non-finite values are left out.
-fn ks(a: &[Real], b: &[Real]) -> (Real, Real, Real) {
-    let clean = |v: &[Real]| {
-        let mut v: Vec<Real> = v.iter().copied().filter(|x| x.is_finite()).collect();
-        v.sort_by(Real::total_cmp);
-        v
-    };
-    let (a, b) = (clean(a), clean(b));
-    let (n, m) = (a.len() as Real, b.len() as Real);
-    let (mut i, mut j, mut d) = (0usize, 0usize, 0.0 as Real);
-    while i < a.len() && j < b.len() {
-        let x = a[i].min(b[j]);
-        while i < a.len() && a[i] <= x {
-            i += 1;
-        }
-        while j < b.len() && b[j] <= x {
-            j += 1;
-        }
-        d = d.max((i as Real / n - j as Real / m).abs());
-    }
-    let ne = n * m / (n + m);
-    let lambda = (ne.sqrt() + 0.12 + 0.11 / ne.sqrt()) * d;
-    if lambda < 1e-3 {
-        return (d, 1.628 * ((n + m) / (n * m)).sqrt(), 1.0);
-    }
-    let mut q = 0.0;
-    for k in 1..=100 {
-        let k = k as Real;
-        let sign = if k as i64 % 2 == 1 { 1.0 } else { -1.0 };
-        q += sign * 2.0 * (-2.0 * k * k * lambda * lambda).exp();
-    }
-    (d, 1.628 * ((n + m) / (n * m)).sqrt(), q.clamp(0.0, 1.0))
-}
-
 /// The value of option `name`, or `default`.
 fn opt(args: &[String], name: &str, default: &str) -> String {
     args.iter()
@@ -250,11 +214,17 @@ fn ks_line(label: &str, a: &[Member], b: &[Member]) {
     ] {
         let x: Vec<Real> = a.iter().map(get).collect();
         let y: Vec<Real> = b.iter().map(get).collect();
-        let (d, crit, pv) = ks(&x, &y);
-        line += &format!(
-            "  {name} D={d:.3}{} p={pv:.2}",
-            if d < crit { "" } else { "*" }
-        );
+        match jamkit_analysis::stats::ks_two_sample(&x, &y) {
+            Ok(t) => {
+                line += &format!(
+                    "  {name} D={:.3}{} p={:.2}",
+                    t.d,
+                    if t.d < t.critical_1pct { "" } else { "*" },
+                    t.p_value
+                )
+            }
+            Err(e) => line += &format!("  {name} ({e})"),
+        }
     }
     println!("{line}");
 }

@@ -215,28 +215,6 @@ fn newton_protocol_meets_the_criteria() {
     }
 }
 
-/// Two-sample Kolmogorov–Smirnov statistic D and the asymptotic critical value at the 1%
-/// level, c(0.01)·√((n+m)/(n·m)) with c = 1.628.
-fn ks_two_sample(a: &[f64], b: &[f64]) -> (f64, f64) {
-    let mut a = a.to_vec();
-    let mut b = b.to_vec();
-    a.sort_by(f64::total_cmp);
-    b.sort_by(f64::total_cmp);
-    let (n, m) = (a.len() as f64, b.len() as f64);
-    let (mut i, mut j, mut d) = (0usize, 0usize, 0.0f64);
-    while i < a.len() && j < b.len() {
-        let x = a[i].min(b[j]);
-        while i < a.len() && a[i] <= x {
-            i += 1;
-        }
-        while j < b.len() && b[j] <= x {
-            j += 1;
-        }
-        d = d.max((i as f64 / n - j as f64 / m).abs());
-    }
-    (d, 1.628 * ((n + m) / (n * m)).sqrt())
-}
-
 /// What the ensemble check reads of one packing.
 struct Member {
     packing: jamkit_core::Packing,
@@ -354,7 +332,8 @@ fn hybrid_same_minimum() {
         ] {
             let a: Vec<f64> = pairs.iter().map(|p| get(&p.0)).collect();
             let b: Vec<f64> = pairs.iter().map(|p| get(&p.1)).collect();
-            let (d, crit) = ks_two_sample(&a, &b);
+            let ks = jamkit_analysis::stats::ks_two_sample(&a, &b).unwrap();
+            let (d, crit) = (ks.d, ks.critical_1pct);
             println!("    KS {name}: D = {d:.3} (critical {crit:.3} at 1%)");
             ks_ok &= d < crit;
         }
