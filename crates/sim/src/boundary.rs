@@ -63,6 +63,13 @@
 //! [`Termination::Unbounded`], the search's `StopReason::NoNearbyMinimum` (a stop reason of
 //! its own, not a convergence failure).
 //!
+//! **Start.** The shear path hands the relaxer its fixed-box relaxation at the new strain in
+//! the previous state's box, converged or not: that relaxation is only a start, and when it
+//! fails (as at a bisection probe next to a change, where the fixed-box Newton can end on a
+//! force-balanced state whose count-rule rattler cascade takes every particle), the nested
+//! path's first trial fails with it and the robust path finishes the job — the half-relaxed
+//! fixed-box packing is never returned as the free-box state (issue 11).
+//!
 //! **Converged** when the particles are, and every imposed stress residual is below the
 //! stress tolerance of creation or the stresses' round-off floor: max(1e-12,
 //! c·ε·L/f̄·P/P₀) — the fixed-box force floor c·ε·L/f̄ scaled by P/P₀, since the absolute
@@ -490,7 +497,8 @@ impl BoxRelaxer {
     /// by the relaxed packing. The nested quasi-Newton is the fast path; when it does not
     /// converge to a stable root, FIRE over the particles and the free box directions
     /// ([`crate::fire::minimize_boundary`]) relaxes the same start, and the nested iteration
-    /// polishes its result.
+    /// polishes its result. `base` need not be relaxed at its own box (a failed fixed-box
+    /// start goes to the robust path).
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn relax<P: PairPotential>(
         &mut self,

@@ -642,23 +642,24 @@ impl<'a> ShearPath<'a> {
         let pot = self.params.potential;
         if let Some(fb) = self.free_box.as_mut() {
             fb.tau0 = self.tau0.expect("set above");
-            let usable = relaxation.outcome.converged()
-                || relaxation.outcome.reason == Termination::NoContacts;
-            if usable {
-                let first = relaxation;
-                relaxation = fb.relax(
-                    &mut p,
-                    &self.cell0,
-                    gamma,
-                    &mut self.newton,
-                    &mut self.nl,
-                    &pot,
-                    &self.params.relax,
-                )?;
-                relaxation.outcome.iterations += first.outcome.iterations;
-                relaxation.outcome.evaluations += first.outcome.evaluations;
-                relaxation.cg_iterations += first.cg_iterations;
-            }
+            // the fixed-box relaxation is only the free-box relaxer's start: whether or not
+            // it converged, the relaxer takes over (its robust path finishes a start that
+            // the fixed-box Newton could not)
+            let first = relaxation;
+            relaxation = fb.relax(
+                &mut p,
+                &self.cell0,
+                gamma,
+                &mut self.newton,
+                &mut self.nl,
+                &pot,
+                &self.params.relax,
+            )?;
+            relaxation.outcome.iterations += first.outcome.iterations;
+            relaxation.outcome.evaluations += first.outcome.evaluations;
+            relaxation.cg_iterations += first.cg_iterations;
+            relaxation.fire_fallback |= first.fire_fallback;
+            relaxation.nudges += first.nudges;
         }
         self.relaxations += 1;
         Ok(self.state(p, x, relaxation))

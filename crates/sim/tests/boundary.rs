@@ -199,3 +199,27 @@ fn fixed_shear_stress_never_ends_unconverged() {
     );
     assert!(events >= 1);
 }
+
+/// Member 97 used to stop not converged with both box coordinates free in its 13th search: a
+/// bisection probe's fixed-box pre-relaxation (at the previous state's box) ended on a
+/// force-balanced state that the count rule called all rattlers, still "loaded", and the
+/// shear path returned that half-relaxed packing without running the free-box relaxer. Now
+/// the free-box relaxer finishes it (robust path) and the run gets past that search with every
+/// step at P = P₀, τ = τ₀.
+#[test]
+fn both_free_finishes_a_failed_fixed_box_start() {
+    let (stop, events, steps) = shear_checked(
+        "N16-P1e-6-s11-00097.jamkit",
+        Boundary::FixedPressureAndShearStress,
+        25,
+    );
+    assert!(
+        matches!(
+            stop,
+            StopReason::Completed | StopReason::LostRigidity | StopReason::NoNearbyMinimum
+        ),
+        "{stop:?} after {events} events"
+    );
+    assert!(events >= 13, "{events} events");
+    assert!(steps > 100, "{steps}");
+}
