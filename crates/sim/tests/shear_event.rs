@@ -179,3 +179,77 @@ fn stepping_search_drops_a_step_that_the_path_from_below_does_not_reproduce() {
         last.after.dalpha
     );
 }
+
+/// The gap |r_ij| − (R_i + R_j) of a pair in `p` (nearest image, R_s).
+fn gap_of(p: &Packing, (i, j): (u32, u32)) -> Real {
+    let (a, b) = (p.frac[i as usize], p.frac[j as usize]);
+    let r = p.cell.min_image([a[0] - b[0], a[1] - b[1]]);
+    r[0].hypot(r[1]) - p.radii[i as usize] - p.radii[j as usize]
+}
+
+/// Largest |slope − FD slope| over the network pairs of `lo`, relative to the largest FD slope.
+fn slope_error(
+    slopes: &std::collections::HashMap<(u32, u32), (Real, Real)>,
+    minus: &Packing,
+    plus: &Packing,
+    dx: Real,
+) -> Real {
+    let (mut worst, mut big): (Real, Real) = (0.0, 0.0);
+    for (&pair, &(_, s)) in slopes {
+        let fd = (gap_of(plus, pair) - gap_of(minus, pair)) / (2.0 * dx);
+        worst = worst.max((s - fd).abs());
+        big = big.max(fd.abs());
+    }
+    worst / big
+}
+
+/// The event search's gap slopes dh/dγ under a free box (the box's linear response along its
+/// free directions and the particles' non-affine response to it) against central finite
+/// differences of the gaps between two relaxed states under the boundary; the fixed-area
+/// slopes (box held) miss the box's part by far more.
+#[test]
+fn free_box_gap_slopes_match_finite_differences_of_relaxed_states() {
+    use jamkit_sim::boundary::box_coords;
+    use jamkit_sim::response::ResponseParams;
+    use jamkit_sim::shear::event::predict;
+    use jamkit_sim::shear::StrainUnits;
+    use jamkit_sim::Boundary;
+    for (index, p0) in [(0, 1e-3), (1, 1e-2)] {
+        let packing =
+            jamkit_sim::create::create(&jamkit_sim::create::CreateParams::new(32, p0, 7, index))
+                .unwrap()
+                .packing;
+        for b in [
+            Boundary::FixedPressure,
+            Boundary::FixedShearStress,
+            Boundary::FixedPressureAndShearStress,
+        ] {
+            let mut params = ShearParams {
+                boundary: b,
+                ..Default::default()
+            };
+            params.schedule.units = StrainUnits::Gamma;
+            let mut path = ShearPath::new(&packing, &params);
+            let start = path.relax_at(&packing, 0.0).unwrap();
+            let (x0, dx) = (1e-6, 1e-7);
+            let lo = path.relax_at(&start.packing, x0).unwrap();
+            let minus = path.relax_at(&lo.packing, x0 - dx).unwrap();
+            let plus = path.relax_at(&lo.packing, x0 + dx).unwrap();
+            for s in [&lo, &minus, &plus] {
+                assert!(s.relaxation.outcome.converged(), "{b}: not relaxed");
+                assert_eq!(s.analysis.network, start.analysis.network, "{b}: a change");
+            }
+            let f = (2.0 * box_coords(&packing.cell, &lo.packing.cell).eta).exp();
+            let rp = ResponseParams::default();
+            let (_, free) = predict(&lo, 1.0, &rp, b, f).unwrap();
+            let (_, held) = predict(&lo, 1.0, &rp, Boundary::FixedArea, 1.0).unwrap();
+            assert_eq!(free.gaps.len(), held.gaps.len());
+            assert!(free.gaps.len() > 32, "{b}: {} pairs", free.gaps.len());
+            let e_free = slope_error(&free.gaps, &minus.packing, &plus.packing, dx);
+            let e_held = slope_error(&held.gaps, &minus.packing, &plus.packing, dx);
+            println!("P0 {p0:.0e} {b}: relative slope error free box {e_free:.2e}, box held {e_held:.2e}");
+            assert!(e_free < 1e-5, "{b}: free-box slopes off by {e_free:.2e}");
+            assert!(e_held > 10.0 * e_free, "{b}: {e_held:.2e} vs {e_free:.2e}");
+        }
+    }
+}

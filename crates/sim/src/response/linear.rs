@@ -3,20 +3,38 @@
 
 use std::time::Instant;
 
+use crate::Boundary;
 use faer::Mat;
 use jamkit_core::hessian::{dof_map, hessian_entries, N_STRAIN};
 use jamkit_core::{contacts, rattler_analysis, NeighborList, Packing, PairPotential, Real};
 
+use super::free_box::box_shear_strain;
 use super::moduli::moduli;
 use super::predict::predictions;
 use super::solve::{apply_particle_block, norm, rigidity_estimate, ParticleSolver};
 use super::{Response, ResponseError, ResponseParams, Timings, SHEAR};
 
-/// The linear response of `p` (see the module docs).
+/// The linear response of `p` (see the module docs), its per-pair predictions under simple
+/// shear at fixed area.
 pub fn linear_response<P: PairPotential>(
     p: &Packing,
     pot: &P,
     params: &ResponseParams,
+) -> Result<Response, ResponseError> {
+    linear_response_under(p, pot, params, Boundary::FixedArea)
+}
+
+/// The linear response of `p` with its per-pair predictions ([`Response::pairs`], the first
+/// break and make, the completeness bound, [`Response::shear_velocity`]) under simple shear
+/// with the box relaxing as `boundary` prescribes: the strain per unit γ is
+/// [`box_shear_strain`] of the state's elastic constants and stress, the non-affine response
+/// the same combination of the three strain responses. Identical to [`linear_response`] at
+/// fixed area; the moduli do not depend on `boundary`.
+pub fn linear_response_under<P: PairPotential>(
+    p: &Packing,
+    pot: &P,
+    params: &ResponseParams,
+    boundary: Boundary,
 ) -> Result<Response, ResponseError> {
     p.validate()?;
     let t0 = Instant::now();
@@ -83,7 +101,33 @@ pub fn linear_response<P: PairPotential>(
 
     let t = Instant::now();
     let m = moduli(p, &ent, &dof, nd, &cols, &v);
-    let pr = predictions(p, &nl, &ra, &m.nonaffine[SHEAR], gap_cutoff, d_max);
+    let pr = if boundary.free_dofs() == 0 {
+        predictions(
+            p,
+            &nl,
+            &ra,
+            [0.0, 1.0, 0.0],
+            &m.nonaffine[SHEAR],
+            gap_cutoff,
+            d_max,
+        )
+    } else {
+        let e = box_shear_strain(boundary, &m.elastic, m.stress, p.p0);
+        if e.iter().any(|x| !x.is_finite()) {
+            return Err(ResponseError::NonFinite("box response to shear"));
+        }
+        let vs: Vec<[Real; 2]> = (0..p.n())
+            .map(|i| {
+                let mut v = [0.0; 2];
+                for (s, es) in e.iter().enumerate() {
+                    v[0] += es * m.nonaffine[s][i][0];
+                    v[1] += es * m.nonaffine[s][i][1];
+                }
+                v
+            })
+            .collect();
+        predictions(p, &nl, &ra, e, &vs, gap_cutoff, d_max)
+    };
     let t_pred = t.elapsed().as_secs_f64();
 
     Ok(Response {

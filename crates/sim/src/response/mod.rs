@@ -53,6 +53,11 @@
 //! γ_bound = c/(d_max + c + 2·max|v|) (c the cutoff), reported as
 //! [`Response::make_search_bound`].
 //!
+//! Under a free box ([`linear_response_under`]) the box relaxes along its free directions as
+//! the packing is sheared: per unit γ the strain is e = [`box_shear_strain`] (the Schur
+//! complement of C over the free directions, as for [`Response::shear_modulus`]), the
+//! particles follow Σ_s e_s·v_s, and u_ij = ε(e)·r_ij + v_i − v_j.
+//!
 //! Linear trajectories ignore the curvature of the relaxed path; for small, stiff packings
 //! this shifts the predicted strain by a few per cent (the pair is almost always right).
 //! [`refine_event`] follows a predicted event along the relaxed path ([`crate::newton`], as in
@@ -68,11 +73,13 @@
 //! # Layout
 //!
 //! `solve` (the pinned sparse factorisation and the rigidity estimate), `moduli` (elastic
-//! constants and the stress route), `predict` (per-pair contact-change strains), `linear`
-//! ([`linear_response`], which strings them together), `refine` ([`refine_event`]), `modes`
+//! constants and the stress route), `predict` (per-pair contact-change strains), `free_box` (the box's
+//! response to shear under a boundary), `linear` ([`linear_response`] and
+//! [`linear_response_under`], which string them together), `refine` ([`refine_event`]), `modes`
 //! ([`dense_modes`]) and `packing` ([`benchmark_packing`]). Everything public is re-exported
 //! here, so `jamkit_sim::response::X` is the path to use.
 
+mod free_box;
 mod linear;
 mod modes;
 mod moduli;
@@ -81,7 +88,8 @@ mod predict;
 mod refine;
 mod solve;
 
-pub use linear::linear_response;
+pub use free_box::box_shear_strain;
+pub use linear::{linear_response, linear_response_under};
 pub use modes::{dense_modes, Modes, ZERO_MODE_TOLERANCE};
 pub use packing::benchmark_packing;
 pub use predict::first_root;

@@ -1,6 +1,8 @@
 //! Per-pair contact-change strains under simple shear: every listed contact and gap moves on
 //! its linear trajectory r_ij + γ·u_ij, and the first positive root of |r + γu| = d is its
-//! break or make strain (definitions in the parent module's docs).
+//! break or make strain (definitions in the parent module's docs). Under a free box the
+//! strain per unit γ is a general e = (ε_xx, ε_xy, ε_yy) ([`super::box_shear_strain`]) and
+//! u_ij = ε(e)·r_ij + v_i − v_j.
 
 use jamkit_core::{NeighborList, Packing, RattlerAnalysis, Real};
 
@@ -21,17 +23,22 @@ pub(super) struct Predictions {
 }
 
 /// Predictions for the pairs of `nl` (range `gap_cutoff`) of `p`, with rattlers `ra`, from the
-/// non-affine shear response `vs` (R_s per unit γ); `d_max` is the largest contact distance.
+/// box strain `e` = (ε_xx, ε_xy, ε_yy) per unit γ and the non-affine response `vs` along it
+/// (R_s per unit γ); `d_max` is the largest contact distance.
 pub(super) fn predictions(
     p: &Packing,
     nl: &NeighborList,
     ra: &RattlerAnalysis,
+    e: [Real; 3],
     vs: &[[Real; 2]],
     gap_cutoff: Real,
     d_max: Real,
 ) -> Predictions {
     let shear_velocity: Vec<[Real; 2]> = (0..p.n())
-        .map(|i| [p.pos(i)[1] + vs[i][0], vs[i][1]])
+        .map(|i| {
+            let y = p.pos(i);
+            affine(e, y, vs[i])
+        })
         .collect();
     let mut pairs = Vec::with_capacity(nl.pairs().len());
     let (mut first_break, mut first_make): (Option<Event>, Option<Event>) = (None, None);
@@ -46,7 +53,7 @@ pub(super) fn predictions(
         if gap >= gap_cutoff {
             continue;
         }
-        let u = [r[1] + vs[i][0] - vs[j][0], vs[i][1] - vs[j][1]];
+        let u = affine(e, r, [vs[i][0] - vs[j][0], vs[i][1] - vs[j][1]]);
         let u_par = (u[0] * r[0] + u[1] * r[1]) / rr;
         let u_perp = (u[0] * u[0] + u[1] * u[1] - u_par * u_par).max(0.0).sqrt();
         let strain = first_root(r, u, q.d);
@@ -77,13 +84,28 @@ pub(super) fn predictions(
         });
     }
     let v_max = vs.iter().map(|x| x[0].hypot(x[1])).fold(0.0, Real::max);
-    let make_search_bound = gap_cutoff / (d_max + gap_cutoff + 2.0 * v_max);
+    // |ε(e)·r| ≤ ‖ε‖_F·|r| (‖ε‖_F = 1 for simple shear)
+    let e_norm = if e == [0.0, 1.0, 0.0] {
+        1.0
+    } else {
+        (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt()
+    };
+    let make_search_bound = gap_cutoff / (e_norm * (d_max + gap_cutoff) + 2.0 * v_max);
     Predictions {
         shear_velocity,
         pairs,
         first_break,
         first_make,
         make_search_bound,
+    }
+}
+
+/// ε(e)·r + v for e = (ε_xx, ε_xy, ε_yy); exactly (r_y + v_x, v_y) for simple shear.
+fn affine(e: [Real; 3], r: [Real; 2], v: [Real; 2]) -> [Real; 2] {
+    if e == [0.0, 1.0, 0.0] {
+        [r[1] + v[0], v[1]]
+    } else {
+        [e[0] * r[0] + e[1] * r[1] + v[0], e[2] * r[1] + v[1]]
     }
 }
 

@@ -4,8 +4,12 @@
 //! on the way.
 //!
 //! **Prediction.** From a relaxed state at strain x_lo with the search's network,
-//! [`linear_response`] gives the earliest predicted change of any pair, Δγ after that state
-//! (γ, converted to the schedule's units: x_p = x_lo + scale·Δγ). Pairs beyond the response's
+//! [`linear_response_under`] gives the earliest predicted change of any pair, Δγ after that state
+//! (γ, converted to the schedule's units: x_p = x_lo + scale·Δγ). Under a free box
+//! ([`ShearParams::boundary`]) its pair trajectories and gap slopes include the box's linear
+//! response along the free directions (the Schur complement of the elastic constants, as for
+//! the boundary's modulus) and the particles' non-affine response to it, per unit γ of the
+//! box s·D(η)·S(γ)·h₀ (dε_xy/dγ = e^{2η}); at fixed area they are simple shear's. Pairs beyond the response's
 //! gap cutoff are covered by its completeness bound ([`Response::make_search_bound`]): when the
 //! predicted change lies beyond the bound, the bound itself is probed first (it is no
 //! prediction of a change, only the point up to which nothing unlisted can close).
@@ -80,7 +84,9 @@
 //! per change) are now the main cost that no prediction avoids.
 
 use super::{midpoint, Phase, RelaxedState, Search, SearchEnd, SearchMode, ShearParams};
-use crate::response::{linear_response, Response, ResponseParams};
+use crate::boundary::box_coords;
+use crate::response::{linear_response_under, Response, ResponseParams};
+use crate::Boundary;
 use jamkit_core::{Harmonic, Packing, Real};
 use std::collections::HashMap;
 
@@ -128,23 +134,31 @@ pub struct Sample {
 }
 
 /// Predict the next change from `lo` (at strain `lo.x`, schedule units with x = scale·γ), with
-/// the gaps of `lo` for [`refine`].
+/// the gaps of `lo` for [`refine`], when the box relaxes as `boundary` prescribes
+/// ([`linear_response_under`]: the slopes include the free box directions' response and the
+/// particles' non-affine response to it). `shear_per_gamma` is dε_xy/dγ of the box at `lo`
+/// (e^{2η} for the box s·D(η)·S(γ)·h₀ of [`crate::boundary`]; 1 at fixed area).
 ///
 /// The prediction is `None` if no pair is predicted to change and the bound is unusable.
 pub fn predict(
     lo: &RelaxedState,
     scale: Real,
     params: &ResponseParams,
+    boundary: Boundary,
+    shear_per_gamma: Real,
 ) -> Result<(Option<Prediction>, Sample), crate::response::ResponseError> {
-    let r: Response = linear_response(&lo.packing, &Harmonic::default(), params)?;
-    let bound = r.make_search_bound;
+    let r: Response = linear_response_under(&lo.packing, &Harmonic::default(), params, boundary)?;
+    // per unit γ: strains of ε_xy divide by dε_xy/dγ, slopes multiply (exact at 1)
+    let f = shear_per_gamma;
+    let bound = r.make_search_bound / f;
     let bound_ok = bound.is_finite() && bound > 0.0;
     let pred = match r.first_change() {
         Some(e) if e.strain.is_finite() && e.strain > 0.0 => {
-            if bound_ok && e.strain > bound {
+            let strain = e.strain / f;
+            if bound_ok && strain > bound {
                 Some((bound, e.pair, true))
             } else {
-                Some((e.strain, e.pair, false))
+                Some((strain, e.pair, false))
             }
         }
         _ if bound_ok => Some((bound, [0, 0], true)),
@@ -154,7 +168,7 @@ pub fn predict(
         .pairs
         .iter()
         .filter(|q| !q.rattler)
-        .map(|q| ((q.i, q.j), (q.gap, q.u_par / scale)))
+        .map(|q| ((q.i, q.j), (q.gap, q.u_par * f / scale)))
         .collect();
     let lambda = r.lambda_min / r.lambda_max_bound;
     Ok((
@@ -511,6 +525,16 @@ impl Purpose {
     }
 }
 
+/// dε_xy/dγ of the box of `lo` on `path`: e^{2η} when the aspect is free (the box
+/// s·D(η)·S(γ)·h₀ of [`crate::boundary`]), else exactly 1.
+fn shear_per_gamma(path: &super::ShearPath, lo: &RelaxedState) -> Real {
+    if path.params.boundary.free_aspect() {
+        (2.0 * box_coords(&path.cell0, &lo.packing.cell).eta).exp()
+    } else {
+        1.0
+    }
+}
+
 /// A prediction made during the current search, kept to learn the error model.
 #[derive(Clone, Copy, Debug)]
 struct Made {
@@ -566,10 +590,12 @@ impl EventSearch {
     fn predict_from(
         &mut self,
         lo: &RelaxedState,
-        scale: Real,
+        path: &super::ShearPath,
     ) -> (Option<Prediction>, Option<Sample>) {
         self.predictions += 1;
-        let (p, sample) = match predict(lo, scale, &self.response) {
+        let boundary = path.params.boundary;
+        let f = shear_per_gamma(path, lo);
+        let (p, sample) = match predict(lo, path.scale, &self.response, boundary, f) {
             Ok((p, s)) => (p, Some(s)),
             Err(_) => (None, None),
         };
@@ -690,7 +716,7 @@ impl EventSearch {
             }
             let allowed = hi.is_none() || in_bracket < BRACKET_PREDICTIONS;
             if pred.is_none() && allowed {
-                let (lin, sample) = self.predict_from(&lo, scale);
+                let (lin, sample) = self.predict_from(&lo, search.path);
                 let p = match (lin, &prev_sample, &sample) {
                     (Some(l), Some(a), Some(b)) => Some(refine(a, b, l)),
                     _ => lin,
@@ -789,8 +815,16 @@ impl EventSearch {
         let x_star = 0.5 * (lo.x + hi.x);
         let change = super::classify(search.reference, &hi.analysis);
         if let (Some(c), true) = (&change, bisections > 0) {
-            let r = linear_response(&lo.packing, &Harmonic::default(), &self.response).ok();
-            let class = unpredicted(&lo, &hi, c, r.as_ref(), start_lambda, scale);
+            let r = linear_response_under(
+                &lo.packing,
+                &Harmonic::default(),
+                &self.response,
+                search.path.params.boundary,
+            )
+            .ok();
+            // slopes per schedule unit: u∥ per unit ε_xy times dε_xy/dγ over the scale
+            let per = scale / shear_per_gamma(search.path, &lo);
+            let class = unpredicted(&lo, &hi, c, r.as_ref(), start_lambda, per);
             self.counts.unpredicted[class.index()] += 1;
             self.counts.unpredicted_bisections[class.index()] += bisections;
         }

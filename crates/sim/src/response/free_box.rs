@@ -1,0 +1,86 @@
+//! The box's part of the linear response to simple shear under a shear boundary
+//! ([`crate::Boundary`]): per unit ε_xy the free box directions (compression (1, 0, 1) at fixed
+//! pressure, pure shear (1, 0, −1) at fixed τ) take the amplitudes that keep their linearised
+//! conditions (the rows of [`crate::boundary`]'s module docs, with the relaxed elastic
+//! constants C and the pre-stress terms), so that the strain per unit ε_xy is
+//! e = (0, 1, 0) + Σ x_k·f_k. The particles' non-affine response is then Σ_s e_s·v_s
+//! ([`super::Response::nonaffine`]), and a pair vector moves as ε(e)·r + v_i − v_j.
+//! At fixed area e = (0, 1, 0) exactly.
+
+use crate::Boundary;
+use jamkit_core::Real;
+
+/// The strain e = (ε_xx, ε_xy, ε_yy) per unit simple-shear strain ε_xy of a state with elastic
+/// constants `c` (k, enthalpy at `p0`) and stress `stress` ([σxx, σxy, σyy], k) when the box
+/// relaxes under `boundary` (module docs); dimensionless. Non-finite if the free block is
+/// singular.
+pub fn box_shear_strain(
+    boundary: Boundary,
+    c: &[[Real; 3]; 3],
+    stress: [Real; 3],
+    p0: Real,
+) -> [Real; 3] {
+    let shear = [0.0, 1.0, 0.0];
+    if boundary.free_dofs() == 0 {
+        return shear;
+    }
+    let [sxx, sxy, syy] = stress;
+    let dot = |row: usize, e: [Real; 3]| c[row][0] * e[0] + c[row][1] * e[1] + c[row][2] * e[2];
+    // linearised box conditions per A₀: pressure and deviatoric stress held
+    let row_p = |e: [Real; 3]| {
+        dot(0, e) + dot(2, e) + p0 * (e[0] + e[2]) + sxx * e[0] + syy * e[2] + sxy * e[1]
+    };
+    let row_tau =
+        |e: [Real; 3]| dot(0, e) - dot(2, e) + (p0 + syy) * e[0] - (p0 + sxx) * e[2] + sxy * e[1];
+    let compression = [1.0, 0.0, 1.0];
+    let pure = [1.0, 0.0, -1.0];
+    let (xp, xt) = match (boundary.free_area(), boundary.free_aspect()) {
+        (true, false) => (-row_p(shear) / row_p(compression), 0.0),
+        (false, true) => (0.0, -row_tau(shear) / row_tau(pure)),
+        _ => {
+            let m = [
+                [row_p(compression), row_p(pure)],
+                [row_tau(compression), row_tau(pure)],
+            ];
+            let b = [-row_p(shear), -row_tau(shear)];
+            let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+            (
+                (b[0] * m[1][1] - m[0][1] * b[1]) / det,
+                (m[0][0] * b[1] - m[1][0] * b[0]) / det,
+            )
+        }
+    };
+    [xp + xt, 1.0, xp - xt]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_strain_holds_the_conditions_and_gives_the_boundary_modulus() {
+        let c = [[2.0, 0.3, 0.7], [0.3, 0.5, -0.2], [0.7, -0.2, 1.6]];
+        let s = [-1e-3, 2e-4, -1.2e-3];
+        let p0 = 1.1e-3;
+        for b in Boundary::ALL {
+            let e = box_shear_strain(b, &c, s, p0);
+            assert_eq!(e[1], 1.0);
+            // the σxy row along e is the boundary's modulus
+            let g = c[1][0] * e[0] + c[1][1] * e[1] + c[1][2] * e[2] - s[1] * e[0];
+            let gb = crate::boundary::linear_shear_modulus(b, &c, s, p0);
+            assert!((g - gb).abs() < 1e-14, "{b}: {g} vs {gb}");
+            if !b.free_area() && !b.free_aspect() {
+                assert_eq!(e, [0.0, 1.0, 0.0]);
+            }
+            if !b.free_aspect() {
+                assert_eq!(e[0], e[2], "{b}: no pure shear");
+            }
+            if !b.free_area() {
+                assert_eq!(e[0], -e[2], "{b}: no compression");
+            }
+            if b.free_dofs() > 0 {
+                assert!(e[0].abs() > 1e-6, "{b}: the box moves");
+            }
+        }
+    }
+}
