@@ -8,6 +8,16 @@
 //!     [--seed 1] [--threads 2] [--boundary fixed-area]
 //! ```
 //!
+//! Under a free box (issue 11), 20 members (`--count 20 --n 16,32,64,128`, ten changes each),
+//! with the prediction's box held fixed (before 410dcd8) — changes agreeing / compared, ratio
+//! step/event of relaxations per change (total):
+//!
+//! | boundary | agree | ratio |
+//! |---|---|---|
+//! | fixed-pressure | 174/179 | 1.24 |
+//! | fixed-shear-stress | 111/120 | 0.58 |
+//! | fixed-pressure-and-shear-stress | 136/146 | 0.54 |
+//!
 //! `--count` members in all, spread round-robin over the (N, P0) grid. Prints one line per
 //! member, one per difference with its diagnosis, and the totals: changes compared and
 //! agreeing, relaxations per change of each search and their ratio, wall time of each.
