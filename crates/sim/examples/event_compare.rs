@@ -8,15 +8,22 @@
 //!     [--seed 1] [--threads 2] [--boundary fixed-area]
 //! ```
 //!
-//! Under a free box (issue 11), 20 members (`--count 20 --n 16,32,64,128`, ten changes each),
-//! with the prediction's box held fixed (before 410dcd8) — changes agreeing / compared, ratio
-//! step/event of relaxations per change (total):
+//! Under a free box (issue 11), 20 members per boundary (`--count 20 --n 16,32,64,128
+//! --boundary B`, ten changes each): changes agreeing / compared up to the first difference,
+//! ratio step/event of relaxations per change (total, search only), with the prediction's box
+//! held fixed (before 410dcd8) and with the box's linear response (`linear_response_under`):
 //!
-//! | boundary | agree | ratio |
-//! |---|---|---|
-//! | fixed-pressure | 174/179 | 1.24 |
-//! | fixed-shear-stress | 111/120 | 0.58 |
-//! | fixed-pressure-and-shear-stress | 136/146 | 0.54 |
+//! | boundary | agree, box held | agree, box response | ratio, box held | ratio, box response |
+//! |---|---|---|---|---|
+//! | fixed-pressure | 174/179 | 174/179 | 1.24 (1.26) | 3.11 (3.50) |
+//! | fixed-shear-stress | 111/120 | 110/120 | 0.58 (0.57) | 3.14 (3.53) |
+//! | fixed-pressure-and-shear-stress | 136/146 | 129/140 | 0.54 (0.52) | 2.90 (3.21) |
+//!
+//! Linear-response predictions per change fell from 8.0 / 24.2 / 28.0 to 4.1 / 4.3 / 4.4,
+//! bisections of unpredicted crossings from 6.7 / 12.2 / 10.9 to 0.03 / 0.14 / 0.03 per
+//! change. Every difference of the runs with the box response is a bistable window (one
+//! search jumped onto the other branch) or, at N 128 P0 1e-5 #0, the same bracket landing on
+//! another state after a loss of rigidity; the fixed-pressure differences are the same five.
 //!
 //! `--count` members in all, spread round-robin over the (N, P0) grid. Prints one line per
 //! member, one per difference with its diagnosis, and the totals: changes compared and
