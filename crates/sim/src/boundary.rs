@@ -304,49 +304,8 @@ pub fn linear_shear_modulus(
     stress: [Real; 3],
     p0: Real,
 ) -> Real {
-    let [sxx, sxy, syy] = stress;
-    let dot = |row: usize, e: [Real; 3]| c[row][0] * e[0] + c[row][1] * e[1] + c[row][2] * e[2];
-    // linearised conditions (divided by A₀) and the σxy row, each linear in δe = (a, b, cc)
-    let row_p = |e: [Real; 3]| {
-        dot(0, e) + dot(2, e) + p0 * (e[0] + e[2]) + sxx * e[0] + syy * e[2] + sxy * e[1]
-    };
-    let row_tau =
-        |e: [Real; 3]| dot(0, e) - dot(2, e) + (p0 + syy) * e[0] - (p0 + sxx) * e[2] + sxy * e[1];
-    let row_s = |e: [Real; 3]| dot(1, e) - sxy * e[0];
-    let shear = [0.0, 1.0, 0.0];
-    let mut dirs: Vec<[Real; 3]> = Vec::new();
-    let mut rows: Vec<&dyn Fn([Real; 3]) -> Real> = Vec::new();
-    if boundary.free_area() {
-        dirs.push([1.0, 0.0, 1.0]);
-        rows.push(&row_p);
-    }
-    if boundary.free_aspect() {
-        dirs.push([1.0, 0.0, -1.0]);
-        rows.push(&row_tau);
-    }
-    let x: Vec<Real> = match dirs.len() {
-        0 => vec![],
-        1 => vec![-rows[0](shear) / rows[0](dirs[0])],
-        _ => {
-            let m = [
-                [rows[0](dirs[0]), rows[0](dirs[1])],
-                [rows[1](dirs[0]), rows[1](dirs[1])],
-            ];
-            let b = [-rows[0](shear), -rows[1](shear)];
-            let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
-            vec![
-                (b[0] * m[1][1] - m[0][1] * b[1]) / det,
-                (m[0][0] * b[1] - m[1][0] * b[0]) / det,
-            ]
-        }
-    };
-    let mut e = shear;
-    for (xk, d) in x.iter().zip(&dirs) {
-        for (ei, di) in e.iter_mut().zip(d) {
-            *ei += xk * di;
-        }
-    }
-    row_s(e)
+    let e = crate::response::box_shear_strain(boundary, c, stress, p0);
+    crate::response::free_box::shear_stress_rate(c, stress, e)
 }
 
 /// Largest step of a box coordinate (ln s or η) in one quasi-Newton iteration.

@@ -24,14 +24,8 @@ pub fn box_shear_strain(
     if boundary.free_dofs() == 0 {
         return shear;
     }
-    let [sxx, sxy, syy] = stress;
-    let dot = |row: usize, e: [Real; 3]| c[row][0] * e[0] + c[row][1] * e[1] + c[row][2] * e[2];
-    // linearised box conditions per A₀: pressure and deviatoric stress held
-    let row_p = |e: [Real; 3]| {
-        dot(0, e) + dot(2, e) + p0 * (e[0] + e[2]) + sxx * e[0] + syy * e[2] + sxy * e[1]
-    };
-    let row_tau =
-        |e: [Real; 3]| dot(0, e) - dot(2, e) + (p0 + syy) * e[0] - (p0 + sxx) * e[2] + sxy * e[1];
+    let row_p = |e: [Real; 3]| conditions(c, stress, p0, e)[0];
+    let row_tau = |e: [Real; 3]| conditions(c, stress, p0, e)[1];
     let compression = [1.0, 0.0, 1.0];
     let pure = [1.0, 0.0, -1.0];
     let (xp, xt) = match (boundary.free_area(), boundary.free_aspect()) {
@@ -53,6 +47,24 @@ pub fn box_shear_strain(
     [xp + xt, 1.0, xp - xt]
 }
 
+/// The linearised box conditions per unit area A₀ along a box strain `e` = (ε_xx, ε_xy, ε_yy):
+/// the change of the pressure condition and of the deviatoric-stress condition (k), each zero
+/// along a strain the boundary allows when that condition is imposed.
+fn conditions(c: &[[Real; 3]; 3], stress: [Real; 3], p0: Real, e: [Real; 3]) -> [Real; 2] {
+    let [sxx, sxy, syy] = stress;
+    let dot = |row: usize| c[row][0] * e[0] + c[row][1] * e[1] + c[row][2] * e[2];
+    [
+        dot(0) + dot(2) + p0 * (e[0] + e[2]) + sxx * e[0] + syy * e[2] + sxy * e[1],
+        dot(0) - dot(2) + (p0 + syy) * e[0] - (p0 + sxx) * e[2] + sxy * e[1],
+    ]
+}
+
+/// dσ_xy/dγ (k) along the box strain `e` of a state with elastic constants `c` and stress
+/// `stress`: the σ_xy row of the linearised stress, with its pre-stress term.
+pub(crate) fn shear_stress_rate(c: &[[Real; 3]; 3], stress: [Real; 3], e: [Real; 3]) -> Real {
+    c[1][0] * e[0] + c[1][1] * e[1] + c[1][2] * e[2] - stress[1] * e[0]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -65,10 +77,14 @@ mod tests {
         for b in Boundary::ALL {
             let e = box_shear_strain(b, &c, s, p0);
             assert_eq!(e[1], 1.0);
-            // the σxy row along e is the boundary's modulus
-            let g = c[1][0] * e[0] + c[1][1] * e[1] + c[1][2] * e[2] - s[1] * e[0];
-            let gb = crate::boundary::linear_shear_modulus(b, &c, s, p0);
-            assert!((g - gb).abs() < 1e-14, "{b}: {g} vs {gb}");
+            // the imposed conditions hold along e
+            let [dp, dtau] = conditions(&c, s, p0, e);
+            if b.free_area() {
+                assert!(dp.abs() < 1e-14, "{b}: pressure condition {dp}");
+            }
+            if b.free_aspect() {
+                assert!(dtau.abs() < 1e-14, "{b}: τ condition {dtau}");
+            }
             if !b.free_area() && !b.free_aspect() {
                 assert_eq!(e, [0.0, 1.0, 0.0]);
             }

@@ -79,7 +79,7 @@
 //! ([`dense_modes`]) and `packing` ([`benchmark_packing`]). Everything public is re-exported
 //! here, so `jamkit_sim::response::X` is the path to use.
 
-mod free_box;
+pub(crate) mod free_box;
 mod linear;
 mod modes;
 mod moduli;
