@@ -141,4 +141,60 @@ impl Packing {
         }
         self.cell = cell;
     }
+
+    /// Largest distance (R_s) between a particle's place in `self` and in `other` once the
+    /// mean translation of the compared particles is removed (nearest image, Cartesian in
+    /// `self`'s box): how far two relaxations of one packing ended apart. Particles with
+    /// `skip[i]` (e.g. rattlers, whose place is arbitrary) are left out; 0 if none is compared,
+    /// infinite if the particle counts differ. The boxes are not compared.
+    pub fn max_displacement_from(&self, other: &Packing, skip: &[bool]) -> Real {
+        if self.n() != other.n() {
+            return Real::INFINITY;
+        }
+        let ds: Vec<[Real; 2]> = (0..self.n())
+            .filter(|&i| !skip.get(i).copied().unwrap_or(false))
+            .map(|i| {
+                let d = [
+                    self.frac[i][0] - other.frac[i][0],
+                    self.frac[i][1] - other.frac[i][1],
+                ];
+                self.cell
+                    .to_cart([d[0] - d[0].round(), d[1] - d[1].round()])
+            })
+            .collect();
+        let k = ds.len().max(1) as Real;
+        let mean = ds
+            .iter()
+            .fold([0.0, 0.0], |m, d| [m[0] + d[0] / k, m[1] + d[1] / k]);
+        ds.iter()
+            .map(|d| (d[0] - mean[0]).hypot(d[1] - mean[1]))
+            .fold(0.0, Real::max)
+    }
+}
+
+#[cfg(test)]
+mod displacement_tests {
+    use super::*;
+    use crate::Cell;
+
+    #[test]
+    fn displacement_ignores_translation_and_skipped_particles() {
+        let cell = Cell::new(5.0, 0.5, 4.0).unwrap();
+        let frac = vec![[0.1, 0.2], [0.6, 0.3], [0.4, 0.9], [0.95, 0.5]];
+        let a = Packing::new(cell, frac.clone(), vec![1.0; 4], 1e-3).unwrap();
+        // a translation across the periodic boundary: no displacement
+        let shifted: Vec<[Real; 2]> = frac.iter().map(|s| [s[0] + 0.3, s[1] - 0.45]).collect();
+        let mut b = Packing::new(cell, shifted, vec![1.0; 4], 1e-3).unwrap();
+        b.wrap();
+        assert!(a.max_displacement_from(&b, &[]) < 1e-12);
+        // one particle moved by (0.2, 0) in Cartesian units: it ends 0.2·(1 − 1/4) from the
+        // others' mean
+        let mut c = a.clone();
+        c.frac[3] = cell.to_frac([a.pos(3)[0] + 0.2, a.pos(3)[1]]);
+        assert!((a.max_displacement_from(&c, &[]) - 0.15).abs() < 1e-12);
+        // skipped, it does not count
+        assert!(a.max_displacement_from(&c, &[false, false, false, true]) < 1e-12);
+        let d = Packing::new(cell, frac[..2].to_vec(), vec![1.0; 2], 1e-3).unwrap();
+        assert_eq!(a.max_displacement_from(&d, &[]), Real::INFINITY);
+    }
 }

@@ -165,21 +165,7 @@ fn distance(a: &Member, b: &Member) -> Real {
         return Real::INFINITY;
     }
     let (pa, pb) = (&a.packing, &b.packing);
-    let ds: Vec<[Real; 2]> = (0..pa.n())
-        .filter(|&i| !a.rattler[i])
-        .map(|i| {
-            let d = [pa.frac[i][0] - pb.frac[i][0], pa.frac[i][1] - pb.frac[i][1]];
-            pa.cell.to_cart([d[0] - d[0].round(), d[1] - d[1].round()])
-        })
-        .collect();
-    let k = ds.len().max(1) as Real;
-    let mean = ds
-        .iter()
-        .fold([0.0, 0.0], |m, d| [m[0] + d[0] / k, m[1] + d[1] / k]);
-    let worst = ds
-        .iter()
-        .map(|d| (d[0] - mean[0]).hypot(d[1] - mean[1]))
-        .fold(0.0, Real::max);
+    let worst = pa.max_displacement_from(pb, &a.rattler);
     let (ca, cb) = (pa.cell, pb.cell);
     let dbox = (ca.lxx() - cb.lxx())
         .abs()

@@ -263,22 +263,7 @@ fn distance(a: &Member, b: &Member) -> (f64, f64) {
     let dbox =
         ((ca.lxx() - cb.lxx()).abs() + (ca.lyx() - cb.lyx()).abs() + (ca.lyy() - cb.lyy()).abs())
             / ca.lxx();
-    let ds: Vec<[f64; 2]> = (0..pa.n())
-        .filter(|&i| !a.rattler[i])
-        .map(|i| {
-            let d = [pa.frac[i][0] - pb.frac[i][0], pa.frac[i][1] - pb.frac[i][1]];
-            let d = [d[0] - d[0].round(), d[1] - d[1].round()];
-            ca.to_cart(d)
-        })
-        .collect();
-    let k = ds.len() as f64;
-    let mean = ds
-        .iter()
-        .fold([0.0, 0.0], |m, d| [m[0] + d[0] / k, m[1] + d[1] / k]);
-    let worst = ds
-        .iter()
-        .map(|d| (d[0] - mean[0]).hypot(d[1] - mean[1]))
-        .fold(0.0, f64::max);
+    let worst = pa.max_displacement_from(pb, &a.rattler);
     (worst, dbox)
 }
 
