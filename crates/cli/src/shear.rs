@@ -34,7 +34,7 @@ mod resume;
 use crate::info::load;
 use anyhow::{bail, Context};
 use jamkit_io::{write_jamkit, CsvAppender, JamkitPacking, Metadata};
-use jamkit_sim::response::{linear_response, ResponseParams};
+use jamkit_sim::response::{linear_response_under, ResponseParams};
 use jamkit_sim::shear::{
     continue_changes, find_changes, shear_steps, ChangeEvent, ChangeKind, Phase, Schedule,
     SearchMode, ShearObserver, ShearParams, StateSummary, StepRecord, StopReason, StrainUnits,
@@ -104,7 +104,8 @@ pub struct Args {
     #[arg(long, value_parser = crate::values::potential)]
     pub potential: Option<jamkit_core::Potential>,
     /// Next to each change, the linear-response prediction made at the start of its search
-    /// (the unstrained packing, then the packing just after the previous change).
+    /// (the unstrained packing, then the packing just after the previous change), with the
+    /// box's response under `--boundary`.
     #[arg(long)]
     pub predict: bool,
 }
@@ -124,30 +125,52 @@ struct PredictionJson {
     from_gamma: f64,
 }
 
-/// The earlier of the predicted first break and first make of the packing `p` (sheared by
-/// `from_gamma` from the original box, whose 1 + δ is `one_plus_delta`); an error message if
-/// the state has no linear response (e.g. it is not rigid).
-fn predict(
-    p: &jamkit_core::Packing,
-    pot: jamkit_core::Potential,
-    from_gamma: f64,
+/// What the `--predict` predictions of a run need: the potential, the boundary the box
+/// relaxes under, and the unstrained box.
+#[derive(Clone, Copy, Debug)]
+struct Predictor {
+    potential: jamkit_core::Potential,
+    boundary: jamkit_sim::Boundary,
+    /// The unstrained box (its η is the reference of the box's aspect).
+    cell0: jamkit_core::Cell,
+    /// 1 + δ of the unstrained box (Δα = (1 + δ)·γ).
     one_plus_delta: f64,
-) -> Result<PredictionJson, String> {
-    let r = linear_response(p, &pot, &ResponseParams::default()).map_err(|e| e.to_string())?;
-    let candidates = [("break", r.first_break), ("make", r.first_make)];
-    let (kind, ev) = candidates
-        .into_iter()
-        .filter_map(|(k, e)| e.map(|e| (k, e)))
-        .min_by(|a, b| a.1.strain.total_cmp(&b.1.strain))
-        .ok_or_else(|| "no pair predicted to change".to_string())?;
-    let strain = from_gamma + ev.strain;
-    Ok(PredictionJson {
-        kind,
-        pair: ev.pair,
-        strain,
-        strain_dalpha: strain * one_plus_delta,
-        from_gamma,
-    })
+}
+
+impl Predictor {
+    /// The earlier of the predicted first break and first make of the packing `p` (at strain
+    /// `from_gamma`), with the pair trajectories of the run's boundary (under a free box the
+    /// box's linear response is part of them, [`jamkit_sim::response::linear_response_under`];
+    /// its strain per unit ε_xy is converted to γ of the box with dε_xy/dγ = e^{2η}); an error
+    /// message if the state has no linear response (e.g. it is not rigid).
+    fn predict(&self, p: &jamkit_core::Packing, from_gamma: f64) -> Result<PredictionJson, String> {
+        let r = linear_response_under(
+            p,
+            &self.potential,
+            &ResponseParams::default(),
+            self.boundary,
+        )
+        .map_err(|e| e.to_string())?;
+        let per_gamma = if self.boundary.free_aspect() {
+            (2.0 * jamkit_sim::boundary::box_coords(&self.cell0, &p.cell).eta).exp()
+        } else {
+            1.0
+        };
+        let candidates = [("break", r.first_break), ("make", r.first_make)];
+        let (kind, ev) = candidates
+            .into_iter()
+            .filter_map(|(k, e)| e.map(|e| (k, e)))
+            .min_by(|a, b| a.1.strain.total_cmp(&b.1.strain))
+            .ok_or_else(|| "no pair predicted to change".to_string())?;
+        let strain = from_gamma + ev.strain / per_gamma;
+        Ok(PredictionJson {
+            kind,
+            pair: ev.pair,
+            strain,
+            strain_dalpha: strain * self.one_plus_delta,
+            from_gamma,
+        })
+    }
 }
 
 /// One row of steps.csv.
@@ -280,12 +303,12 @@ struct Writer {
     dir: Option<PathBuf>,
     source: String,
     quiet: bool,
-    /// 1 + δ of the unstrained box (Δα = (1 + δ)·γ).
-    one_plus_delta: f64,
     /// The pair potential of the run.
     potential: jamkit_core::Potential,
     /// Whether the box is free under shear (not fixed area).
     free_box: bool,
+    /// The run's predictor (for `--predict`).
+    predictor: Predictor,
     /// With `--predict`: the prediction for the next change, and those of the changes so far.
     pending: Option<Result<PredictionJson, String>>,
     predictions: Vec<Result<PredictionJson, String>>,
@@ -352,12 +375,7 @@ impl ShearObserver for Writer {
                 }
             }
             self.predictions.push(pred);
-            self.pending = Some(predict(
-                after,
-                self.potential,
-                e.after.gamma,
-                self.one_plus_delta,
-            ));
+            self.pending = Some(self.predictor.predict(after, e.after.gamma));
         }
         // the change's packing first, then its row: a row never names a missing file
         let stored = self.events.as_ref().is_some_and(|t| t.is_stored_next());
@@ -808,16 +826,22 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         }
         None => (None, None, None),
     };
+    let predictor = Predictor {
+        potential: params.potential,
+        boundary: params.boundary,
+        cell0: p.cell,
+        one_plus_delta,
+    };
     let mut writer = Writer {
         steps,
         events,
         dir: if search { a.out.clone() } else { None },
         source: source.clone(),
         quiet: a.json,
-        one_plus_delta,
         potential: params.potential,
         free_box: params.boundary != jamkit_sim::Boundary::FixedArea,
-        pending: (a.predict && search).then(|| predict(&p, params.potential, 0.0, one_plus_delta)),
+        pending: (a.predict && search).then(|| predictor.predict(&p, 0.0)),
+        predictor,
         predictions: Vec::new(),
     };
     if let (Some(x), Some(m)) = (a.to_strain, a.steps) {
@@ -869,7 +893,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 writer.predictions.push(first);
                 let events = &stored.resume.run.events;
                 for (e, after) in events.iter().zip(&stored.afters) {
-                    let pred = predict(after, params.potential, e.after.gamma, one_plus_delta);
+                    let pred = predictor.predict(after, e.after.gamma);
                     writer.predictions.push(pred);
                 }
                 writer.pending = writer.predictions.pop();

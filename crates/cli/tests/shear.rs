@@ -152,9 +152,10 @@ fn bad_input_is_a_clear_error() {
 
 /// `--predict`: each change comes with the linear-response prediction made at the start of
 /// its search; on this reference packing (N = 64, P = 1e-3) every one of the first four
-/// names the simulated pair, within 1% of the strain the search needed.
-#[test]
-fn predictions_next_to_simulated_changes() {
+/// names the simulated pair, within `tol` of the strain increment the search needed. Under a
+/// free box the prediction follows the box's linear response (at fixed τ the fixed-area
+/// response named none of the four pairs and was off by up to 100 %).
+fn predictions_next_to_simulated_changes(boundary: &str, tol: f64) {
     let file = reference_packing("N64~P1e-3~0001.txt");
     let out = jamkit(&[
         "shear",
@@ -163,6 +164,8 @@ fn predictions_next_to_simulated_changes() {
         "4",
         "--predict",
         "--json",
+        "--boundary",
+        boundary,
     ]);
     assert!(
         out.status.success(),
@@ -183,7 +186,7 @@ fn predictions_next_to_simulated_changes() {
             .collect();
         assert!(
             simulated.contains(&pair),
-            "change {}: predicted {pair}, simulated {simulated:?}",
+            "{boundary} change {}: predicted {pair}, simulated {simulated:?}",
             e["index"]
         );
         let (g, from, pred) = (
@@ -193,8 +196,8 @@ fn predictions_next_to_simulated_changes() {
         );
         let rel = (pred - g) / (g - from);
         assert!(
-            rel.abs() < 0.01,
-            "change {}: predicted increment off by {rel}",
+            rel.abs() < tol,
+            "{boundary} change {}: predicted increment off by {rel}",
             e["index"]
         );
         assert_eq!(
@@ -206,6 +209,20 @@ fn predictions_next_to_simulated_changes() {
             }
         );
     }
+}
+
+#[test]
+fn predictions_next_to_simulated_changes_at_fixed_area() {
+    // measured: within 0.66 %
+    predictions_next_to_simulated_changes("fixed-area", 0.01);
+}
+
+#[test]
+fn predictions_follow_the_free_box() {
+    // measured: within 0.78 % at fixed pressure, 1.1 % at fixed τ and 2.6 % with both free
+    predictions_next_to_simulated_changes("fixed-pressure", 0.015);
+    predictions_next_to_simulated_changes("fixed-shear-stress", 0.03);
+    predictions_next_to_simulated_changes("fixed-pressure-and-shear-stress", 0.05);
 }
 
 /// `--search event` writes the same tables (same header, same changes: class, pairs and

@@ -43,8 +43,10 @@
 //! their brackets are the stepping search's (differences in rare cases come from the stepping
 //! search jumping over a change that comes and goes within one step, see the `event_compare`
 //! example); it takes far fewer relaxations. Its steps are streamed with [`Phase::Predict`]
-//! (bisection probes [`Phase::Bisect`], fallback steps [`Phase::Step`]). G0 and the modulus
-//! probes are the same; the G2/λ fit uses the first search's unchanged states as in stepping,
+//! (bisection probes [`Phase::Bisect`], fallback steps [`Phase::Step`]). The G0 probe is the
+//! same; the modulus after each change is the linear response's (the tangent of the post-change
+//! state, from the response that predicts the next change, see [`ChangeEvent::modulus_after`])
+//! instead of a probe's finite difference; the G2/λ fit uses the first search's unchanged states as in stepping,
 //! which are fewer here (typically two or three besides the G0 probe).
 //!
 //! By default x is Δα, as in the reference code (its schedule is in its own strain variable);
@@ -117,7 +119,8 @@ pub struct Schedule {
     pub max_strain: Real,
     /// Strain of the G0 probe (1e-7: the reference's G0 at Δα = 1e-7).
     pub g0_strain: Real,
-    /// Relative strain step ε of the modulus probe after each change (1e-4).
+    /// Relative strain step ε of the stepping search's modulus probe after each change (1e-4;
+    /// the event search takes no probe, see [`ChangeEvent::modulus_after`]).
     pub modulus_step: Real,
 }
 
@@ -421,7 +424,12 @@ pub struct ChangeEvent {
     pub before: StateSummary,
     /// The first relaxed state with it.
     pub after: StateSummary,
-    /// Shear modulus dσxy/dγ just after the change (k); `None` if the probe saw another change.
+    /// Shear modulus dσxy/dγ just after the change (k). The stepping search measures it as
+    /// the finite-difference slope over its modulus probe at x·(1 + `modulus_step`), `None` if
+    /// the probe saw another change or did not converge; the event search, which takes no
+    /// probe, gives the linear response's tangent modulus of the post-change state under the
+    /// boundary ([`crate::response::Response::shear_modulus`] per unit γ), `None` if that
+    /// state is not rigid to the response.
     pub modulus_after: Option<Real>,
     /// Whether the post-change network is still rigid (see the module docs).
     pub rigid: bool,
@@ -1055,7 +1063,7 @@ pub fn find_changes(
 pub struct Resume {
     /// The run so far: its start, G0, fit, events (at least one; the last is the change to
     /// continue after), `relaxations` and `robust_relaxations` up to and including the last
-    /// event's modulus probe. `stop` is ignored; `predictions` and `event_probes` are added
+    /// event's modulus probe (stepping search). `stop` is ignored; `predictions` and `event_probes` are added
     /// to.
     pub run: ChangeRun,
     /// The relaxed packing just after the last change of `run.events` (the upper end of its
@@ -1162,16 +1170,23 @@ fn search_from(
         if k == 0 {
             run.fit = fit_quadratic(&fit.points, lo.summary.gamma);
         }
-        // 3. modulus just after the change
-        let probe_x = hi.x * (1.0 + sch.modulus_step);
-        let probe = path.relax_at(&hi.packing, probe_x)?;
-        record(observer, k, Phase::Modulus, &probe, &reference)?;
-        let modulus_after = (probe.relaxation.outcome.converged()
-            && probe.analysis.network == hi.analysis.network)
-            .then(|| {
-                (probe.summary.stress[1] - hi.summary.stress[1])
-                    / (probe.summary.gamma - hi.summary.gamma)
-            });
+        // 3. modulus just after the change: the stepping search's finite-difference probe,
+        // or the event search's linear response of `hi` (which it predicts the next change
+        // with, so no relaxation)
+        let modulus_after = match event_search.as_mut() {
+            Some(ev) => ev.modulus_after(&hi, path),
+            None => {
+                let probe_x = hi.x * (1.0 + sch.modulus_step);
+                let probe = path.relax_at(&hi.packing, probe_x)?;
+                record(observer, k, Phase::Modulus, &probe, &reference)?;
+                (probe.relaxation.outcome.converged()
+                    && probe.analysis.network == hi.analysis.network)
+                    .then(|| {
+                        (probe.summary.stress[1] - hi.summary.stress[1])
+                            / (probe.summary.gamma - hi.summary.gamma)
+                    })
+            }
+        };
         let rigid = is_rigid_under(&hi.analysis, params.boundary);
         let event = ChangeEvent {
             index: k + 1,

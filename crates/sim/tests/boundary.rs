@@ -223,3 +223,68 @@ fn both_free_finishes_a_failed_fixed_box_start() {
     assert!(events >= 13, "{events} events");
     assert!(steps > 100, "{steps}");
 }
+
+/// Keeps the post-change packings of a run.
+#[derive(Default)]
+struct Afters(Vec<Packing>);
+
+impl ShearObserver for Afters {
+    fn step(&mut self, _: &StepRecord) -> Result<(), SimError> {
+        Ok(())
+    }
+    fn event(&mut self, _: &ChangeEvent, after: &Packing) -> Result<(), SimError> {
+        self.0.push(after.clone());
+        Ok(())
+    }
+}
+
+/// The event search reports the post-change modulus from the linear response of the state
+/// just after each change (no probe): under every boundary it is the slope dσxy/dγ of the
+/// relaxed path from that state, here a Richardson-extrapolated forward difference of two
+/// probes (x·(1 + h), x·(1 + 2h), h = 1e-5) relaxed from the stored post-change packing. Under
+/// a free aspect the box's η ≠ 0 after a change, so this also checks the factor dε_xy/dγ.
+#[test]
+fn event_search_modulus_after_a_change_is_the_relaxed_slope() {
+    let made = create(&CreateParams::new(32, 1e-3, 4, 0)).unwrap().packing;
+    let mut report = Vec::new();
+    for b in Boundary::ALL {
+        let params = ShearParams {
+            changes: 3,
+            boundary: b,
+            search: jamkit_sim::shear::SearchMode::Event,
+            ..Default::default()
+        };
+        let mut afters = Afters::default();
+        let run = find_changes(&made, &params, &mut afters).unwrap();
+        assert!(!run.events.is_empty(), "{b}: no change");
+        let mut path = ShearPath::new(&made, &params);
+        path.relax_at(&made, 0.0).unwrap();
+        for (e, after) in run.events.iter().zip(&afters.0) {
+            if !e.rigid {
+                continue;
+            }
+            let g = e
+                .modulus_after
+                .unwrap_or_else(|| panic!("{b} change {}: no modulus", e.index));
+            let x = e.x_after;
+            let here = path.relax_at(after, x).unwrap();
+            let slope = |f: Real, path: &mut ShearPath| {
+                let s = path.relax_at(after, x * (1.0 + f)).unwrap();
+                assert!(s.relaxation.outcome.converged());
+                assert_eq!(s.analysis.network, here.analysis.network, "{b}: a change");
+                (s.summary.stress[1] - here.summary.stress[1])
+                    / (s.summary.gamma - here.summary.gamma)
+            };
+            let (s1, s2) = (slope(1e-5, &mut path), slope(2e-5, &mut path));
+            let fd = 2.0 * s1 - s2;
+            let eta = 0.5 * (after.cell.lxx() / after.cell.lyy()).ln()
+                - 0.5 * (made.cell.lxx() / made.cell.lyy()).ln();
+            report.push(format!(
+                "{b} change {}: LR {g:.9e} FD {fd:.9e} (forward {s1:.9e}), η {eta:.2e}",
+                e.index
+            ));
+            assert!((g - fd).abs() < 1e-4 * g.abs(), "{}", report.join("\n"));
+        }
+    }
+    eprintln!("{}", report.join("\n"));
+}

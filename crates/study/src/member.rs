@@ -16,8 +16,8 @@ use jamkit_io::{read_jamkit, write_jamkit, JamkitPacking, Metadata};
 use jamkit_sim::create::{create, CreateParams};
 use jamkit_sim::response::{first_root, linear_response, Response, ResponseParams};
 use jamkit_sim::shear::{
-    find_changes, shear_steps, ChangeEvent, Phase, ShearObserver, ShearParams, StepRecord,
-    StopReason, StrainUnits,
+    find_changes, shear_steps, ChangeEvent, Phase, SearchMode, ShearObserver, ShearParams,
+    StepRecord, StopReason, StrainUnits,
 };
 use jamkit_sim::{Boundary, SimError};
 use std::path::Path;
@@ -330,8 +330,13 @@ fn packing_row(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Packi
     })
 }
 
-/// The `events` row of change `e` of a search under `boundary`.
-fn event_row(key: (u32, f64, u64, u64), e: &ChangeEvent, boundary: Boundary) -> EventRow {
+/// The `events` row of change `e` of a search in `mode` under `boundary`.
+fn event_row(
+    key: (u32, f64, u64, u64),
+    e: &ChangeEvent,
+    mode: SearchMode,
+    boundary: Boundary,
+) -> EventRow {
     let (made_i, made_j) = pairs_split(&e.change.made);
     let (broken_i, broken_j) = pairs_split(&e.change.broken);
     EventRow {
@@ -360,7 +365,8 @@ fn event_row(key: (u32, f64, u64, u64), e: &ChangeEvent, boundary: Boundary) -> 
         energy_before: e.before.energy,
         energy_after: e.after.energy,
         g_lr_after: None,
-        g_fd_after: e.modulus_after,
+        // the finite difference only: the event search's modulus is its linear response's
+        g_fd_after: e.modulus_after.filter(|_| mode == SearchMode::Step),
         rigid: e.rigid,
         boundary: boundary.as_str().into(),
     }
@@ -406,7 +412,11 @@ pub fn run_on(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Member
         }
         secondary_stops.push((b, run.stop, run.robust_relaxations));
         stress.extend(obs.stress);
-        events.extend(run.events.iter().map(|e| event_row(key, e, b)));
+        events.extend(
+            run.events
+                .iter()
+                .map(|e| event_row(key, e, params.search, b)),
+        );
     }
     let mut primary_events = Vec::new();
     if study.changes > 0 {
@@ -443,7 +453,11 @@ pub fn run_on(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Member
         }
         stress.extend(obs.stress);
         after = obs.after;
-        primary_events.extend(run.events.iter().map(|e| event_row(key, e, primary)));
+        primary_events.extend(
+            run.events
+                .iter()
+                .map(|e| event_row(key, e, params.search, primary)),
+        );
     }
     if study.steps > 0 {
         let mut params = ShearParams {

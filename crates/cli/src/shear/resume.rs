@@ -1,6 +1,6 @@
 //! Where a killed `shear --out DIR` search continues: the last change stored completely —
-//! its `change_KKK.jamkit`, its row of `events.csv` and the rows of `steps.csv` up to its
-//! modulus probe. The run so far (start, G0, fit, events, relaxations) is rebuilt from those
+//! its `change_KKK.jamkit`, its row of `events.csv` and the rows of `steps.csv` of its search
+//! (up to its modulus probe under the stepping search). The run so far (start, G0, fit, events, relaxations) is rebuilt from those
 //! rows exactly (every float is written in its shortest round-trip form), the rows of the
 //! unfinished search after it are dropped, and `jamkit_sim::shear::continue_changes` carries
 //! on from the stored post-change packing at its exact strain (the `schedule_strain` line of
@@ -124,13 +124,13 @@ pub(super) fn stored_run(
     if steps.windows(2).any(|w| w[1].search < w[0].search) {
         return Err(damaged(&steps_path, "the searches are out of order".into()));
     }
-    // the searches up to the last stored change: each ends with its modulus probe
+    // the searches up to the last stored change (under the stepping search each ends with
+    // its modulus probe, written before the change's row; the event search takes none)
     let step_rows = steps.iter().take_while(|r| r.search < k_done).count();
-    if steps[..step_rows].last().map(|r| (r.search, r.phase)) != Some((k_done - 1, Phase::Modulus))
-    {
+    if steps[..step_rows].last().map(|r| r.search) != Some(k_done - 1) {
         return Err(damaged(
             &steps_path,
-            format!("no modulus probe after change {k_done} of events.csv"),
+            format!("no rows of the search of change {k_done} of events.csv"),
         ));
     }
     let steps = &steps[..step_rows];

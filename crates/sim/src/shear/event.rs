@@ -131,6 +131,10 @@ pub struct Sample {
     /// The response's lowest non-zero eigenvalue of the particle Hessian relative to its
     /// largest (its estimate): it falls towards zero as the state nears a loss of stability.
     pub lambda: Real,
+    /// The shear modulus dσ_xy/dγ of the state under the search's boundary (k, per unit γ of
+    /// the box, as the stepping search's finite-difference probe measures it):
+    /// [`Response::shear_modulus`] times dε_xy/dγ.
+    pub modulus: Real,
 }
 
 /// Predict the next change from `lo` (at strain `lo.x`, schedule units with x = scale·γ), with
@@ -171,6 +175,7 @@ pub fn predict(
         .map(|q| ((q.i, q.j), (q.gap, q.u_par * f / scale)))
         .collect();
     let lambda = r.lambda_min / r.lambda_max_bound;
+    let modulus = r.shear_modulus(boundary) * f;
     Ok((
         pred.map(|(dg, [i, j], bounded)| Prediction {
             x: lo.x + scale * dg,
@@ -182,6 +187,7 @@ pub fn predict(
             x: lo.x,
             gaps,
             lambda,
+            modulus,
         },
     ))
 }
@@ -554,6 +560,10 @@ pub struct EventSearch {
     pub failed: usize,
     /// The search's relaxations by purpose.
     pub counts: ProbeCounts,
+    /// The prediction made from the state just after the last change (for its modulus), kept
+    /// for the first prediction of the next search, which starts there: its strain, the
+    /// prediction and the sample.
+    ahead: Option<(Real, Option<Prediction>, Option<Sample>)>,
 }
 
 impl EventSearch {
@@ -566,7 +576,25 @@ impl EventSearch {
             predictions: 0,
             failed: 0,
             counts: ProbeCounts::default(),
+            ahead: None,
         }
+    }
+
+    /// The shear modulus dσ_xy/dγ (k) of `hi`, the state just after a change, from its linear
+    /// response under the search's boundary ([`Sample::modulus`]); `None` if the response
+    /// fails (the state is not rigid to it). The event search takes no modulus probe: the
+    /// response it needs anyway to predict the next change from `hi` gives the tangent
+    /// modulus that the stepping search's probe approximates by a finite difference. The
+    /// prediction is kept for the next search, which starts from `hi`.
+    pub(super) fn modulus_after(
+        &mut self,
+        hi: &RelaxedState,
+        path: &super::ShearPath,
+    ) -> Option<Real> {
+        let (p, sample) = self.predict_from(hi, path);
+        let modulus = sample.as_ref().map(|s| s.modulus);
+        self.ahead = Some((hi.x, p, sample));
+        modulus
     }
 
     fn observe(&mut self, c: Real) {
@@ -586,12 +614,18 @@ impl EventSearch {
         }
     }
 
-    /// Predict from `lo`, counting failures as `None`.
+    /// Predict from `lo`, counting failures as `None` (the prediction [`Self::modulus_after`]
+    /// kept, if it was made from `lo`).
     fn predict_from(
         &mut self,
         lo: &RelaxedState,
         path: &super::ShearPath,
     ) -> (Option<Prediction>, Option<Sample>) {
+        if let Some((x, p, sample)) = self.ahead.take() {
+            if x == lo.x {
+                return (p, sample);
+            }
+        }
         self.predictions += 1;
         let boundary = path.params.boundary;
         let f = shear_per_gamma(path, lo);

@@ -140,7 +140,7 @@ impl Breakdown {
         self.predictions += ev.predictions;
     }
 
-    /// Search-only relaxations (total minus start, G0 and modulus) of search `m` (0 event,
+    /// Search-only relaxations (total minus start, G0 and modulus probes) of search `m` (0 event,
     /// 1 stepping).
     pub fn search_only(&self, m: usize) -> usize {
         self.total[m] - self.shared[m].iter().sum::<usize>()
@@ -158,9 +158,9 @@ impl Breakdown {
         };
         row("relaxations per change", None, None);
         for (k, name) in [
-            "start (shared)",
-            "G0 probe (shared)",
-            "modulus probe (shared)",
+            "start (both)",
+            "G0 probe (both)",
+            "modulus probe (stepping only)",
         ]
         .iter()
         .enumerate()
