@@ -111,3 +111,57 @@ fn hertzian_linear_response_matches_the_shear_slope() {
         }
     }
 }
+
+/// The event search predicts with the run's potential: on Hertzian packings it finds the
+/// stepping search's changes (class and pairs; brackets within the bracket tolerance) in
+/// fewer relaxations. Measured on these two packings (10 changes): 2.12× fewer; 1.46× with
+/// the Hertzian response but the overlap followed instead of the contact force (whose slope
+/// stays finite at a break), 0.97× with the harmonic response. Less than harmonic's 4.4×: the
+/// stiffness of a Hertzian contact vanishes as δ^{1/2} at its break, so the whole path bends
+/// sharply just before one and the approach probes fall short more often.
+#[test]
+fn hertzian_event_search_finds_the_stepping_searchs_changes() {
+    let (mut step_total, mut event_total, mut changes) = (0, 0, 0);
+    for (p0, index) in [(1e-3, 2), (1e-2, 3)] {
+        let c = hertzian(32, p0, index);
+        let step = ShearParams {
+            changes: 5,
+            potential: Potential::Hertzian,
+            ..Default::default()
+        };
+        let event = ShearParams {
+            search: jamkit_sim::shear::SearchMode::Event,
+            ..step.clone()
+        };
+        let a = find_changes(&c.packing, &event, &mut NoObserver).expect("event search");
+        let b = find_changes(&c.packing, &step, &mut NoObserver).expect("stepping search");
+        assert_eq!(a.events.len(), b.events.len(), "P0 = {p0}");
+        for (e, s) in a.events.iter().zip(&b.events) {
+            assert_eq!(e.change.kind, s.change.kind, "P0 = {p0} change {}", e.index);
+            assert_eq!(e.change.made, s.change.made, "P0 = {p0} change {}", e.index);
+            assert_eq!(
+                e.change.broken, s.change.broken,
+                "P0 = {p0} change {}",
+                e.index
+            );
+            let tol = 2.0 * step.schedule.bracket_tol * s.after.dalpha;
+            assert!(
+                (e.after.dalpha - s.after.dalpha).abs() < tol,
+                "P0 = {p0} change {}: Δα {} vs {}",
+                e.index,
+                e.after.dalpha,
+                s.after.dalpha
+            );
+        }
+        eprintln!(
+            "P0 = {p0}: relaxations event {} ({:?}), stepping {}",
+            a.relaxations, a.event_probes, b.relaxations
+        );
+        step_total += b.relaxations;
+        event_total += a.relaxations;
+        changes += a.events.len();
+    }
+    let ratio = step_total as f64 / event_total as f64;
+    eprintln!("{changes} changes: relaxations event {event_total}, stepping {step_total}, ratio {ratio:.2}");
+    assert!(ratio > 1.9, "ratio {ratio:.2}");
+}

@@ -19,7 +19,7 @@
 mod common;
 
 use common::event_compare::{compare, Breakdown, Tally};
-use jamkit_core::{Packing, Real};
+use jamkit_core::{Packing, Potential, Real};
 use jamkit_sim::shear::{find_changes, Phase, SearchMode, ShearParams, ShearPath};
 use std::path::{Path, PathBuf};
 
@@ -241,8 +241,16 @@ fn free_box_gap_slopes_match_finite_differences_of_relaxed_states() {
             }
             let f = (2.0 * box_coords(&packing.cell, &lo.packing.cell).eta).exp();
             let rp = ResponseParams::default();
-            let (_, free) = predict(&lo, 1.0, &rp, b, f).unwrap();
-            let (_, held) = predict(&lo, 1.0, &rp, Boundary::FixedArea, 1.0).unwrap();
+            let (_, free) = predict(&lo, 1.0, &Potential::Harmonic, &rp, b, f).unwrap();
+            let (_, held) = predict(
+                &lo,
+                1.0,
+                &Potential::Harmonic,
+                &rp,
+                Boundary::FixedArea,
+                1.0,
+            )
+            .unwrap();
             assert_eq!(free.gaps.len(), held.gaps.len());
             assert!(free.gaps.len() > 32, "{b}: {} pairs", free.gaps.len());
             let e_free = slope_error(&free.gaps, &minus.packing, &plus.packing, dx);

@@ -87,7 +87,7 @@ use super::{midpoint, Phase, RelaxedState, Search, SearchEnd, SearchMode, ShearP
 use crate::boundary::box_coords;
 use crate::response::{linear_response_under, Response, ResponseParams};
 use crate::Boundary;
-use jamkit_core::{Harmonic, Packing, Real};
+use jamkit_core::{Packing, Potential, Real};
 use std::collections::HashMap;
 
 /// The relative error assumed for a prediction before any has been checked.
@@ -138,7 +138,7 @@ pub struct Sample {
 }
 
 /// Predict the next change from `lo` (at strain `lo.x`, schedule units with x = scale·γ), with
-/// the gaps of `lo` for [`refine`], when the box relaxes as `boundary` prescribes
+/// the gaps of `lo` for [`refine`], for the pair potential `pot` of the run, when the box relaxes as `boundary` prescribes
 /// ([`linear_response_under`]: the slopes include the free box directions' response and the
 /// particles' non-affine response to it). `shear_per_gamma` is dε_xy/dγ of the box at `lo`
 /// (e^{2η} for the box s·D(η)·S(γ)·h₀ of [`crate::boundary`]; 1 at fixed area).
@@ -147,16 +147,37 @@ pub struct Sample {
 pub fn predict(
     lo: &RelaxedState,
     scale: Real,
+    pot: &Potential,
     params: &ResponseParams,
     boundary: Boundary,
     shear_per_gamma: Real,
 ) -> Result<(Option<Prediction>, Sample), crate::response::ResponseError> {
-    let r: Response = linear_response_under(&lo.packing, &Harmonic::default(), params, boundary)?;
+    let r: Response = linear_response_under(&lo.packing, pot, params, boundary)?;
     // per unit γ: strains of ε_xy divide by dε_xy/dγ, slopes multiply (exact at 1)
     let f = shear_per_gamma;
     let bound = r.make_search_bound / f;
     let bound_ok = bound.is_finite() && bound > 0.0;
-    let pred = match r.first_change() {
+    let a1 = pot.exponent() - 1.0;
+    let first = if a1 == 1.0 {
+        r.first_change()
+    } else {
+        // a contact's force vanishes linearly at its break, its overlap as the force to the
+        // power 1/(a − 1): the straight-line break strain of the overlap is (a − 1) times
+        // the break strain of the force
+        r.pairs
+            .iter()
+            .filter(|q| !q.rattler)
+            .filter_map(|q| {
+                let s = q.strain?;
+                let s = if q.contact { s / a1 } else { s };
+                Some(crate::response::Event {
+                    strain: s,
+                    pair: [q.i, q.j],
+                })
+            })
+            .min_by(|a, b| a.strain.total_cmp(&b.strain))
+    };
+    let pred = match first {
         Some(e) if e.strain.is_finite() && e.strain > 0.0 => {
             let strain = e.strain / f;
             if bound_ok && strain > bound {
@@ -172,7 +193,7 @@ pub fn predict(
         .pairs
         .iter()
         .filter(|q| !q.rattler)
-        .map(|q| ((q.i, q.j), (q.gap, q.u_par * f / scale)))
+        .map(|q| ((q.i, q.j), force_gap(q.gap, q.u_par * f / scale, a1)))
         .collect();
     let lambda = r.lambda_min / r.lambda_max_bound;
     let modulus = r.shear_modulus(boundary) * f;
@@ -190,6 +211,19 @@ pub fn predict(
             modulus,
         },
     ))
+}
+
+/// A pair's gap h (R_s) and its slope d (per schedule unit) as the search follows them, for a
+/// pair potential U ∝ δ^a (`a1` = a − 1): a gap unchanged, an overlap δ = −h as −δ^{a−1} (the
+/// contact force, k = 1), whose slope stays finite at a break where δ's does not; the identity
+/// for the harmonic potential (a − 1 = 1). The sign, and so every change, is h's.
+fn force_gap(h: Real, d: Real, a1: Real) -> (Real, Real) {
+    if a1 == 1.0 || h >= 0.0 {
+        (h, d)
+    } else {
+        let delta = -h;
+        (-delta.powf(a1), a1 * delta.powf(a1 - 1.0) * d)
+    }
 }
 
 /// How far beyond the later of two samples (in units of their distance) [`refine`] trusts
@@ -314,6 +348,7 @@ fn bracket_root(
     lo_sample: Option<&Sample>,
     pairs: &[(u32, u32)],
     tol: Real,
+    a1: Real,
 ) -> Option<(Real, Real)> {
     let w = hi.x - lo.x;
     let sample = lo_sample.filter(|s| s.x == lo.x)?;
@@ -322,7 +357,8 @@ fn bracket_root(
         let Some(&(_, d0)) = sample.gaps.get(&pair) else {
             continue;
         };
-        let (g0, g1) = (pair_gap(&lo.packing, pair), pair_gap(&hi.packing, pair));
+        let gap = |p: &Packing| force_gap(pair_gap(p, pair), 0.0, a1).0;
+        let (g0, g1) = (gap(&lo.packing), gap(&hi.packing));
         if !(g0.is_finite() && g1.is_finite()) || (g0 > 0.0) == (g1 > 0.0) {
             continue;
         }
@@ -629,7 +665,14 @@ impl EventSearch {
         self.predictions += 1;
         let boundary = path.params.boundary;
         let f = shear_per_gamma(path, lo);
-        let (p, sample) = match predict(lo, path.scale, &self.response, boundary, f) {
+        let (p, sample) = match predict(
+            lo,
+            path.scale,
+            &path.params.potential,
+            &self.response,
+            boundary,
+            f,
+        ) {
             Ok((p, s)) => (p, Some(s)),
             Err(_) => (None, None),
         };
@@ -710,6 +753,7 @@ impl EventSearch {
         let sch = search.schedule;
         let tol = sch.bracket_tol;
         let scale = search.path.scale;
+        let a1 = search.path.params.potential.exponent() - 1.0;
         let mut made: Vec<Made> = Vec::new();
         let mut lo = last;
         let mut hi: Option<RelaxedState> = None;
@@ -786,7 +830,7 @@ impl EventSearch {
                     .map(|c| [c.made, c.broken].concat())
                     .unwrap_or_default();
                 let refined_inside = current.as_ref().is_some_and(|p| inside(p, h));
-                if let Some((x, err)) = bracket_root(&lo, h, lo_sample.as_ref(), &pairs, tol)
+                if let Some((x, err)) = bracket_root(&lo, h, lo_sample.as_ref(), &pairs, tol, a1)
                     .filter(|_| !refined_inside)
                 {
                     current = Some(Prediction {
@@ -851,7 +895,7 @@ impl EventSearch {
         if let (Some(c), true) = (&change, bisections > 0) {
             let r = linear_response_under(
                 &lo.packing,
-                &Harmonic::default(),
+                &search.path.params.potential,
                 &self.response,
                 search.path.params.boundary,
             )
