@@ -76,6 +76,7 @@
 //! Results stream to a [`ShearObserver`] as they are produced, so that a killed run keeps what
 //! it had written.
 
+pub mod cage;
 pub mod event;
 
 use crate::boundary::{Boundary, BoxRelaxer};

@@ -1,0 +1,565 @@
+//! The cage of a rattler and how fast it closes: the "pseudo-gap" that lets the event search
+//! ([`super::event`]) predict a former rattler joining the network.
+//!
+//! A rattler carries no force, so every relaxer leaves it where it is (in fractional
+//! coordinates) unless a neighbour's overlap pushes it, and with the harmonic potential a
+//! pushed rattler slides on to zero overlap. Its **cage** is the set of positions p where a
+//! disk of its radius R_r overlaps none of its neighbours; the network cannot change through
+//! the rattler while the cage is non-empty, and the rattler must join (carry force) when the
+//! cage shrinks to a point.
+//!
+//! **Clearance.** With neighbour j at r_j (relative to the rattler, nearest image) and reach
+//! s_j = R_r + R_j, the clearance at p is C(p) = min_j (|p − r_j| − s_j) (R_s); the cage is
+//! C ≥ 0. The cage's size is the local maximum c of C reached by ascent from the rattler's own
+//! position ([`cage_vertex`]). A local maximum of a minimum of distance functions lies where
+//! three of them are equal (the problem of Apollonius, [`apollonius`]: |p − r_j| = s_j + c,
+//! j = 1..3) with 0 inside the convex hull of the three unit vectors n_j = (p − r_j)/|p − r_j|
+//! (no direction increases all three). The ascent walks the additively weighted Voronoi
+//! diagram of the neighbours: from the start along n of the nearest neighbour until a second
+//! is as near, then along the two's bisector (clearance increasing) until a third is, and at
+//! each such vertex either stops (a local maximum) or follows the one bisector along which the
+//! clearance keeps increasing.
+//!
+//! **Rate** ([`clearance_rate`]). Differentiating the three equations along a motion of the
+//! neighbours ṙ_j: n_j·(ṗ − ṙ_j) = ċ, a 3×3 solve for (ṗ, ċ). Under the linear response of a
+//! relaxed state ([`cages`]) the rattler moves affinely and a non-rattler neighbour's relative
+//! position moves as ṙ_j = ε(e)·r_j + v_j per unit ε_xy, e the box strain per unit ε_xy
+//! ([`crate::response::box_shear_strain`], simple shear at fixed area) and v_j the non-affine
+//! response along it ([`Response::nonaffine`]).
+//!
+//! A cage is left out (no pseudo-gap) when a neighbour defining its vertex is itself a
+//! rattler (it moves only when pushed, not linearly), when the ascent finds no vertex (the
+//! listed neighbours do not close the cage), or when a particle beyond the response's gap
+//! cutoff could be nearer to the vertex than the clearance.
+
+use crate::response::{box_shear_strain, Response};
+use crate::Boundary;
+use jamkit_core::{Packing, Real};
+
+/// One neighbour of a rattler, in the rattler's frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Neighbour {
+    /// The neighbour's particle index (0-based).
+    pub index: u32,
+    /// Its centre relative to the rattler's, nearest image (R_s).
+    pub centre: [Real; 2],
+    /// The contact distance R_r + R_j (R_s).
+    pub reach: Real,
+    /// The rate of change of `centre` along the motion considered (R_s per unit strain).
+    pub velocity: [Real; 2],
+    /// Whether the neighbour is itself a rattler.
+    pub rattler: bool,
+}
+
+/// A local maximum of the clearance: the centre of the largest free disk of the cage.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Vertex {
+    /// The point, in the frame of the neighbours' centres (R_s).
+    pub point: [Real; 2],
+    /// The clearance c there (R_s): |p − r_j| − s_j of its three neighbours.
+    pub clearance: Real,
+    /// The three neighbours it is equidistant (in clearance) from, as indices into the slice
+    /// given to [`cage_vertex`].
+    pub neighbours: [usize; 3],
+}
+
+/// A rattler's cage under the linear response of a relaxed state ([`cages`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Cage {
+    /// The rattler (0-based).
+    pub rattler: u32,
+    /// The three neighbours defining the cage's vertex (particle indices).
+    pub neighbours: [u32; 3],
+    /// The largest clearance c of the cage (R_s).
+    pub clearance: Real,
+    /// dc/dε_xy along the linear response (R_s per unit ε_xy).
+    pub rate: Real,
+    /// The vertex relative to the rattler's centre (R_s).
+    pub point: [Real; 2],
+}
+
+fn sub(a: [Real; 2], b: [Real; 2]) -> [Real; 2] {
+    [a[0] - b[0], a[1] - b[1]]
+}
+
+fn dot(a: [Real; 2], b: [Real; 2]) -> Real {
+    a[0] * b[0] + a[1] * b[1]
+}
+
+fn cross(a: [Real; 2], b: [Real; 2]) -> Real {
+    a[0] * b[1] - a[1] * b[0]
+}
+
+fn norm(a: [Real; 2]) -> Real {
+    a[0].hypot(a[1])
+}
+
+fn unit(a: [Real; 2]) -> Option<[Real; 2]> {
+    let l = norm(a);
+    (l > 0.0 && l.is_finite()).then(|| [a[0] / l, a[1] / l])
+}
+
+/// The points p and clearances t with |p − c_i| = s_i + t for the three circles (centres `c`,
+/// radii `s`, R_s) and s_i + t > 0 for all three: none, one or two solutions of the problem
+/// of Apollonius for circles touching all three externally at distance t. Empty when the
+/// centres are collinear.
+pub fn apollonius(c: [[Real; 2]; 3], s: [Real; 3]) -> Vec<([Real; 2], Real)> {
+    // relative to c₀: q·d_i = α_i + β_i·t (i = 1, 2) from the differences of the squared
+    // equations, then |q|² = (s₀ + t)²
+    let d = [sub(c[1], c[0]), sub(c[2], c[0])];
+    let det = cross(d[0], d[1]);
+    let scale = dot(d[0], d[0]).max(dot(d[1], d[1]));
+    if !(det.abs() > 1e-12 * scale) {
+        return Vec::new();
+    }
+    let alpha = |i: usize| 0.5 * (dot(d[i - 1], d[i - 1]) - s[i] * s[i] + s[0] * s[0]);
+    let beta = |i: usize| s[0] - s[i];
+    // q = D⁻¹·(α + β t) with D's rows d₁, d₂
+    let solve = |b1: Real, b2: Real| {
+        [
+            (b1 * d[1][1] - d[0][1] * b2) / det,
+            (d[0][0] * b2 - d[1][0] * b1) / det,
+        ]
+    };
+    let q0 = solve(alpha(1), alpha(2));
+    let w = solve(beta(1), beta(2));
+    // (w·w − 1)t² + 2(q₀·w − s₀)t + q₀·q₀ − s₀² = 0
+    let a = dot(w, w) - 1.0;
+    let b = dot(q0, w) - s[0];
+    let cc = dot(q0, q0) - s[0] * s[0];
+    let mut roots = Vec::with_capacity(2);
+    if a.abs() <= 1e-14 * (b.abs() + cc.abs().sqrt()).max(1.0) {
+        if b != 0.0 {
+            roots.push(-cc / (2.0 * b));
+        }
+    } else {
+        let disc = b * b - a * cc;
+        if disc >= 0.0 {
+            let sq = disc.sqrt();
+            // the two forms avoid cancellation
+            let big = -b - sq.copysign(b);
+            if big != 0.0 {
+                roots.push(big / a);
+                roots.push(cc / big);
+            } else {
+                roots.push(0.0);
+            }
+        }
+    }
+    roots
+        .into_iter()
+        .filter(|t| t.is_finite() && s.iter().all(|si| si + t > 0.0))
+        .map(|t| {
+            let q = [q0[0] + t * w[0], q0[1] + t * w[1]];
+            ([q[0] + c[0][0], q[1] + c[0][1]], t)
+        })
+        .collect()
+}
+
+/// The clearance of `p` against neighbour `k`: |p − r_k| − s_k (R_s).
+fn gap(n: &Neighbour, p: [Real; 2]) -> Real {
+    norm(sub(p, n.centre)) - n.reach
+}
+
+/// The local maximum of the clearance C(p) = min_j (|p − r_j| − s_j) over `neighbours`
+/// reached by ascent from `start` (module docs), or `None` when the ascent leaves the listed
+/// neighbours (a ray or a bisector along which no further neighbour comes as near: the cage is
+/// not closed by them) or degenerates (collinear centres, ties).
+pub fn cage_vertex(neighbours: &[Neighbour], start: [Real; 2]) -> Option<Vertex> {
+    let n = neighbours.len();
+    if n < 3 {
+        return None;
+    }
+    let c = |k: usize| neighbours[k].centre;
+    let s = |k: usize| neighbours[k].reach;
+    // one neighbour nearest: move straight away from it until a second is as near
+    let (j, t0) = (0..n)
+        .map(|k| (k, gap(&neighbours[k], start)))
+        .min_by(|a, b| a.1.total_cmp(&b.1))?;
+    let dir = unit(sub(start, c(j)))?;
+    let mut first: Option<(Real, usize)> = None;
+    for k in (0..n).filter(|&k| k != j) {
+        // |q + σ·dir| = a + σ with q = start − r_k, a = t₀ + s_k
+        let q = sub(start, c(k));
+        let a = t0 + s(k);
+        let den = a - dot(q, dir);
+        if !(den > 0.0) {
+            continue;
+        }
+        let sigma = ((dot(q, q) - a * a) / (2.0 * den)).max(0.0);
+        if a + sigma > 0.0 && first.is_none_or(|(f, _)| sigma < f) {
+            first = Some((sigma, k));
+        }
+    }
+    let (sigma, k) = first?;
+    let mut p = [start[0] + sigma * dir[0], start[1] + sigma * dir[1]];
+    let mut t = t0 + sigma;
+    let (mut a, mut b) = (j, k);
+    let mut dropped: Option<usize> = None;
+    // the clearance increases strictly from vertex to vertex: at most one visit each
+    for _ in 0..(4 * n + 8) {
+        let side = cross(sub(c(b), c(a)), sub(p, c(a)));
+        let mut next: Option<([Real; 2], Real, usize)> = None;
+        for m in (0..n).filter(|&m| m != a && m != b && Some(m) != dropped) {
+            for (q, tq) in apollonius([c(a), c(b), c(m)], [s(a), s(b), s(m)]) {
+                let same_side = cross(sub(c(b), c(a)), sub(q, c(a))) * side > 0.0;
+                if tq > t && same_side && next.is_none_or(|(_, tn, _)| tq < tn) {
+                    next = Some((q, tq, m));
+                }
+            }
+        }
+        let (q, tq, m) = next?;
+        let tri = [a, b, m];
+        let u = [
+            unit(sub(q, c(a)))?,
+            unit(sub(q, c(b)))?,
+            unit(sub(q, c(m)))?,
+        ];
+        let z = [cross(u[0], u[1]), cross(u[1], u[2]), cross(u[2], u[0])];
+        if z.iter().all(|&x| x > 0.0) || z.iter().all(|&x| x < 0.0) {
+            // a local maximum: no neighbour nearer than the three
+            let tol = 1e-9 * (1.0 + tq.abs());
+            if (0..n).any(|k| gap(&neighbours[k], q) < tq - tol) {
+                return None;
+            }
+            return Some(Vertex {
+                point: q,
+                clearance: tq,
+                neighbours: tri,
+            });
+        }
+        // the bisector along which the clearance keeps increasing: its direction d (with
+        // n_x·d = n_y·d = 1) moves away from the third faster than from the two
+        let mut edge = None;
+        for (x, y, w) in [(0, 2, 1), (1, 2, 0)] {
+            let det = cross(u[x], u[y]);
+            if det == 0.0 {
+                continue;
+            }
+            let d = [(u[y][1] - u[x][1]) / det, (u[x][0] - u[y][0]) / det];
+            if dot(u[w], d) > 1.0 {
+                edge = Some((tri[x], tri[y], tri[w]));
+            }
+        }
+        let (x, y, w) = edge?;
+        (a, b, dropped) = (x, y, Some(w));
+        (p, t) = (q, tq);
+    }
+    None
+}
+
+/// dc/dx of the vertex `v` of `neighbours` when each neighbour's centre moves at its
+/// [`Neighbour::velocity`]: the solution ċ of n_j·(ṗ − ṙ_j) = ċ over the vertex's three
+/// neighbours (R_s per unit of the velocities' parameter); `None` if the system is singular.
+pub fn clearance_rate(neighbours: &[Neighbour], v: &Vertex) -> Option<Real> {
+    // rows [n_x, n_y, −1]·(ṗ_x, ṗ_y, ċ) = n·ṙ
+    let mut m = [[0.0; 3]; 3];
+    let mut rhs = [0.0; 3];
+    for (row, &k) in v.neighbours.iter().enumerate() {
+        let nb = &neighbours[k];
+        let u = unit(sub(v.point, nb.centre))?;
+        m[row] = [u[0], u[1], -1.0];
+        rhs[row] = dot(u, nb.velocity);
+    }
+    let det3 = |a: &[[Real; 3]; 3]| {
+        a[0][0] * (a[1][1] * a[2][2] - a[1][2] * a[2][1])
+            - a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0])
+            + a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0])
+    };
+    let det = det3(&m);
+    if !(det.abs() > 1e-14) {
+        return None;
+    }
+    let mut mc = m;
+    for row in 0..3 {
+        mc[row][2] = rhs[row];
+    }
+    let rate = det3(&mc) / det;
+    rate.is_finite().then_some(rate)
+}
+
+/// The neighbours of `rattler` in `p` among `others` (particle indices; the rattler itself is
+/// skipped), nearest image, with zero velocities and no rattler flags.
+fn neighbours_of(p: &Packing, rattler: u32, others: impl Iterator<Item = u32>) -> Vec<Neighbour> {
+    let r = rattler as usize;
+    others
+        .filter(|&j| j != rattler)
+        .map(|j| {
+            let (a, b) = (p.frac[j as usize], p.frac[r]);
+            Neighbour {
+                index: j,
+                centre: p.cell.min_image([a[0] - b[0], a[1] - b[1]]),
+                reach: p.radii[r] + p.radii[j as usize],
+                velocity: [0.0, 0.0],
+                rattler: false,
+            }
+        })
+        .collect()
+}
+
+/// The cage of every rattler of `p` (with its linear response `r`, computed under
+/// `boundary`) that has one (module docs): its vertex reached by ascent from the rattler's
+/// centre among the pairs `r` lists (gaps below [`Response::gap_cutoff`]), and the rate of its
+/// clearance per unit ε_xy.
+pub fn cages(p: &Packing, r: &Response, boundary: Boundary) -> Vec<Cage> {
+    let e = box_shear_strain(boundary, &r.elastic, r.stress, r.p0);
+    if e.iter().any(|x| !x.is_finite()) {
+        return Vec::new();
+    }
+    let v = |i: usize| {
+        let mut v = [0.0; 2];
+        for (s, es) in e.iter().enumerate() {
+            v[0] += es * r.nonaffine[s][i][0];
+            v[1] += es * r.nonaffine[s][i][1];
+        }
+        v
+    };
+    let mut listed: Vec<Vec<u32>> = vec![Vec::new(); p.n()];
+    for q in r.pairs.iter().filter(|q| q.rattler) {
+        for (a, b) in [(q.i, q.j), (q.j, q.i)] {
+            if r.rattler[a as usize] {
+                listed[a as usize].push(b);
+            }
+        }
+    }
+    let mut out = Vec::new();
+    for (ra, others) in listed.into_iter().enumerate() {
+        if !r.rattler[ra] || others.len() < 3 {
+            continue;
+        }
+        let vr = v(ra);
+        let mut nb = neighbours_of(p, ra as u32, others.into_iter());
+        for x in nb.iter_mut() {
+            let (c, vj) = (x.centre, v(x.index as usize));
+            // ε(e)·r_j + v_j − v_r, ε = [[ε_xx, ε_xy], [0, ε_yy]]
+            x.velocity = [
+                e[0] * c[0] + e[1] * c[1] + vj[0] - vr[0],
+                e[2] * c[1] + vj[1] - vr[1],
+            ];
+            x.rattler = r.rattler[x.index as usize];
+        }
+        let Some(vx) = cage_vertex(&nb, [0.0, 0.0]) else {
+            continue;
+        };
+        if vx.neighbours.iter().any(|&k| nb[k].rattler) {
+            continue;
+        }
+        // an unlisted particle has a gap of at least the cutoff from the rattler's centre,
+        // so at least cutoff − |p| from the vertex
+        if !(vx.clearance < r.gap_cutoff - norm(vx.point)) {
+            continue;
+        }
+        let Some(rate) = clearance_rate(&nb, &vx) else {
+            continue;
+        };
+        out.push(Cage {
+            rattler: ra as u32,
+            neighbours: vx.neighbours.map(|k| nb[k].index),
+            clearance: vx.clearance,
+            rate,
+            point: vx.point,
+        });
+    }
+    out
+}
+
+/// The clearance (R_s) of the vertex of `rattler`'s cage defined by the three particles
+/// `triple` in `p`: of the Apollonius solutions for the three, the one nearest the rattler's
+/// centre (where a rattler that has joined sits), negative when the three overlap the
+/// rattler there. `None` for collinear centres or no solution.
+pub fn triple_clearance(p: &Packing, rattler: u32, triple: [u32; 3]) -> Option<Real> {
+    let nb = neighbours_of(p, rattler, triple.into_iter());
+    if nb.len() != 3 {
+        return None;
+    }
+    apollonius(
+        [nb[0].centre, nb[1].centre, nb[2].centre],
+        [nb[0].reach, nb[1].reach, nb[2].reach],
+    )
+    .into_iter()
+    .min_by(|a, b| norm(a.0).total_cmp(&norm(b.0)))
+    .map(|(_, t)| t)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn nb(index: u32, centre: [Real; 2], reach: Real, velocity: [Real; 2]) -> Neighbour {
+        Neighbour {
+            index,
+            centre,
+            reach,
+            velocity,
+            rattler: false,
+        }
+    }
+
+    /// Three unit disks on an equilateral triangle of side L shrinking about its centre
+    /// (r_j → (1 − ε)·r_j), around a rattler of radius R: the cage's vertex is the centre,
+    /// c = L/√3 − 1 − R and dc/dε = −L/√3, whatever the start inside the cage.
+    #[test]
+    fn a_shrinking_triangle_of_three_disks() {
+        let (l, rr) = (2.6, 0.4);
+        let rc = l / 3.0_f64.sqrt();
+        let centres: Vec<[Real; 2]> = (0..3)
+            .map(|k| {
+                let a = 0.3 + 2.0 * std::f64::consts::PI * k as Real / 3.0;
+                [rc * a.cos(), rc * a.sin()]
+            })
+            .collect();
+        let neigh: Vec<Neighbour> = centres
+            .iter()
+            .enumerate()
+            .map(|(k, &c)| nb(k as u32, c, 1.0 + rr, [-c[0], -c[1]]))
+            .collect();
+        for start in [[0.0, 0.0], [0.05, -0.02], [-0.08, 0.03]] {
+            let v = cage_vertex(&neigh, start).expect("a closed cage");
+            assert!(norm(v.point) < 1e-12, "vertex {:?}", v.point);
+            assert!((v.clearance - (rc - 1.0 - rr)).abs() < 1e-12);
+            let rate = clearance_rate(&neigh, &v).unwrap();
+            assert!((rate + rc).abs() < 1e-12, "rate {rate}");
+        }
+        // the cage closes at ε = c/|ċ|: there the clearance is zero
+        let eps = (rc - 1.0 - rr) / rc;
+        let shrunk: Vec<Neighbour> = neigh
+            .iter()
+            .map(|n| {
+                nb(
+                    n.index,
+                    n.centre.map(|x| (1.0 - eps) * x),
+                    n.reach,
+                    n.velocity,
+                )
+            })
+            .collect();
+        let v = cage_vertex(&shrunk, [0.0, 0.0]).unwrap();
+        assert!(v.clearance.abs() < 1e-12, "{}", v.clearance);
+    }
+
+    /// Five neighbours of different sizes: the ascent from an off-centre start ends at a vertex
+    /// whose clearance no neighbour undercuts and which is a local maximum (every small step
+    /// lowers the clearance); its rate matches a central finite difference of the vertex
+    /// clearance of the moved neighbours.
+    #[test]
+    fn the_rate_matches_a_finite_difference_of_moved_neighbours() {
+        let neigh = vec![
+            nb(0, [2.1, 0.3], 2.0, [0.3, -0.1]),
+            nb(1, [-0.4, 2.3], 2.4, [0.0, 0.2]),
+            nb(2, [-1.9, -1.2], 2.0, [-0.2, 0.5]),
+            nb(3, [0.6, -2.2], 2.4, [0.4, 0.1]),
+            nb(4, [-2.6, 1.4], 2.0, [0.1, -0.3]),
+        ];
+        let clear = |ns: &[Neighbour], p: [Real; 2]| {
+            ns.iter().map(|n| gap(n, p)).fold(Real::MAX, Real::min)
+        };
+        let start = [0.02, -0.03];
+        let v = cage_vertex(&neigh, start).expect("closed");
+        assert!(v.clearance > clear(&neigh, start));
+        assert!((clear(&neigh, v.point) - v.clearance).abs() < 1e-12);
+        for k in 0..16 {
+            let a = 2.0 * std::f64::consts::PI * k as Real / 16.0;
+            let q = [v.point[0] + 1e-4 * a.cos(), v.point[1] + 1e-4 * a.sin()];
+            assert!(clear(&neigh, q) < v.clearance, "not a maximum along {a}");
+        }
+        let rate = clearance_rate(&neigh, &v).unwrap();
+        let h = 1e-6;
+        let moved = |sign: Real| -> Real {
+            let ns: Vec<Neighbour> = neigh
+                .iter()
+                .map(|n| {
+                    let c = [
+                        n.centre[0] + sign * h * n.velocity[0],
+                        n.centre[1] + sign * h * n.velocity[1],
+                    ];
+                    nb(n.index, c, n.reach, n.velocity)
+                })
+                .collect();
+            let w = cage_vertex(&ns, start).unwrap();
+            assert_eq!(w.neighbours, v.neighbours);
+            w.clearance
+        };
+        let fd = (moved(1.0) - moved(-1.0)) / (2.0 * h);
+        assert!(rate.abs() > 1e-3);
+        assert!(
+            (rate - fd).abs() < 1e-7 * rate.abs().max(1.0),
+            "rate {rate}, FD {fd}"
+        );
+    }
+
+    #[test]
+    fn an_open_cage_has_no_vertex() {
+        // three neighbours on one side: the ascent runs away from them
+        let neigh = vec![
+            nb(0, [2.0, 0.0], 2.0, [0.0; 2]),
+            nb(1, [2.0, 2.5], 2.0, [0.0; 2]),
+            nb(2, [2.0, -2.5], 2.0, [0.0; 2]),
+        ];
+        assert!(cage_vertex(&neigh, [0.0, 0.0]).is_none());
+        assert!(cage_vertex(&neigh[..2], [0.0, 0.0]).is_none());
+    }
+
+    /// On created packings with rattlers, relaxed under simple shear (and under a free box):
+    /// each cage's clearance and rate from the linear response of a relaxed state against
+    /// the vertex clearance of the same three neighbours in states relaxed at two nearby
+    /// strains.
+    #[test]
+    fn cage_rates_match_relaxed_states_of_created_packings() {
+        use crate::create::{create, CreateParams};
+        use crate::response::{linear_response_under, ResponseParams};
+        use crate::shear::{ShearParams, ShearPath, StrainUnits};
+        use jamkit_core::Harmonic;
+        let mut checked = 0;
+        for (index, b) in [
+            (0, Boundary::FixedArea),
+            (1, Boundary::FixedArea),
+            (2, Boundary::FixedPressure),
+            (3, Boundary::FixedArea),
+        ] {
+            let packing = create(&CreateParams::new(32, 1e-3, 5, index))
+                .unwrap()
+                .packing;
+            let mut params = ShearParams {
+                boundary: b,
+                ..Default::default()
+            };
+            params.schedule.units = StrainUnits::Gamma;
+            let mut path = ShearPath::new(&packing, &params);
+            let start = path.relax_at(&packing, 0.0).unwrap();
+            let (x0, dx) = (1e-6, 1e-7);
+            let lo = path.relax_at(&start.packing, x0).unwrap();
+            let minus = path.relax_at(&lo.packing, x0 - dx).unwrap();
+            let plus = path.relax_at(&lo.packing, x0 + dx).unwrap();
+            for s in [&lo, &minus, &plus] {
+                assert!(s.relaxation.outcome.converged());
+                assert_eq!(s.analysis.network, start.analysis.network, "a change");
+            }
+            let r = linear_response_under(
+                &lo.packing,
+                &Harmonic::default(),
+                &ResponseParams::default(),
+                b,
+            )
+            .unwrap();
+            // dε_xy/dγ = 1 (fixed aspect)
+            for cage in cages(&lo.packing, &r, b) {
+                let at = |p: &Packing| triple_clearance(p, cage.rattler, cage.neighbours).unwrap();
+                assert!((at(&lo.packing) - cage.clearance).abs() < 1e-12);
+                let fd = (at(&plus.packing) - at(&minus.packing)) / (2.0 * dx);
+                println!(
+                    "{b} #{index} rattler {}: c {:.4e}, rate {:.6e}, FD {:.6e}",
+                    cage.rattler, cage.clearance, cage.rate, fd
+                );
+                assert!(cage.clearance > 0.0);
+                assert!(
+                    (cage.rate - fd).abs() < 1e-4 * cage.rate.abs().max(0.1),
+                    "rattler {}: rate {} vs FD {fd}",
+                    cage.rattler,
+                    cage.rate
+                );
+                checked += 1;
+            }
+        }
+        assert!(checked >= 2, "only {checked} cages checked");
+    }
+}
