@@ -187,7 +187,8 @@ fn gap_of(p: &Packing, (i, j): (u32, u32)) -> Real {
     r[0].hypot(r[1]) - p.radii[i as usize] - p.radii[j as usize]
 }
 
-/// Largest |slope − FD slope| over the network pairs of `lo`, relative to the largest FD slope.
+/// Largest |slope − FD slope| over the network pairs of `lo` (not the rattlers' cages, keyed
+/// (r, r)), relative to the largest FD slope.
 fn slope_error(
     slopes: &std::collections::HashMap<(u32, u32), (Real, Real)>,
     minus: &Packing,
@@ -195,7 +196,7 @@ fn slope_error(
     dx: Real,
 ) -> Real {
     let (mut worst, mut big): (Real, Real) = (0.0, 0.0);
-    for (&pair, &(_, s)) in slopes {
+    for (&pair, &(_, s)) in slopes.iter().filter(|(p, _)| p.0 != p.1) {
         let fd = (gap_of(plus, pair) - gap_of(minus, pair)) / (2.0 * dx);
         worst = worst.max((s - fd).abs());
         big = big.max(fd.abs());

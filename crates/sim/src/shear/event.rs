@@ -83,6 +83,7 @@
 //! share from 0.75–0.86 to 0.1–0.3 bisections per change; former rattlers joining (0.8–0.9
 //! per change) are now the main cost that no prediction avoids.
 
+use super::cage::{self, Cage};
 use super::{midpoint, Phase, RelaxedState, Search, SearchEnd, SearchMode, ShearParams};
 use crate::boundary::box_coords;
 use crate::response::{linear_response_under, Response, ResponseParams};
@@ -110,7 +111,8 @@ pub const LINEAR_MARGIN: Real = 0.2;
 pub struct Prediction {
     /// Strain of the probe target, schedule units.
     pub x: Real,
-    /// The pair predicted to change first (i < j, 0-based).
+    /// The pair predicted to change first (i < j, 0-based), or (r, r) for the cage of rattler
+    /// r closing (a former rattler joining, [`super::cage`]).
     pub pair: (u32, u32),
     /// Whether `x` is the completeness bound, below the predicted change, not the change.
     pub bounded: bool,
@@ -121,13 +123,16 @@ pub struct Prediction {
 
 /// The gap h = r − d (R_s) and its derivative along the relaxed path dh/dx (R_s per schedule
 /// unit, from the linear response) of every listed pair between non-rattlers of one relaxed
-/// state at strain `x`.
+/// state at strain `x`, and the pseudo-gap of every rattler with a cage ([`super::cage`]):
+/// its largest clearance c (R_s) and dc/dx, keyed (r, r), zero when the rattler must join.
 #[derive(Clone, Debug, Default)]
 pub struct Sample {
     /// Strain of the state, schedule units.
     pub x: Real,
-    /// (h, dh/dx) per pair (i < j).
+    /// (h, dh/dx) per pair (i < j), and (c, dc/dx) per rattler r at (r, r).
     pub gaps: HashMap<(u32, u32), (Real, Real)>,
+    /// The three neighbours defining the cage of each rattler with a pseudo-gap.
+    pub cages: HashMap<u32, [u32; 3]>,
     /// The response's lowest non-zero eigenvalue of the particle Hessian relative to its
     /// largest (its estimate): it falls towards zero as the state nears a loss of stability.
     pub lambda: Real,
@@ -152,24 +157,34 @@ pub fn predict(
     let f = shear_per_gamma;
     let bound = r.make_search_bound / f;
     let bound_ok = bound.is_finite() && bound > 0.0;
-    let pred = match r.first_change() {
-        Some(e) if e.strain.is_finite() && e.strain > 0.0 => {
-            let strain = e.strain / f;
+    let cages = cage::cages(&lo.packing, &r, boundary);
+    let first = r
+        .first_change()
+        .filter(|e| e.strain.is_finite() && e.strain > 0.0)
+        .map(|e| (e.strain, e.pair));
+    let pred = match earlier(first, first_closing(&cages)) {
+        Some((strain, pair)) => {
+            let strain = strain / f;
             if bound_ok && strain > bound {
-                Some((bound, e.pair, true))
+                Some((bound, pair, true))
             } else {
-                Some((strain, e.pair, false))
+                Some((strain, pair, false))
             }
         }
-        _ if bound_ok => Some((bound, [0, 0], true)),
-        _ => None,
+        None if bound_ok => Some((bound, [0, 0], true)),
+        None => None,
     };
-    let gaps = r
+    let mut gaps: HashMap<(u32, u32), (Real, Real)> = r
         .pairs
         .iter()
         .filter(|q| !q.rattler)
         .map(|q| ((q.i, q.j), (q.gap, q.u_par * f / scale)))
         .collect();
+    let mut cage_of = HashMap::new();
+    for c in &cages {
+        gaps.insert((c.rattler, c.rattler), (c.clearance, c.rate * f / scale));
+        cage_of.insert(c.rattler, c.neighbours);
+    }
     let lambda = r.lambda_min / r.lambda_max_bound;
     Ok((
         pred.map(|(dg, [i, j], bounded)| Prediction {
@@ -181,9 +196,29 @@ pub fn predict(
         Sample {
             x: lo.x,
             gaps,
+            cages: cage_of,
             lambda,
         },
     ))
+}
+
+/// The earliest strain (per unit ε_xy) at which one of `cages` closes on its linear
+/// response, −c/ċ over the open cages whose clearance shrinks, with the pair (r, r).
+fn first_closing(cages: &[Cage]) -> Option<(Real, [u32; 2])> {
+    cages
+        .iter()
+        .filter(|c| c.clearance > 0.0 && c.rate < 0.0)
+        .map(|c| (-c.clearance / c.rate, [c.rattler, c.rattler]))
+        .filter(|(s, _)| s.is_finite())
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+}
+
+/// The earlier of two predicted (strain, pair) changes.
+fn earlier(a: Option<(Real, [u32; 2])>, b: Option<(Real, [u32; 2])>) -> Option<(Real, [u32; 2])> {
+    match (a, b) {
+        (Some(x), Some(y)) => Some(if y.0 < x.0 { y } else { x }),
+        (x, y) => x.or(y),
+    }
 }
 
 /// How far beyond the later of two samples (in units of their distance) [`refine`] trusts
@@ -288,6 +323,14 @@ pub fn refine(prev: &Sample, cur: &Sample, linear: Prediction) -> Prediction {
     }
 }
 
+/// The pairs made and broken in `c`, and (r, r) for every former rattler r that joined (the
+/// key of its cage's pseudo-gap in a [`Sample`]).
+fn changed_pairs(c: &super::Classification) -> Vec<(u32, u32)> {
+    let mut pairs = [c.made.clone(), c.broken.clone()].concat();
+    pairs.extend(c.joined.iter().map(|&r| (r, r)));
+    pairs
+}
+
 /// The gap |r_ij| − (R_i + R_j) of a pair in `p` (nearest image, R_s).
 fn pair_gap(p: &Packing, (i, j): (u32, u32)) -> Real {
     let (a, b) = (p.frac[i as usize], p.frac[j as usize]);
@@ -296,12 +339,14 @@ fn pair_gap(p: &Packing, (i, j): (u32, u32)) -> Real {
 }
 
 /// The strain inside a bracket where the first of `pairs` (the pairs that changed between
-/// `lo` and `hi`) changes, with its estimated error (schedule units): the root of the
-/// quadratic through the pair's gap and slope at `lo` (from `lo_sample`) and its gap at `hi`,
-/// its error estimated as the distance to the secant's root. Only pairs with a slope at `lo`
-/// (network pairs listed there) whose gap changes sign, and roots at least a bracket
-/// tolerance `tol` above `lo` and below `hi`, count; `None` if there is none (a former rattler
-/// joining, a rattler created without a contact lost).
+/// `lo` and `hi`, and (r, r) for a former rattler r that joined) changes, with its estimated
+/// error (schedule units): the root of the quadratic through the pair's gap and slope at `lo`
+/// (from `lo_sample`) and its gap at `hi`, its error estimated as the distance to the secant's
+/// root. A joined rattler's gap is its cage's clearance, at `hi` that of the vertex of the
+/// same three neighbours ([`cage::triple_clearance`], negative once they overlap it). Only
+/// pairs with a slope at `lo` (network pairs and cages listed there) whose gap changes sign,
+/// and roots at least a bracket tolerance `tol` above `lo` and below `hi`, count; `None` if
+/// there is none (a rattler created without a contact lost).
 fn bracket_root(
     lo: &RelaxedState,
     hi: &RelaxedState,
@@ -313,10 +358,21 @@ fn bracket_root(
     let sample = lo_sample.filter(|s| s.x == lo.x)?;
     let mut best: Option<(Real, Real)> = None;
     for &pair in pairs {
-        let Some(&(_, d0)) = sample.gaps.get(&pair) else {
+        let Some(&(h0, d0)) = sample.gaps.get(&pair) else {
             continue;
         };
-        let (g0, g1) = (pair_gap(&lo.packing, pair), pair_gap(&hi.packing, pair));
+        let (g0, g1) = if pair.0 == pair.1 {
+            let Some(g1) = sample
+                .cages
+                .get(&pair.0)
+                .and_then(|&t| cage::triple_clearance(&hi.packing, pair.0, t))
+            else {
+                continue;
+            };
+            (h0, g1)
+        } else {
+            (pair_gap(&lo.packing, pair), pair_gap(&hi.packing, pair))
+        };
         if !(g0.is_finite() && g1.is_finite()) || (g0 > 0.0) == (g1 > 0.0) {
             continue;
         }
@@ -749,7 +805,7 @@ impl EventSearch {
                 |p: &Prediction, h: &RelaxedState| p.error.is_some() && p.x > lo.x && p.x < h.x;
             if let (Some(h), true) = (&hi, allowed) {
                 let pairs = super::classify(search.reference, &h.analysis)
-                    .map(|c| [c.made, c.broken].concat())
+                    .map(|c| changed_pairs(&c))
                     .unwrap_or_default();
                 let refined_inside = current.as_ref().is_some_and(|p| inside(p, h));
                 if let Some((x, err)) = bracket_root(&lo, h, lo_sample.as_ref(), &pairs, tol)
@@ -829,10 +885,11 @@ impl EventSearch {
             self.counts.unpredicted_bisections[class.index()] += bisections;
         }
         if let Some(c) = change {
+            let changed = changed_pairs(&c);
             for m in &made {
                 let d = x_star - m.from;
                 let pair = m.pred.pair;
-                if d > 1e3 * tol * x_star && (c.made.contains(&pair) || c.broken.contains(&pair)) {
+                if d > 1e3 * tol * x_star && changed.contains(&pair) {
                     self.observe((m.pred.x - x_star).abs() / (d * d));
                 }
             }
