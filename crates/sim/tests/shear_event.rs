@@ -207,17 +207,21 @@ fn slope_error(
 /// The event search's gap slopes dh/dγ under a free box (the box's linear response along its
 /// free directions and the particles' non-affine response to it) against central finite
 /// differences of the gaps between two relaxed states under the boundary; the fixed-area
-/// slopes (box held) miss the box's part by far more.
+/// slopes (box held) miss the box's part by far more. The same for the rattlers' cages
+/// (their clearance rates, [`jamkit_sim::shear::cage`]).
 #[test]
 fn free_box_gap_slopes_match_finite_differences_of_relaxed_states() {
     use jamkit_sim::boundary::box_coords;
     use jamkit_sim::response::ResponseParams;
+    use jamkit_sim::shear::cage::triple_clearance;
     use jamkit_sim::shear::event::predict;
     use jamkit_sim::shear::StrainUnits;
     use jamkit_sim::Boundary;
-    for (index, p0) in [(0, 1e-3), (1, 1e-2)] {
+    let mut cages = 0;
+    // the third has rattlers with cages
+    for (seed, index, p0) in [(7, 0, 1e-3), (7, 1, 1e-2), (5, 0, 1e-3)] {
         let packing =
-            jamkit_sim::create::create(&jamkit_sim::create::CreateParams::new(32, p0, 7, index))
+            jamkit_sim::create::create(&jamkit_sim::create::CreateParams::new(32, p0, seed, index))
                 .unwrap()
                 .packing;
         for b in [
@@ -248,9 +252,25 @@ fn free_box_gap_slopes_match_finite_differences_of_relaxed_states() {
             assert!(free.gaps.len() > 32, "{b}: {} pairs", free.gaps.len());
             let e_free = slope_error(&free.gaps, &minus.packing, &plus.packing, dx);
             let e_held = slope_error(&held.gaps, &minus.packing, &plus.packing, dx);
-            println!("P0 {p0:.0e} {b}: relative slope error free box {e_free:.2e}, box held {e_held:.2e}");
+            println!("seed {seed} #{index} P0 {p0:.0e} {b}: relative slope error free box {e_free:.2e}, box held {e_held:.2e}");
             assert!(e_free < 1e-5, "{b}: free-box slopes off by {e_free:.2e}");
             assert!(e_held > 10.0 * e_free, "{b}: {e_held:.2e} vs {e_free:.2e}");
+            // the rattlers' cages (pseudo-gaps (r, r)): clearance rates against the vertex
+            // clearance of the same three neighbours in the two relaxed states
+            for (&r, &triple) in &free.cages {
+                let (c, rate) = free.gaps[&(r, r)];
+                let at = |p: &Packing| triple_clearance(p, r, triple).unwrap();
+                assert!((at(&lo.packing) - c).abs() < 1e-12, "{b}: rattler {r}");
+                let fd = (at(&plus.packing) - at(&minus.packing)) / (2.0 * dx);
+                let held_rate = held.gaps[&(r, r)].1;
+                println!("  rattler {r}: c {c:.3e}, dc/dγ {rate:.6e}, FD {fd:.6e}, box held {held_rate:.6e}");
+                assert!(
+                    (rate - fd).abs() < 1e-4 * rate.abs().max(0.1),
+                    "{b}: rattler {r}: dc/dγ {rate} vs FD {fd}"
+                );
+                cages += 1;
+            }
         }
     }
+    assert!(cages >= 3, "only {cages} cages checked");
 }
