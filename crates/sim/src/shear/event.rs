@@ -23,6 +23,17 @@
 //! curvature: e₃ ≈ e₂²/e₁). Measured on the reference packings, the re-prediction from a probe
 //! at 0.8 of the way is typically within 1e-9 … 1e-6 (relative) of the change.
 //!
+//! **Former rattlers joining** ([`super::cage`]). The response lists only pairs between
+//! non-rattlers, so a rattler joining the network is no pair's root. A rattler stays where it
+//! is (fractional coordinates) unless pushed, so it joins when its cage — the positions where
+//! it overlaps none of its neighbours — shrinks to a point: each rattler whose cage is closed
+//! by non-rattlers gives a pseudo-gap, the cage's largest clearance c and its rate dc/dx under
+//! the same linear response, kept in the [`Sample`] under the key (r, r). It takes part like a
+//! pair's gap: in the first prediction (x = −c/ċ), in the two-state re-prediction ([`refine`])
+//! and in the in-bracket root when the change joins r (`bracket_root`, with the clearance of
+//! the same three neighbours' vertex at the upper end). Rattlers whose cage is defined by
+//! another rattler (a pair of rattlers joining together) get none and are bisected as before.
+//!
 //! **Error model of a linear prediction.** A linear prediction made at distance Δ = x_p − x_lo
 //! is off by about c·Δ² (the path's curvature). c is estimated from the search's own history
 //! (a re-prediction of the same pair from a closer state, the bracketed change against every
@@ -71,17 +82,18 @@
 //!
 //! **Where the relaxations go** (the reference packings, five changes each; `cargo test
 //! --profile ci -p jamkit-sim --test shear_event -- --nocapture` prints the table): about 3.5
-//! probes per change for the approach/below/end sequence, and about 2 per change for the one
-//! search in ten whose change no prediction sees (a former rattler joining, a multi-contact
-//! rearrangement) and which is bisected like the stepping search; the start, G0 and modulus
-//! relaxations (1.4 per change) are the same in both searches. Every bracket that took
-//! bisection probes is classified ([`Unpredicted`], counted in [`ProbeCounts::unpredicted`]):
-//! on the reference packings and on 20 created ones, before the creep probe about half of the
-//! bisections went to former rattlers joining and nearly as many to brackets that were
-//! dropped (a long jump that the path from closer below does not reproduce), the rest to
-//! continuous crossings and rare losses of stability; the creep probe cuts the dropped ones'
-//! share from 0.75–0.86 to 0.1–0.3 bisections per change; former rattlers joining (0.8–0.9
-//! per change) are now the main cost that no prediction avoids.
+//! probes per change for the approach/below/end sequence, and about 0.7 per change for the
+//! searches whose change no prediction sees (a multi-contact rearrangement, a loss of
+//! stability, a pair of rattlers joining together) and which are bisected like the stepping
+//! search; the start, G0 and modulus relaxations (1.4 per change) are the same in both
+//! searches. Every bracket that took bisection probes is classified ([`Unpredicted`], counted
+//! in [`ProbeCounts::unpredicted`]): on the reference packings and on 20 created ones, before
+//! the creep probe about half of the bisections went to former rattlers joining and nearly as
+//! many to brackets that were dropped (a long jump that the path from closer below does not
+//! reproduce), the rest to continuous crossings and rare losses of stability; the creep probe
+//! cut the dropped ones' share from 0.75–0.86 to 0.1–0.3 bisections per change, and the
+//! rattlers' cages cut the former rattlers' from 0.77–0.89 to 0.11–0.17 (what is left: pairs
+//! of rattlers, whose cages are not modelled).
 
 use super::cage::{self, Cage};
 use super::{midpoint, Phase, RelaxedState, Search, SearchEnd, SearchMode, ShearParams};
