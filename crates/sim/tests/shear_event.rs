@@ -140,10 +140,10 @@ fn event_search_finds_the_stepping_searchs_changes_on_the_reference_packings() {
         explained.len() <= 2,
         "more differences than investigated: {explained:#?}"
     );
-    // measured: 4.24 (total, every relaxation of both runs; 5.27 search only); 3.77 (4.52)
-    // before the rattlers' cages
+    // measured: 4.37 (total, every relaxation of both runs; 5.47 search only); 3.77 (4.52)
+    // before the rattlers' cages, 4.24 (5.27) with single rattlers' cages only
     assert!(
-        relax_step as Real >= 4.2 * relax_event as Real,
+        relax_step as Real >= 4.35 * relax_event as Real,
         "event search: {relax_event} relaxations, stepping {relax_step}"
     );
 }

@@ -31,6 +31,16 @@
 //! rattler (it moves only when pushed, not linearly), when the ascent finds no vertex (the
 //! listed neighbours do not close the cage), or when a particle beyond the response's gap
 //! cutoff could be nearer to the vertex than the clearance.
+//!
+//! **Clusters** ([`cluster_cages`]). Rattlers within the gap cutoff of each other, none of
+//! which has a cage of its own, form a cluster of k members whose cage lives in the 2k
+//! coordinates of their positions: its clearance is the local maximum of the smallest gap
+//! of a member to a neighbour or to another member, reached from the members' own positions
+//! (a log-barrier path, max t + μ·Σ ln(g_i − t) with μ → 0, kept inside the start's part of
+//! the cage by cutting every step where the tangent of a gap — each g_i is convex — would
+//! reach the boundary; then Newton on the 2k + 1 active equations). Its rate is
+//! Σ λ_i ∂g_i/∂x with the maximum's multipliers λ (the envelope theorem; for one rattler the
+//! same as the 3×3 solve).
 
 use crate::response::{box_shear_strain, Response};
 use crate::Boundary;
@@ -381,6 +391,488 @@ pub fn triple_clearance(p: &Packing, rattler: u32, triple: [u32; 3]) -> Option<R
     .map(|(_, t)| t)
 }
 
+/// One constraint of a cluster's cage: member `a` against a neighbour that is no member
+/// (its centre and reach, and the centre's velocity), or against member `b`.
+#[derive(Clone, Copy, Debug)]
+enum Link {
+    Fixed {
+        a: usize,
+        centre: [Real; 2],
+        reach: Real,
+        velocity: [Real; 2],
+    },
+    Mutual {
+        a: usize,
+        b: usize,
+        reach: Real,
+    },
+}
+
+impl Link {
+    /// The distance vector whose length minus the reach is the clearance, its length, and the
+    /// members it involves (the second with the opposite sign, if any).
+    fn vector(&self, p: &[[Real; 2]]) -> ([Real; 2], Real, usize, Option<usize>) {
+        let (d, a, b) = match *self {
+            Link::Fixed { a, centre, .. } => (sub(p[a], centre), a, None),
+            Link::Mutual { a, b, .. } => (sub(p[a], p[b]), a, Some(b)),
+        };
+        (d, norm(d), a, b)
+    }
+
+    fn reach(&self) -> Real {
+        match *self {
+            Link::Fixed { reach, .. } | Link::Mutual { reach, .. } => reach,
+        }
+    }
+
+    fn gap(&self, p: &[[Real; 2]]) -> Real {
+        self.vector(p).1 - self.reach()
+    }
+}
+
+/// Solve the dense system `a`·x = `b` by Gaussian elimination with partial pivoting.
+fn solve_dense(mut a: Vec<Vec<Real>>, mut b: Vec<Real>) -> Option<Vec<Real>> {
+    let n = b.len();
+    for col in 0..n {
+        let piv = (col..n).max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))?;
+        if !(a[piv][col].abs() > 0.0) {
+            return None;
+        }
+        a.swap(col, piv);
+        b.swap(col, piv);
+        let (top, rest) = a.split_at_mut(col + 1);
+        let pivot_row = &top[col];
+        for (r, row) in rest.iter_mut().enumerate() {
+            let f = row[col] / pivot_row[col];
+            for (x, &y) in row[col..].iter_mut().zip(&pivot_row[col..]) {
+                *x -= f * y;
+            }
+            b[col + 1 + r] -= f * b[col];
+        }
+    }
+    let mut x = vec![0.0; n];
+    for row in (0..n).rev() {
+        let s: Real = (row + 1..n).map(|k| a[row][k] * x[k]).sum();
+        x[row] = (b[row] - s) / a[row][row];
+    }
+    x.iter().all(|v| v.is_finite()).then_some(x)
+}
+
+/// The local maximum of min_i g_i over the members' positions `p` (the cluster's clearance),
+/// followed from `start` along the central path of the log barrier t + μ·Σ ln(g_i − t),
+/// μ → 0, then polished on its active set when that has 2k + 1 constraints (k members). The
+/// clearance, the multipliers λ_i (λ ≥ 0, Σλ = 1, Σ λ_i ∇g_i = 0) and the positions;
+/// `None` if it does not converge or the clearance exceeds `limit` (the cage is open).
+type MaxMin = (Real, Vec<Real>, Vec<[Real; 2]>);
+fn max_min(links: &[Link], start: &[[Real; 2]], limit: Real) -> Option<MaxMin> {
+    let k = start.len();
+    let nv = 2 * k + 1;
+    let mut p = start.to_vec();
+    let g_min = links
+        .iter()
+        .map(|l| l.gap(&p))
+        .fold(Real::INFINITY, Real::min);
+    if !g_min.is_finite() || links.len() < nv {
+        return None;
+    }
+    // a small slack keeps the path in the start's part of the cage
+    let mut t = g_min - 1e-4;
+    let value = |p: &[[Real; 2]], t: Real, mu: Real| -> Option<Real> {
+        let mut f = t;
+        for l in links {
+            let h = l.gap(p) - t;
+            if !(h > 0.0) {
+                return None;
+            }
+            f += mu * h.ln();
+        }
+        Some(f)
+    };
+    // gradient of g_i in (p, t) space (the t entry of ∇(g_i − t) is −1)
+    let grad = |l: &Link, p: &[[Real; 2]]| -> Vec<Real> {
+        let (d, r, a, b) = l.vector(p);
+        let n = [d[0] / r, d[1] / r];
+        let mut g = vec![0.0; nv];
+        g[2 * a] = n[0];
+        g[2 * a + 1] = n[1];
+        if let Some(b) = b {
+            g[2 * b] = -n[0];
+            g[2 * b + 1] = -n[1];
+        }
+        g[nv - 1] = -1.0;
+        g
+    };
+    let mut mu = 1e-5;
+    while mu > 1e-13 {
+        for _ in 0..200 {
+            let mut gv = vec![0.0; nv];
+            gv[nv - 1] = 1.0;
+            let mut neg_h = vec![vec![0.0; nv]; nv];
+            for l in links {
+                let (d, r, a, b) = l.vector(&p);
+                let h = r - l.reach() - t;
+                let dg = grad(l, &p);
+                for i in 0..nv {
+                    gv[i] += mu * dg[i] / h;
+                    for j in 0..nv {
+                        neg_h[i][j] += mu * dg[i] * dg[j] / (h * h);
+                    }
+                }
+                // the curvature of |d|: (I − n nᵀ)/|d| on the members' blocks
+                let n = [d[0] / r, d[1] / r];
+                let m = [
+                    [(1.0 - n[0] * n[0]) / r, -n[0] * n[1] / r],
+                    [-n[0] * n[1] / r, (1.0 - n[1] * n[1]) / r],
+                ];
+                let blocks: Vec<(usize, Real)> = match b {
+                    Some(b) => vec![(a, 1.0), (b, -1.0)],
+                    None => vec![(a, 1.0)],
+                };
+                for &(x, sx) in &blocks {
+                    for &(y, sy) in &blocks {
+                        for i in 0..2 {
+                            for j in 0..2 {
+                                neg_h[2 * x + i][2 * y + j] -= mu / h * sx * sy * m[i][j];
+                            }
+                        }
+                    }
+                }
+            }
+            // an ascent direction: (−H + σI)Δ = ∇f, σ raised until Δ ascends
+            let scale = (0..nv).map(|i| neg_h[i][i].abs()).fold(0.0, Real::max);
+            let mut sigma = 0.0;
+            let mut step = None;
+            for _ in 0..30 {
+                let mut a = neg_h.clone();
+                for (i, row) in a.iter_mut().enumerate() {
+                    row[i] += sigma;
+                }
+                if let Some(dz) = solve_dense(a, gv.clone()) {
+                    let dec: Real = dz.iter().zip(&gv).map(|(x, y)| x * y).sum();
+                    if dec > 0.0 {
+                        step = Some((dz, dec));
+                        break;
+                    }
+                }
+                sigma = if sigma == 0.0 {
+                    1e-10 * scale.max(1e-300)
+                } else {
+                    10.0 * sigma
+                };
+            }
+            let (dz, dec) = step?;
+            if dec < 1e-22 {
+                break;
+            }
+            let f0 = value(&p, t, mu)?;
+            // the whole step stays inside the cage: every g_i is convex (a distance), so
+            // g_i − t lies above its tangent along the step, and the step is cut where a
+            // tangent would reach zero (fraction to the boundary)
+            let mut alpha: Real = 1.0;
+            for l in links {
+                let h = l.gap(&p) - t;
+                let slope: Real = grad(l, &p).iter().zip(&dz).map(|(a, b)| a * b).sum();
+                if slope < 0.0 {
+                    alpha = alpha.min(0.99 * h / -slope);
+                }
+            }
+            let mut moved = false;
+            for _ in 0..60 {
+                let q: Vec<[Real; 2]> = (0..k)
+                    .map(|a| [p[a][0] + alpha * dz[2 * a], p[a][1] + alpha * dz[2 * a + 1]])
+                    .collect();
+                let tq = t + alpha * dz[nv - 1];
+                if value(&q, tq, mu).is_some_and(|f| f >= f0 + 1e-4 * alpha * dec) {
+                    (p, t) = (q, tq);
+                    moved = true;
+                    break;
+                }
+                alpha *= 0.5;
+            }
+            if !moved {
+                break;
+            }
+            if !(t < limit) {
+                return None;
+            }
+        }
+        mu *= 0.1;
+    }
+    // the multipliers of the barrier, and the active set they single out
+    let h: Vec<Real> = links.iter().map(|l| l.gap(&p) - t).collect();
+    let w: Vec<Real> = h.iter().map(|&h| 1.0 / h).collect();
+    let total: Real = w.iter().sum();
+    let mut lambda: Vec<Real> = w.iter().map(|x| x / total).collect();
+    let active: Vec<usize> = (0..links.len()).filter(|&i| lambda[i] > 1e-6).collect();
+    if active.len() == nv {
+        // Newton on g_i(p) = t over the active set
+        let mut z: Vec<Real> = p.iter().flat_map(|x| [x[0], x[1]]).chain([t]).collect();
+        let unpack =
+            |z: &[Real]| -> Vec<[Real; 2]> { (0..k).map(|a| [z[2 * a], z[2 * a + 1]]).collect() };
+        for _ in 0..20 {
+            let q = unpack(&z);
+            let jac: Vec<Vec<Real>> = active.iter().map(|&i| grad(&links[i], &q)).collect();
+            let res: Vec<Real> = active
+                .iter()
+                .map(|&i| -(links[i].gap(&q) - z[nv - 1]))
+                .collect();
+            let Some(dz) = solve_dense(jac, res) else {
+                break;
+            };
+            for (zi, d) in z.iter_mut().zip(&dz) {
+                *zi += d;
+            }
+            if dz.iter().map(|x| x.abs()).fold(0.0, Real::max) < 1e-15 {
+                break;
+            }
+        }
+        let q = unpack(&z);
+        let tz = z[nv - 1];
+        // Jᵀλ = −e_t: Σ λ_i ∇g_i = 0, Σ λ_i = 1
+        let jt: Vec<Vec<Real>> = (0..nv)
+            .map(|c| active.iter().map(|&i| grad(&links[i], &q)[c]).collect())
+            .collect();
+        let mut rhs = vec![0.0; nv];
+        rhs[nv - 1] = -1.0;
+        let feasible = links
+            .iter()
+            .all(|l| l.gap(&q) >= tz - 1e-9 * (1.0 + tz.abs()));
+        if let (Some(lam), true) = (solve_dense(jt, rhs), feasible) {
+            if lam.iter().all(|&x| x >= 0.0) && (tz - t).abs() < 1e-6 {
+                lambda = vec![0.0; links.len()];
+                for (&i, &l) in active.iter().zip(&lam) {
+                    lambda[i] = l;
+                }
+                (t, p) = (tz, q);
+            }
+        }
+    }
+    Some((t, lambda, p))
+}
+
+/// The cage of a cluster of rattlers in contact range of each other ([`cluster_cages`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ClusterCage {
+    /// The cluster's rattlers, ascending (0-based).
+    pub rattlers: Vec<u32>,
+    /// The largest clearance c (R_s): the local maximum over the members' positions, from
+    /// their own, of the smallest gap of a member to a neighbour or to another member.
+    pub clearance: Real,
+    /// dc/dε_xy along the linear response (R_s per unit ε_xy): Σ λ_i ∂g_i/∂ε_xy over the
+    /// constraints with the maximum's multipliers λ (the envelope theorem).
+    pub rate: Real,
+    /// The gap cutoff its neighbours were listed with (R_s), for [`cluster_clearance`] in
+    /// another state.
+    pub cutoff: Real,
+}
+
+/// The members' positions relative to the first (nearest image along a spanning tree of
+/// `near`), and every link: members against their neighbours `others[a]` (velocities from
+/// `velocity` of the particle and its relative centre) and against each other when listed in
+/// `near`.
+fn cluster_links(
+    p: &Packing,
+    members: &[u32],
+    others: &[Vec<u32>],
+    near: &[(usize, usize)],
+    velocity: &dyn Fn(u32, [Real; 2]) -> [Real; 2],
+) -> Option<(Vec<[Real; 2]>, Vec<Link>)> {
+    let k = members.len();
+    let rel = |a: u32, b: u32| {
+        let (x, y) = (p.frac[b as usize], p.frac[a as usize]);
+        p.cell.min_image([x[0] - y[0], x[1] - y[1]])
+    };
+    let mut pos: Vec<Option<[Real; 2]>> = vec![None; k];
+    pos[0] = Some([0.0, 0.0]);
+    for _ in 0..k {
+        for &(a, b) in near {
+            for (x, y) in [(a, b), (b, a)] {
+                if let (Some(px), None) = (pos[x], pos[y]) {
+                    let d = rel(members[x], members[y]);
+                    pos[y] = Some([px[0] + d[0], px[1] + d[1]]);
+                }
+            }
+        }
+    }
+    let pos: Vec<[Real; 2]> = pos.into_iter().collect::<Option<_>>()?;
+    let radius = |i: u32| p.radii[i as usize];
+    let mut links = Vec::new();
+    for (a, list) in others.iter().enumerate() {
+        for &j in list.iter().filter(|j| !members.contains(j)) {
+            let d = rel(members[a], j);
+            let centre = [pos[a][0] + d[0], pos[a][1] + d[1]];
+            links.push(Link::Fixed {
+                a,
+                centre,
+                reach: radius(members[a]) + radius(j),
+                velocity: velocity(j, centre),
+            });
+        }
+    }
+    for &(a, b) in near {
+        links.push(Link::Mutual {
+            a,
+            b,
+            reach: radius(members[a]) + radius(members[b]),
+        });
+    }
+    Some((pos, links))
+}
+
+/// The clearance and its rate of a cluster from its links (`None` unless the cage is closed
+/// within `cutoff` of the members' start positions).
+fn cluster_solution(pos: &[[Real; 2]], links: &[Link], cutoff: Real) -> Option<(Real, Real)> {
+    let (c, lambda, at) = max_min(links, pos, cutoff)?;
+    // a particle beyond the cutoff from a member's start is at least cutoff − |moved| away
+    if pos
+        .iter()
+        .zip(&at)
+        .any(|(a, b)| !(c < cutoff - norm(sub(*b, *a))))
+    {
+        return None;
+    }
+    let rate: Real = links
+        .iter()
+        .zip(&lambda)
+        .map(|(l, &w)| match *l {
+            // a moved centre changes |p_a − r_j| by −n·ṙ_j at fixed p
+            Link::Fixed {
+                a,
+                centre,
+                velocity,
+                ..
+            } => -w * dot(unit(sub(at[a], centre)).unwrap_or([0.0, 0.0]), velocity),
+            Link::Mutual { .. } => 0.0,
+        })
+        .sum();
+    (c.is_finite() && rate.is_finite()).then_some((c, rate))
+}
+
+/// The largest number of rattlers in a cluster whose cage [`cluster_cages`] follows.
+pub const MAX_CLUSTER: usize = 4;
+
+/// The cages of the clusters of rattlers of `p` (with its linear response `r` under
+/// `boundary`): the connected groups of 2 … [`MAX_CLUSTER`] rattlers whose pairs `r` lists
+/// (gaps below [`Response::gap_cutoff`]) and none of which has a cage of its own
+/// ([`cages`]: its vertex is defined by another rattler). A cluster's clearance is the local
+/// maximum, from the members' own positions, of the smallest gap of a member to its listed
+/// neighbours and to the other members; the members join the network when it reaches zero.
+pub fn cluster_cages(
+    p: &Packing,
+    r: &Response,
+    boundary: Boundary,
+    single: &[Cage],
+) -> Vec<ClusterCage> {
+    let e = box_shear_strain(boundary, &r.elastic, r.stress, r.p0);
+    if e.iter().any(|x| !x.is_finite()) {
+        return Vec::new();
+    }
+    let v = |i: usize| {
+        let mut v = [0.0; 2];
+        for (s, es) in e.iter().enumerate() {
+            v[0] += es * r.nonaffine[s][i][0];
+            v[1] += es * r.nonaffine[s][i][1];
+        }
+        v
+    };
+    let mut listed: Vec<Vec<u32>> = vec![Vec::new(); p.n()];
+    for q in r.pairs.iter().filter(|q| q.rattler) {
+        listed[q.i as usize].push(q.j);
+        listed[q.j as usize].push(q.i);
+    }
+    // connected components of rattlers through listed pairs
+    let mut seen = vec![false; p.n()];
+    let mut out = Vec::new();
+    for first in 0..p.n() {
+        if !r.rattler[first] || seen[first] {
+            continue;
+        }
+        let mut members = vec![first as u32];
+        seen[first] = true;
+        let mut k = 0;
+        while k < members.len() {
+            let m = members[k] as usize;
+            for &j in &listed[m] {
+                if r.rattler[j as usize] && !seen[j as usize] {
+                    seen[j as usize] = true;
+                    members.push(j);
+                }
+            }
+            k += 1;
+        }
+        members.sort_unstable();
+        if members.len() < 2
+            || members.len() > MAX_CLUSTER
+            || single.iter().any(|c| members.contains(&c.rattler))
+        {
+            continue;
+        }
+        let others: Vec<Vec<u32>> = members
+            .iter()
+            .map(|&m| listed[m as usize].clone())
+            .collect();
+        let mut near = Vec::new();
+        for a in 0..members.len() {
+            for b in a + 1..members.len() {
+                if listed[members[a] as usize].contains(&members[b]) {
+                    near.push((a, b));
+                }
+            }
+        }
+        let v0 = v(members[0] as usize);
+        let velocity = |j: u32, c: [Real; 2]| {
+            let vj = v(j as usize);
+            // ε(e)·r_j + v_j − v_first, ε = [[ε_xx, ε_xy], [0, ε_yy]]
+            [
+                e[0] * c[0] + e[1] * c[1] + vj[0] - v0[0],
+                e[2] * c[1] + vj[1] - v0[1],
+            ]
+        };
+        // a neighbour that is a rattler outside the cluster cannot be: components are closed
+        let Some((pos, links)) = cluster_links(p, &members, &others, &near, &velocity) else {
+            continue;
+        };
+        if let Some((clearance, rate)) = cluster_solution(&pos, &links, r.gap_cutoff) {
+            out.push(ClusterCage {
+                rattlers: members,
+                clearance,
+                rate,
+                cutoff: r.gap_cutoff,
+            });
+        }
+    }
+    out
+}
+
+/// The clearance (R_s) of the cage of the cluster `members` in `p`, its neighbours every
+/// particle within a gap `cutoff` of a member (found by a scan over all particles): the
+/// local maximum from the members' positions, negative once the cluster is compressed.
+pub fn cluster_clearance(p: &Packing, members: &[u32], cutoff: Real) -> Option<Real> {
+    let gap = |a: u32, b: u32| {
+        let (x, y) = (p.frac[a as usize], p.frac[b as usize]);
+        let d = p.cell.min_image([x[0] - y[0], x[1] - y[1]]);
+        norm(d) - p.radii[a as usize] - p.radii[b as usize]
+    };
+    let others: Vec<Vec<u32>> = members
+        .iter()
+        .map(|&m| {
+            (0..p.n() as u32)
+                .filter(|&j| j != m && !members.contains(&j) && gap(m, j) < cutoff)
+                .collect()
+        })
+        .collect();
+    let mut near = Vec::new();
+    for a in 0..members.len() {
+        for b in a + 1..members.len() {
+            if gap(members[a], members[b]) < cutoff {
+                near.push((a, b));
+            }
+        }
+    }
+    let (pos, links) = cluster_links(p, members, &others, &near, &|_, _| [0.0, 0.0])?;
+    cluster_solution(&pos, &links, cutoff).map(|(c, _)| c)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -393,6 +885,16 @@ mod tests {
             velocity,
             rattler: false,
         }
+    }
+
+    fn five() -> Vec<Neighbour> {
+        vec![
+            nb(0, [2.1, 0.3], 2.0, [0.3, -0.1]),
+            nb(1, [-0.4, 2.3], 2.4, [0.0, 0.2]),
+            nb(2, [-1.9, -1.2], 2.0, [-0.2, 0.5]),
+            nb(3, [0.6, -2.2], 2.4, [0.4, 0.1]),
+            nb(4, [-2.6, 1.4], 2.0, [0.1, -0.3]),
+        ]
     }
 
     /// Three unit disks on an equilateral triangle of side L shrinking about its centre
@@ -443,13 +945,7 @@ mod tests {
     /// clearance of the moved neighbours.
     #[test]
     fn the_rate_matches_a_finite_difference_of_moved_neighbours() {
-        let neigh = vec![
-            nb(0, [2.1, 0.3], 2.0, [0.3, -0.1]),
-            nb(1, [-0.4, 2.3], 2.4, [0.0, 0.2]),
-            nb(2, [-1.9, -1.2], 2.0, [-0.2, 0.5]),
-            nb(3, [0.6, -2.2], 2.4, [0.4, 0.1]),
-            nb(4, [-2.6, 1.4], 2.0, [0.1, -0.3]),
-        ];
+        let neigh = five();
         let clear = |ns: &[Neighbour], p: [Real; 2]| {
             ns.iter().map(|n| gap(n, p)).fold(Real::MAX, Real::min)
         };
@@ -561,5 +1057,141 @@ mod tests {
             }
         }
         assert!(checked >= 2, "only {checked} cages checked");
+    }
+
+    /// The barrier's maximum of one rattler's clearance is the ascent's vertex, and the
+    /// envelope rate Σ λ_i ∂g_i the 3×3 solve's.
+    #[test]
+    fn the_cluster_maximum_of_one_rattler_is_its_vertex() {
+        let neigh = five();
+        let v = cage_vertex(&neigh, [0.02, -0.03]).unwrap();
+        let rate = clearance_rate(&neigh, &v).unwrap();
+        // from inside the cage, near its vertex
+        let start = [v.point[0] + 0.02, v.point[1] - 0.01];
+        let links: Vec<Link> = neigh
+            .iter()
+            .map(|n| Link::Fixed {
+                a: 0,
+                centre: n.centre,
+                reach: n.reach,
+                velocity: n.velocity,
+            })
+            .collect();
+        let (c, r) = cluster_solution(&[start], &links, 10.0).unwrap();
+        assert!((c - v.clearance).abs() < 1e-12, "{c} vs {}", v.clearance);
+        assert!((r - rate).abs() < 1e-9, "{r} vs {rate}");
+    }
+
+    /// Two rattlers in a ring of eight disks: the cluster's clearance is a local maximum
+    /// (no small move of the two raises the smallest gap) and its rate matches a central
+    /// finite difference of the clearance of the moved ring.
+    #[test]
+    fn a_pair_of_rattlers_in_a_ring() {
+        let ring: Vec<([Real; 2], Real, [Real; 2])> = (0..8)
+            .map(|k| {
+                let a = 2.0 * std::f64::consts::PI * k as Real / 8.0 + 0.1 * (k % 3) as Real;
+                let (rx, ry) = (3.3 + 0.1 * (k % 2) as Real, 2.6);
+                let radius = if k % 2 == 0 { 1.0 } else { 1.4 };
+                let c = [rx * a.cos(), ry * a.sin()];
+                (c, radius, [-0.5 * c[0] + 0.2 * c[1], -0.3 * c[1]])
+            })
+            .collect();
+        let radii = [0.9, 0.8];
+        let build = |h: Real| -> Vec<Link> {
+            let mut links = Vec::new();
+            for (a, ra) in radii.iter().enumerate() {
+                for &(c, radius, v) in &ring {
+                    links.push(Link::Fixed {
+                        a,
+                        centre: [c[0] + h * v[0], c[1] + h * v[1]],
+                        reach: radius + ra,
+                        velocity: v,
+                    });
+                }
+            }
+            links.push(Link::Mutual {
+                a: 0,
+                b: 1,
+                reach: radii[0] + radii[1],
+            });
+            links
+        };
+        let start = [[-0.9, 0.1], [0.8, -0.2]];
+        let links = build(0.0);
+        let (c, lambda, at) = max_min(&links, &start, 10.0).unwrap();
+        assert!(c > 0.0, "{c}");
+        let smallest = |q: &[[Real; 2]]| links.iter().map(|l| l.gap(q)).fold(Real::MAX, Real::min);
+        assert!((smallest(&at) - c).abs() < 1e-12);
+        assert_eq!(lambda.iter().filter(|&&x| x > 0.0).count(), 5);
+        for k in 0..32 {
+            let a = k as Real;
+            let d = [a.sin(), (1.7 * a).cos(), (2.3 * a).sin(), (0.7 * a).cos()];
+            let q = [
+                [at[0][0] + 1e-4 * d[0], at[0][1] + 1e-4 * d[1]],
+                [at[1][0] + 1e-4 * d[2], at[1][1] + 1e-4 * d[3]],
+            ];
+            assert!(smallest(&q) < c, "not a maximum along {d:?}");
+        }
+        let (c0, rate) = cluster_solution(&start, &links, 10.0).unwrap();
+        assert_eq!(c0, c);
+        let h = 1e-6;
+        let at_h = |h: Real| cluster_solution(&start, &build(h), 10.0).unwrap().0;
+        let fd = (at_h(h) - at_h(-h)) / (2.0 * h);
+        assert!(rate.abs() > 1e-2);
+        assert!(
+            (rate - fd).abs() < 1e-6 * rate.abs(),
+            "rate {rate}, FD {fd}"
+        );
+    }
+
+    /// On created packings with clusters of rattlers: each cluster's clearance and rate
+    /// from the linear response against its clearance in states relaxed at two nearby
+    /// strains.
+    #[test]
+    fn cluster_rates_match_relaxed_states_of_created_packings() {
+        use crate::create::{create, CreateParams};
+        use crate::response::{linear_response_under, ResponseParams};
+        use crate::shear::{ShearParams, ShearPath, StrainUnits};
+        use jamkit_core::Harmonic;
+        let mut checked = 0;
+        for index in 0..12 {
+            let packing = create(&CreateParams::new(64, 1e-3, 5, index))
+                .unwrap()
+                .packing;
+            let mut params = ShearParams::default();
+            params.schedule.units = StrainUnits::Gamma;
+            let mut path = ShearPath::new(&packing, &params);
+            let start = path.relax_at(&packing, 0.0).unwrap();
+            let (x0, dx) = (1e-6, 1e-7);
+            let lo = path.relax_at(&start.packing, x0).unwrap();
+            let minus = path.relax_at(&lo.packing, x0 - dx).unwrap();
+            let plus = path.relax_at(&lo.packing, x0 + dx).unwrap();
+            let r = linear_response_under(
+                &lo.packing,
+                &Harmonic::default(),
+                &ResponseParams::default(),
+                Boundary::FixedArea,
+            )
+            .unwrap();
+            let single = cages(&lo.packing, &r, Boundary::FixedArea);
+            for cl in cluster_cages(&lo.packing, &r, Boundary::FixedArea, &single) {
+                let cut = r.gap_cutoff;
+                let at = |p: &Packing| cluster_clearance(p, &cl.rattlers, cut).unwrap();
+                assert!((at(&lo.packing) - cl.clearance).abs() < 1e-9);
+                let fd = (at(&plus.packing) - at(&minus.packing)) / (2.0 * dx);
+                println!(
+                    "#{index} rattlers {:?}: c {:.4e}, rate {:.6e}, FD {:.6e}",
+                    cl.rattlers, cl.clearance, cl.rate, fd
+                );
+                assert!(
+                    (cl.rate - fd).abs() < 1e-4 * cl.rate.abs().max(0.1),
+                    "{:?}: rate {} vs FD {fd}",
+                    cl.rattlers,
+                    cl.rate
+                );
+                checked += 1;
+            }
+        }
+        assert!(checked >= 1, "no cluster checked");
     }
 }

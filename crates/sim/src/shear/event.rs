@@ -32,7 +32,9 @@
 //! pair's gap: in the first prediction (x = −c/ċ), in the two-state re-prediction ([`refine`])
 //! and in the in-bracket root when the change joins r (`bracket_root`, with the clearance of
 //! the same three neighbours' vertex at the upper end). Rattlers whose cage is defined by
-//! another rattler (a pair of rattlers joining together) get none and are bisected as before.
+//! another rattler (a pair of rattlers joining together) form a cluster whose cage lives in
+//! all their positions ([`cage::cluster_cages`]); each member carries the cluster's
+//! pseudo-gap.
 //!
 //! **Error model of a linear prediction.** A linear prediction made at distance Δ = x_p − x_lo
 //! is off by about c·Δ² (the path's curvature). c is estimated from the search's own history
@@ -82,9 +84,9 @@
 //!
 //! **Where the relaxations go** (the reference packings, five changes each; `cargo test
 //! --profile ci -p jamkit-sim --test shear_event -- --nocapture` prints the table): about 3.5
-//! probes per change for the approach/below/end sequence, and about 0.7 per change for the
+//! probes per change for the approach/below/end sequence, and about 0.5 per change for the
 //! searches whose change no prediction sees (a multi-contact rearrangement, a loss of
-//! stability, a pair of rattlers joining together) and which are bisected like the stepping
+//! stability, a bracket dropped) and which are bisected like the stepping
 //! search; the start, G0 and modulus relaxations (1.4 per change) are the same in both
 //! searches. Every bracket that took bisection probes is classified ([`Unpredicted`], counted
 //! in [`ProbeCounts::unpredicted`]): on the reference packings and on 20 created ones, before
@@ -92,10 +94,11 @@
 //! many to brackets that were dropped (a long jump that the path from closer below does not
 //! reproduce), the rest to continuous crossings and rare losses of stability; the creep probe
 //! cut the dropped ones' share from 0.75–0.86 to 0.1–0.3 bisections per change, and the
-//! rattlers' cages cut the former rattlers' from 0.77–0.89 to 0.11–0.17 (what is left: pairs
-//! of rattlers, whose cages are not modelled).
+//! rattlers' cages cut the former rattlers' from 0.77–0.89 to 0.11–0.19 (single rattlers'
+//! cages; what was left were mostly pairs of rattlers joining together) and, with the
+//! clusters' cages, to none on the reference packings.
 
-use super::cage::{self, Cage};
+use super::cage::{self, ClusterCage};
 use super::{midpoint, Phase, RelaxedState, Search, SearchEnd, SearchMode, ShearParams};
 use crate::boundary::box_coords;
 use crate::response::{linear_response_under, Response, ResponseParams};
@@ -143,8 +146,11 @@ pub struct Sample {
     pub x: Real,
     /// (h, dh/dx) per pair (i < j), and (c, dc/dx) per rattler r at (r, r).
     pub gaps: HashMap<(u32, u32), (Real, Real)>,
-    /// The three neighbours defining the cage of each rattler with a pseudo-gap.
+    /// The three neighbours defining the cage of each rattler with a pseudo-gap of its own.
     pub cages: HashMap<u32, [u32; 3]>,
+    /// The cluster of each rattler whose pseudo-gap is its cluster's
+    /// ([`cage::cluster_cages`]: every member carries the cluster's clearance and rate).
+    pub clusters: HashMap<u32, ClusterCage>,
     /// The response's lowest non-zero eigenvalue of the particle Hessian relative to its
     /// largest (its estimate): it falls towards zero as the state nears a loss of stability.
     pub lambda: Real,
@@ -170,11 +176,20 @@ pub fn predict(
     let bound = r.make_search_bound / f;
     let bound_ok = bound.is_finite() && bound > 0.0;
     let cages = cage::cages(&lo.packing, &r, boundary);
+    let clusters = cage::cluster_cages(&lo.packing, &r, boundary, &cages);
     let first = r
         .first_change()
         .filter(|e| e.strain.is_finite() && e.strain > 0.0)
         .map(|e| (e.strain, e.pair));
-    let pred = match earlier(first, first_closing(&cages)) {
+    let closing = cages
+        .iter()
+        .map(|c| (c.clearance, c.rate, c.rattler))
+        .chain(
+            clusters
+                .iter()
+                .map(|c| (c.clearance, c.rate, c.rattlers[0])),
+        );
+    let pred = match earlier(first, first_closing(closing)) {
         Some((strain, pair)) => {
             let strain = strain / f;
             if bound_ok && strain > bound {
@@ -197,6 +212,13 @@ pub fn predict(
         gaps.insert((c.rattler, c.rattler), (c.clearance, c.rate * f / scale));
         cage_of.insert(c.rattler, c.neighbours);
     }
+    let mut cluster_of = HashMap::new();
+    for c in clusters {
+        for &m in &c.rattlers {
+            gaps.insert((m, m), (c.clearance, c.rate * f / scale));
+            cluster_of.insert(m, c.clone());
+        }
+    }
     let lambda = r.lambda_min / r.lambda_max_bound;
     Ok((
         pred.map(|(dg, [i, j], bounded)| Prediction {
@@ -209,18 +231,19 @@ pub fn predict(
             x: lo.x,
             gaps,
             cages: cage_of,
+            clusters: cluster_of,
             lambda,
         },
     ))
 }
 
-/// The earliest strain (per unit ε_xy) at which one of `cages` closes on its linear
-/// response, −c/ċ over the open cages whose clearance shrinks, with the pair (r, r).
-fn first_closing(cages: &[Cage]) -> Option<(Real, [u32; 2])> {
+/// The earliest strain (per unit ε_xy) at which one of `cages` (clearance c, its rate ċ per
+/// unit ε_xy and a rattler r) closes on its linear response, −c/ċ over the open cages whose
+/// clearance shrinks, with the pair (r, r).
+fn first_closing(cages: impl Iterator<Item = (Real, Real, u32)>) -> Option<(Real, [u32; 2])> {
     cages
-        .iter()
-        .filter(|c| c.clearance > 0.0 && c.rate < 0.0)
-        .map(|c| (-c.clearance / c.rate, [c.rattler, c.rattler]))
+        .filter(|&(c, rate, _)| c > 0.0 && rate < 0.0)
+        .map(|(c, rate, r)| (-c / rate, [r, r]))
         .filter(|(s, _)| s.is_finite())
         .min_by(|a, b| a.0.total_cmp(&b.0))
 }
@@ -374,11 +397,12 @@ fn bracket_root(
             continue;
         };
         let (g0, g1) = if pair.0 == pair.1 {
-            let Some(g1) = sample
-                .cages
-                .get(&pair.0)
-                .and_then(|&t| cage::triple_clearance(&hi.packing, pair.0, t))
-            else {
+            let g1 = match (sample.cages.get(&pair.0), sample.clusters.get(&pair.0)) {
+                (Some(&t), _) => cage::triple_clearance(&hi.packing, pair.0, t),
+                (None, Some(c)) => cage::cluster_clearance(&hi.packing, &c.rattlers, c.cutoff),
+                (None, None) => None,
+            };
+            let Some(g1) = g1 else {
                 continue;
             };
             (h0, g1)
