@@ -25,6 +25,15 @@
 //! search jumped onto the other branch) or, at N 128 P0 1e-5 #0, the same bracket landing on
 //! another state after a loss of rigidity; the fixed-pressure differences are the same five.
 //!
+//! At fixed area (`--count 100 --changes 10`), before and after the rattlers' cages
+//! ([`jamkit_sim::shear::cage`]: a former rattler joining predicted like a pair's change):
+//!
+//! | | agree | ratio (search only) | rattler_join bisections per change |
+//! |---|---|---|---|
+//! | no cages (1b9f534) | 892/901 | 3.78 (4.43) | 0.906 |
+//! | single rattlers' cages | 892/901 | 4.28 (5.19) | 0.188 |
+//! | and clusters' cages | 892/901 | 4.39 (5.36) | 0.041 |
+//!
 //! `--count` members in all, spread round-robin over the (N, P0) grid. Prints one line per
 //! member, one per difference with its diagnosis, and the totals: changes compared and
 //! agreeing, relaxations per change of each search and their ratio, wall time of each.

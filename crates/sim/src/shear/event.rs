@@ -378,7 +378,8 @@ fn pair_gap(p: &Packing, (i, j): (u32, u32)) -> Real {
 /// error (schedule units): the root of the quadratic through the pair's gap and slope at `lo`
 /// (from `lo_sample`) and its gap at `hi`, its error estimated as the distance to the secant's
 /// root. A joined rattler's gap is its cage's clearance, at `hi` that of the vertex of the
-/// same three neighbours ([`cage::triple_clearance`], negative once they overlap it). Only
+/// same three neighbours ([`cage::triple_clearance`], negative once they overlap it) or of
+/// the same cluster ([`cage::cluster_clearance`]). Only
 /// pairs with a slope at `lo` (network pairs and cages listed there) whose gap changes sign,
 /// and roots at least a bracket tolerance `tol` above `lo` and below `hi`, count; `None` if
 /// there is none (a rattler created without a contact lost).
