@@ -470,8 +470,9 @@ fn bench_shear(args: &Args) -> Result<()> {
     Ok(())
 }
 
-/// Counts the relaxations both searches spend outside the search itself: the start, the G0
-/// probe(s) and the modulus probe after each change.
+/// Counts the relaxations a search spends outside the search itself: the start, the G0
+/// probe(s) and (stepping search only; the event search takes the modulus from its linear
+/// response) the modulus probe after each change.
 #[derive(Default)]
 struct SharedWork(usize);
 
@@ -489,7 +490,8 @@ impl ShearObserver for SharedWork {
 /// 0, 1, …): relaxations per change (every relaxation of the run: start, G0 probe, search
 /// probes, modulus probes, over the changes found), mean wall and CPU time per packing of
 /// each, and the step/event ratios — of all relaxations (`r ratio`) and of the search's own,
-/// without the start, G0 and modulus relaxations both spend alike (`search r`); the last
+/// without the start, G0 and modulus relaxations (`search r`; only the stepping search takes
+/// modulus probes); the last
 /// column counts the members whose changes agree (pairs, class, overlapping brackets) out of
 /// the members run.
 fn bench_event(args: &Args) -> Result<()> {

@@ -140,9 +140,10 @@ fn event_search_finds_the_stepping_searchs_changes_on_the_reference_packings() {
         explained.len() <= 2,
         "more differences than investigated: {explained:#?}"
     );
-    // measured: 3.77 (total, every relaxation of both runs; 4.52 search only)
+    // measured: 4.37 (total, every relaxation of both runs; 5.47 search only); 3.77 (4.52)
+    // before the rattlers' cages, 4.24 (5.27) with single rattlers' cages only
     assert!(
-        relax_step as Real >= 3.75 * relax_event as Real,
+        relax_step as Real >= 4.35 * relax_event as Real,
         "event search: {relax_event} relaxations, stepping {relax_step}"
     );
 }
@@ -187,7 +188,8 @@ fn gap_of(p: &Packing, (i, j): (u32, u32)) -> Real {
     r[0].hypot(r[1]) - p.radii[i as usize] - p.radii[j as usize]
 }
 
-/// Largest |slope − FD slope| over the network pairs of `lo`, relative to the largest FD slope.
+/// Largest |slope − FD slope| over the network pairs of `lo` (not the rattlers' cages, keyed
+/// (r, r)), relative to the largest FD slope.
 fn slope_error(
     slopes: &std::collections::HashMap<(u32, u32), (Real, Real)>,
     minus: &Packing,
@@ -195,7 +197,7 @@ fn slope_error(
     dx: Real,
 ) -> Real {
     let (mut worst, mut big): (Real, Real) = (0.0, 0.0);
-    for (&pair, &(_, s)) in slopes {
+    for (&pair, &(_, s)) in slopes.iter().filter(|(p, _)| p.0 != p.1) {
         let fd = (gap_of(plus, pair) - gap_of(minus, pair)) / (2.0 * dx);
         worst = worst.max((s - fd).abs());
         big = big.max(fd.abs());
@@ -206,17 +208,21 @@ fn slope_error(
 /// The event search's gap slopes dh/dγ under a free box (the box's linear response along its
 /// free directions and the particles' non-affine response to it) against central finite
 /// differences of the gaps between two relaxed states under the boundary; the fixed-area
-/// slopes (box held) miss the box's part by far more.
+/// slopes (box held) miss the box's part by far more. The same for the rattlers' cages
+/// (their clearance rates, [`jamkit_sim::shear::cage`]).
 #[test]
 fn free_box_gap_slopes_match_finite_differences_of_relaxed_states() {
     use jamkit_sim::boundary::box_coords;
     use jamkit_sim::response::ResponseParams;
+    use jamkit_sim::shear::cage::triple_clearance;
     use jamkit_sim::shear::event::predict;
     use jamkit_sim::shear::StrainUnits;
     use jamkit_sim::Boundary;
-    for (index, p0) in [(0, 1e-3), (1, 1e-2)] {
+    let mut cages = 0;
+    // the third has rattlers with cages
+    for (seed, index, p0) in [(7, 0, 1e-3), (7, 1, 1e-2), (5, 0, 1e-3)] {
         let packing =
-            jamkit_sim::create::create(&jamkit_sim::create::CreateParams::new(32, p0, 7, index))
+            jamkit_sim::create::create(&jamkit_sim::create::CreateParams::new(32, p0, seed, index))
                 .unwrap()
                 .packing;
         for b in [
@@ -255,9 +261,25 @@ fn free_box_gap_slopes_match_finite_differences_of_relaxed_states() {
             assert!(free.gaps.len() > 32, "{b}: {} pairs", free.gaps.len());
             let e_free = slope_error(&free.gaps, &minus.packing, &plus.packing, dx);
             let e_held = slope_error(&held.gaps, &minus.packing, &plus.packing, dx);
-            println!("P0 {p0:.0e} {b}: relative slope error free box {e_free:.2e}, box held {e_held:.2e}");
+            println!("seed {seed} #{index} P0 {p0:.0e} {b}: relative slope error free box {e_free:.2e}, box held {e_held:.2e}");
             assert!(e_free < 1e-5, "{b}: free-box slopes off by {e_free:.2e}");
             assert!(e_held > 10.0 * e_free, "{b}: {e_held:.2e} vs {e_free:.2e}");
+            // the rattlers' cages (pseudo-gaps (r, r)): clearance rates against the vertex
+            // clearance of the same three neighbours in the two relaxed states
+            for (&r, &triple) in &free.cages {
+                let (c, rate) = free.gaps[&(r, r)];
+                let at = |p: &Packing| triple_clearance(p, r, triple).unwrap();
+                assert!((at(&lo.packing) - c).abs() < 1e-12, "{b}: rattler {r}");
+                let fd = (at(&plus.packing) - at(&minus.packing)) / (2.0 * dx);
+                let held_rate = held.gaps[&(r, r)].1;
+                println!("  rattler {r}: c {c:.3e}, dc/dγ {rate:.6e}, FD {fd:.6e}, box held {held_rate:.6e}");
+                assert!(
+                    (rate - fd).abs() < 1e-4 * rate.abs().max(0.1),
+                    "{b}: rattler {r}: dc/dγ {rate} vs FD {fd}"
+                );
+                cages += 1;
+            }
         }
     }
+    assert!(cages >= 3, "only {cages} cages checked");
 }

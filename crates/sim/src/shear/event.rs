@@ -23,6 +23,19 @@
 //! curvature: e₃ ≈ e₂²/e₁). Measured on the reference packings, the re-prediction from a probe
 //! at 0.8 of the way is typically within 1e-9 … 1e-6 (relative) of the change.
 //!
+//! **Former rattlers joining** ([`super::cage`]). The response lists only pairs between
+//! non-rattlers, so a rattler joining the network is no pair's root. A rattler stays where it
+//! is (fractional coordinates) unless pushed, so it joins when its cage — the positions where
+//! it overlaps none of its neighbours — shrinks to a point: each rattler whose cage is closed
+//! by non-rattlers gives a pseudo-gap, the cage's largest clearance c and its rate dc/dx under
+//! the same linear response, kept in the [`Sample`] under the key (r, r). It takes part like a
+//! pair's gap: in the first prediction (x = −c/ċ), in the two-state re-prediction ([`refine`])
+//! and in the in-bracket root when the change joins r (`bracket_root`, with the clearance of
+//! the same three neighbours' vertex at the upper end). Rattlers whose cage is defined by
+//! another rattler (a pair of rattlers joining together) form a cluster whose cage lives in
+//! all their positions ([`cage::cluster_cages`]); each member carries the cluster's
+//! pseudo-gap.
+//!
 //! **Error model of a linear prediction.** A linear prediction made at distance Δ = x_p − x_lo
 //! is off by about c·Δ² (the path's curvature). c is estimated from the search's own history
 //! (a re-prediction of the same pair from a closer state, the bracketed change against every
@@ -71,18 +84,21 @@
 //!
 //! **Where the relaxations go** (the reference packings, five changes each; `cargo test
 //! --profile ci -p jamkit-sim --test shear_event -- --nocapture` prints the table): about 3.5
-//! probes per change for the approach/below/end sequence, and about 2 per change for the one
-//! search in ten whose change no prediction sees (a former rattler joining, a multi-contact
-//! rearrangement) and which is bisected like the stepping search; the start, G0 and modulus
-//! relaxations (1.4 per change) are the same in both searches. Every bracket that took
-//! bisection probes is classified ([`Unpredicted`], counted in [`ProbeCounts::unpredicted`]):
-//! on the reference packings and on 20 created ones, before the creep probe about half of the
-//! bisections went to former rattlers joining and nearly as many to brackets that were
-//! dropped (a long jump that the path from closer below does not reproduce), the rest to
-//! continuous crossings and rare losses of stability; the creep probe cuts the dropped ones'
-//! share from 0.75–0.86 to 0.1–0.3 bisections per change; former rattlers joining (0.8–0.9
-//! per change) are now the main cost that no prediction avoids.
+//! probes per change for the approach/below/end sequence, and about 0.5 per change for the
+//! searches whose change no prediction sees (a multi-contact rearrangement, a loss of
+//! stability, a bracket dropped) and which are bisected like the stepping
+//! search; the start, G0 and modulus relaxations (1.4 per change) are the same in both
+//! searches. Every bracket that took bisection probes is classified ([`Unpredicted`], counted
+//! in [`ProbeCounts::unpredicted`]): on the reference packings and on 20 created ones, before
+//! the creep probe about half of the bisections went to former rattlers joining and nearly as
+//! many to brackets that were dropped (a long jump that the path from closer below does not
+//! reproduce), the rest to continuous crossings and rare losses of stability; the creep probe
+//! cut the dropped ones' share from 0.75–0.86 to 0.1–0.3 bisections per change, and the
+//! rattlers' cages cut the former rattlers' from 0.77–0.89 to 0.11–0.19 (single rattlers'
+//! cages; what was left were mostly pairs of rattlers joining together) and, with the
+//! clusters' cages, to none on the reference packings.
 
+use super::cage::{self, ClusterCage};
 use super::{midpoint, Phase, RelaxedState, Search, SearchEnd, SearchMode, ShearParams};
 use crate::boundary::box_coords;
 use crate::response::{linear_response_under, Response, ResponseParams};
@@ -110,7 +126,8 @@ pub const LINEAR_MARGIN: Real = 0.2;
 pub struct Prediction {
     /// Strain of the probe target, schedule units.
     pub x: Real,
-    /// The pair predicted to change first (i < j, 0-based).
+    /// The pair predicted to change first (i < j, 0-based), or (r, r) for the cage of rattler
+    /// r closing (a former rattler joining, [`super::cage`]).
     pub pair: (u32, u32),
     /// Whether `x` is the completeness bound, below the predicted change, not the change.
     pub bounded: bool,
@@ -121,13 +138,19 @@ pub struct Prediction {
 
 /// The gap h = r − d (R_s) and its derivative along the relaxed path dh/dx (R_s per schedule
 /// unit, from the linear response) of every listed pair between non-rattlers of one relaxed
-/// state at strain `x`.
+/// state at strain `x`, and the pseudo-gap of every rattler with a cage ([`super::cage`]):
+/// its largest clearance c (R_s) and dc/dx, keyed (r, r), zero when the rattler must join.
 #[derive(Clone, Debug, Default)]
 pub struct Sample {
     /// Strain of the state, schedule units.
     pub x: Real,
-    /// (h, dh/dx) per pair (i < j).
+    /// (h, dh/dx) per pair (i < j), and (c, dc/dx) per rattler r at (r, r).
     pub gaps: HashMap<(u32, u32), (Real, Real)>,
+    /// The three neighbours defining the cage of each rattler with a pseudo-gap of its own.
+    pub cages: HashMap<u32, [u32; 3]>,
+    /// The cluster of each rattler whose pseudo-gap is its cluster's
+    /// ([`cage::cluster_cages`]: every member carries the cluster's clearance and rate).
+    pub clusters: HashMap<u32, ClusterCage>,
     /// The response's lowest non-zero eigenvalue of the particle Hessian relative to its
     /// largest (its estimate): it falls towards zero as the state nears a loss of stability.
     pub lambda: Real,
@@ -177,24 +200,49 @@ pub fn predict(
             })
             .min_by(|a, b| a.strain.total_cmp(&b.strain))
     };
-    let pred = match first {
-        Some(e) if e.strain.is_finite() && e.strain > 0.0 => {
-            let strain = e.strain / f;
+    let cages = cage::cages(&lo.packing, &r, boundary);
+    let clusters = cage::cluster_cages(&lo.packing, &r, boundary, &cages);
+    let first = first
+        .filter(|e| e.strain.is_finite() && e.strain > 0.0)
+        .map(|e| (e.strain, e.pair));
+    let closing = cages
+        .iter()
+        .map(|c| (c.clearance, c.rate, c.rattler))
+        .chain(
+            clusters
+                .iter()
+                .map(|c| (c.clearance, c.rate, c.rattlers[0])),
+        );
+    let pred = match earlier(first, first_closing(closing)) {
+        Some((strain, pair)) => {
+            let strain = strain / f;
             if bound_ok && strain > bound {
-                Some((bound, e.pair, true))
+                Some((bound, pair, true))
             } else {
-                Some((strain, e.pair, false))
+                Some((strain, pair, false))
             }
         }
-        _ if bound_ok => Some((bound, [0, 0], true)),
-        _ => None,
+        None if bound_ok => Some((bound, [0, 0], true)),
+        None => None,
     };
-    let gaps = r
+    let mut gaps: HashMap<(u32, u32), (Real, Real)> = r
         .pairs
         .iter()
         .filter(|q| !q.rattler)
         .map(|q| ((q.i, q.j), force_gap(q.gap, q.u_par * f / scale, a1)))
         .collect();
+    let mut cage_of = HashMap::new();
+    for c in &cages {
+        gaps.insert((c.rattler, c.rattler), (c.clearance, c.rate * f / scale));
+        cage_of.insert(c.rattler, c.neighbours);
+    }
+    let mut cluster_of = HashMap::new();
+    for c in clusters {
+        for &m in &c.rattlers {
+            gaps.insert((m, m), (c.clearance, c.rate * f / scale));
+            cluster_of.insert(m, c.clone());
+        }
+    }
     let lambda = r.lambda_min / r.lambda_max_bound;
     let modulus = r.shear_modulus(boundary) * f;
     Ok((
@@ -207,6 +255,8 @@ pub fn predict(
         Sample {
             x: lo.x,
             gaps,
+            cages: cage_of,
+            clusters: cluster_of,
             lambda,
             modulus,
         },
@@ -223,6 +273,25 @@ fn force_gap(h: Real, d: Real, a1: Real) -> (Real, Real) {
     } else {
         let delta = -h;
         (-delta.powf(a1), a1 * delta.powf(a1 - 1.0) * d)
+    }
+}
+
+/// The earliest strain (per unit ε_xy) at which one of `cages` (clearance c, its rate ċ per
+/// unit ε_xy and a rattler r) closes on its linear response, −c/ċ over the open cages whose
+/// clearance shrinks, with the pair (r, r).
+fn first_closing(cages: impl Iterator<Item = (Real, Real, u32)>) -> Option<(Real, [u32; 2])> {
+    cages
+        .filter(|&(c, rate, _)| c > 0.0 && rate < 0.0)
+        .map(|(c, rate, r)| (-c / rate, [r, r]))
+        .filter(|(s, _)| s.is_finite())
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+}
+
+/// The earlier of two predicted (strain, pair) changes.
+fn earlier(a: Option<(Real, [u32; 2])>, b: Option<(Real, [u32; 2])>) -> Option<(Real, [u32; 2])> {
+    match (a, b) {
+        (Some(x), Some(y)) => Some(if y.0 < x.0 { y } else { x }),
+        (x, y) => x.or(y),
     }
 }
 
@@ -328,6 +397,14 @@ pub fn refine(prev: &Sample, cur: &Sample, linear: Prediction) -> Prediction {
     }
 }
 
+/// The pairs made and broken in `c`, and (r, r) for every former rattler r that joined (the
+/// key of its cage's pseudo-gap in a [`Sample`]).
+fn changed_pairs(c: &super::Classification) -> Vec<(u32, u32)> {
+    let mut pairs = [c.made.clone(), c.broken.clone()].concat();
+    pairs.extend(c.joined.iter().map(|&r| (r, r)));
+    pairs
+}
+
 /// The gap |r_ij| − (R_i + R_j) of a pair in `p` (nearest image, R_s).
 fn pair_gap(p: &Packing, (i, j): (u32, u32)) -> Real {
     let (a, b) = (p.frac[i as usize], p.frac[j as usize]);
@@ -336,12 +413,15 @@ fn pair_gap(p: &Packing, (i, j): (u32, u32)) -> Real {
 }
 
 /// The strain inside a bracket where the first of `pairs` (the pairs that changed between
-/// `lo` and `hi`) changes, with its estimated error (schedule units): the root of the
-/// quadratic through the pair's gap and slope at `lo` (from `lo_sample`) and its gap at `hi`,
-/// its error estimated as the distance to the secant's root. Only pairs with a slope at `lo`
-/// (network pairs listed there) whose gap changes sign, and roots at least a bracket
-/// tolerance `tol` above `lo` and below `hi`, count; `None` if there is none (a former rattler
-/// joining, a rattler created without a contact lost).
+/// `lo` and `hi`, and (r, r) for a former rattler r that joined) changes, with its estimated
+/// error (schedule units): the root of the quadratic through the pair's gap and slope at `lo`
+/// (from `lo_sample`) and its gap at `hi`, its error estimated as the distance to the secant's
+/// root. A joined rattler's gap is its cage's clearance, at `hi` that of the vertex of the
+/// same three neighbours ([`cage::triple_clearance`], negative once they overlap it) or of
+/// the same cluster ([`cage::cluster_clearance`]). Only
+/// pairs with a slope at `lo` (network pairs and cages listed there) whose gap changes sign,
+/// and roots at least a bracket tolerance `tol` above `lo` and below `hi`, count; `None` if
+/// there is none (a rattler created without a contact lost).
 fn bracket_root(
     lo: &RelaxedState,
     hi: &RelaxedState,
@@ -354,11 +434,23 @@ fn bracket_root(
     let sample = lo_sample.filter(|s| s.x == lo.x)?;
     let mut best: Option<(Real, Real)> = None;
     for &pair in pairs {
-        let Some(&(_, d0)) = sample.gaps.get(&pair) else {
+        let Some(&(h0, d0)) = sample.gaps.get(&pair) else {
             continue;
         };
-        let gap = |p: &Packing| force_gap(pair_gap(p, pair), 0.0, a1).0;
-        let (g0, g1) = (gap(&lo.packing), gap(&hi.packing));
+        let (g0, g1) = if pair.0 == pair.1 {
+            let g1 = match (sample.cages.get(&pair.0), sample.clusters.get(&pair.0)) {
+                (Some(&t), _) => cage::triple_clearance(&hi.packing, pair.0, t),
+                (None, Some(c)) => cage::cluster_clearance(&hi.packing, &c.rattlers, c.cutoff),
+                (None, None) => None,
+            };
+            let Some(g1) = g1 else {
+                continue;
+            };
+            (h0, g1)
+        } else {
+            let gap = |p: &Packing| force_gap(pair_gap(p, pair), 0.0, a1).0;
+            (gap(&lo.packing), gap(&hi.packing))
+        };
         if !(g0.is_finite() && g1.is_finite()) || (g0 > 0.0) == (g1 > 0.0) {
             continue;
         }
@@ -827,7 +919,7 @@ impl EventSearch {
                 |p: &Prediction, h: &RelaxedState| p.error.is_some() && p.x > lo.x && p.x < h.x;
             if let (Some(h), true) = (&hi, allowed) {
                 let pairs = super::classify(search.reference, &h.analysis)
-                    .map(|c| [c.made, c.broken].concat())
+                    .map(|c| changed_pairs(&c))
                     .unwrap_or_default();
                 let refined_inside = current.as_ref().is_some_and(|p| inside(p, h));
                 if let Some((x, err)) = bracket_root(&lo, h, lo_sample.as_ref(), &pairs, tol, a1)
@@ -907,10 +999,11 @@ impl EventSearch {
             self.counts.unpredicted_bisections[class.index()] += bisections;
         }
         if let Some(c) = change {
+            let changed = changed_pairs(&c);
             for m in &made {
                 let d = x_star - m.from;
                 let pair = m.pred.pair;
-                if d > 1e3 * tol * x_star && (c.made.contains(&pair) || c.broken.contains(&pair)) {
+                if d > 1e3 * tol * x_star && changed.contains(&pair) {
                     self.observe((m.pred.x - x_star).abs() / (d * d));
                 }
             }
