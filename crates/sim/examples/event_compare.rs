@@ -34,6 +34,9 @@
 //! | single rattlers' cages | 892/901 | 4.28 (5.19) | 0.188 |
 //! | and clusters' cages | 892/901 | 4.39 (5.36) | 0.041 |
 //!
+//! Under fixed-pressure-and-shear-stress (`--count 20 --n 16,32,64,128`): 129/140 agree both
+//! ways, ratio 2.90 (3.21) → 3.25 (3.66), rattler_join bisections 0.970 → 0.183 per change.
+//!
 //! `--count` members in all, spread round-robin over the (N, P0) grid. Prints one line per
 //! member, one per difference with its diagnosis, and the totals: changes compared and
 //! agreeing, relaxations per change of each search and their ratio, wall time of each.
