@@ -253,3 +253,93 @@ fn free_box_gap_slopes_match_finite_differences_of_relaxed_states() {
         }
     }
 }
+
+/// The gap curvatures d²h/dx² of the event search's second-order prediction
+/// (`path_curvature`, from the responses of two states displaced along the path's tangent)
+/// against finite differences of the gaps of three relaxed states at nearby strains, on
+/// created packings (N = 32 and 64, P0 = 1e-3 and 1e-5) at fixed area, fixed pressure and
+/// fixed shear stress (a free aspect, whose dε_xy/dx changes along the path):
+/// the slopes and curvatures agree, and the second-order gaps at the outer two states are far
+/// closer than the first-order ones.
+#[test]
+fn gap_curvatures_match_finite_differences_of_relaxed_states() {
+    use jamkit_core::Harmonic;
+    use jamkit_sim::response::{linear_response_under, ResponseParams};
+    use jamkit_sim::shear::event::{path_curvature, predict, CURVATURE_STEP};
+    use jamkit_sim::Boundary;
+    for (n, p0, index) in [(32, 1e-3, 0), (64, 1e-5, 1), (64, 1e-3, 2), (32, 1e-5, 3)] {
+        let packing =
+            jamkit_sim::create::create(&jamkit_sim::create::CreateParams::new(n, p0, 5, index))
+                .unwrap()
+                .packing;
+        for b in [
+            Boundary::FixedArea,
+            Boundary::FixedPressure,
+            Boundary::FixedShearStress,
+        ] {
+            let params = ShearParams {
+                boundary: b,
+                ..Default::default()
+            };
+            let rp = ResponseParams::default();
+            let mut path = ShearPath::new(&packing, &params);
+            let start = path.relax_at(&packing, 0.0).unwrap();
+            // the first predicted change from the start: the three states lie well below it
+            let per = 1.0 + packing.cell.delta();
+            // dε_xy/dγ of a state's box (e^{2η} under a free aspect)
+            let f = |s: &jamkit_sim::shear::RelaxedState| {
+                if b.free_aspect() {
+                    (2.0 * jamkit_sim::boundary::box_coords(&packing.cell, &s.packing.cell).eta)
+                        .exp()
+                } else {
+                    1.0
+                }
+            };
+            let (first, _) = predict(&start, per, &rp, b, f(&start)).unwrap();
+            let dist = first.unwrap().x;
+            let (x0, eta) = (0.5 * dist, 0.15 * dist);
+            let lo = path.relax_at(&start.packing, x0).unwrap();
+            let minus = path.relax_at(&lo.packing, x0 - eta).unwrap();
+            let plus = path.relax_at(&lo.packing, x0 + eta).unwrap();
+            for s in [&lo, &minus, &plus] {
+                assert!(s.relaxation.outcome.converged(), "{b}: not relaxed");
+                assert_eq!(s.analysis.network, start.analysis.network, "{b}: a change");
+            }
+            let r = linear_response_under(&lo.packing, &Harmonic::default(), &rp, b).unwrap();
+            let (next, _) = predict(&lo, per, &rp, b, f(&lo)).unwrap();
+            let step = CURVATURE_STEP * (next.unwrap().x - x0);
+            let curv = path_curvature(&lo, &path, &rp, &r, step).unwrap();
+            assert!(curv.pairs.len() > n, "{b}: {} pairs", curv.pairs.len());
+            assert!(!curv.one_sided && curv.solves == 2, "{curv:?}");
+            let (mut e_slope, mut e_curv, mut big_slope, mut big_curv): (Real, Real, Real, Real) =
+                (0.0, 0.0, 0.0, 0.0);
+            let (mut e_lin, mut e_quad): (Real, Real) = (0.0, 0.0);
+            for (&pair, &[h, d, c]) in &curv.pairs {
+                let (hm, h0, hp) = (
+                    gap_of(&minus.packing, pair),
+                    gap_of(&lo.packing, pair),
+                    gap_of(&plus.packing, pair),
+                );
+                assert!((h - h0).abs() < 1e-12, "{pair:?}: gap {h} vs {h0}");
+                let fd_slope = (hp - hm) / (2.0 * eta);
+                let fd_curv = (hp - 2.0 * h0 + hm) / (eta * eta);
+                e_slope = e_slope.max((d - fd_slope).abs());
+                e_curv = e_curv.max((c - fd_curv).abs());
+                big_slope = big_slope.max(fd_slope.abs());
+                big_curv = big_curv.max(fd_curv.abs());
+                for (s, hs) in [(-eta, hm), (eta, hp)] {
+                    e_lin = e_lin.max((h + d * s - hs).abs());
+                    e_quad = e_quad.max((h + d * s + 0.5 * c * s * s - hs).abs());
+                }
+            }
+            let (rs, rc) = (e_slope / big_slope, e_curv / big_curv);
+            println!(
+                "N {n} P0 {p0:.0e} {b}: distance {dist:.3e}, step {:.3e}; relative error slope {rs:.2e}, curvature {rc:.2e}; gap error at ±{eta:.2e}: linear {e_lin:.2e}, quadratic {e_quad:.2e}",
+                curv.step
+            );
+            assert!(rs < 1e-2, "{b}: slopes off by {rs:.2e}");
+            assert!(rc < 5e-2, "{b}: curvatures off by {rc:.2e}");
+            assert!(e_quad < 0.2 * e_lin, "{b}: {e_quad:.2e} vs {e_lin:.2e}");
+        }
+    }
+}

@@ -74,11 +74,14 @@
 //!
 //! `solve` (the pinned sparse factorisation and the rigidity estimate), `moduli` (elastic
 //! constants and the stress route), `predict` (per-pair contact-change strains), `free_box` (the box's
-//! response to shear under a boundary), `linear` ([`linear_response`] and
+//! response to shear under a boundary), `curvature` ([`gap_curvature`]: every listed gap's
+//! d²h/dx² along the relaxed path, from the responses of two states displaced along its
+//! tangent), `linear` ([`linear_response`] and
 //! [`linear_response_under`], which string them together), `refine` ([`refine_event`]), `modes`
 //! ([`dense_modes`]) and `packing` ([`benchmark_packing`]). Everything public is re-exported
 //! here, so `jamkit_sim::response::X` is the path to use.
 
+mod curvature;
 pub(crate) mod free_box;
 mod linear;
 mod modes;
@@ -88,6 +91,9 @@ mod predict;
 mod refine;
 mod solve;
 
+pub use curvature::{
+    displaced_along, gap_curvature, path_tangent, GapCurvature, STEP_REDUCTION, STEP_TRIES,
+};
 pub use free_box::box_shear_strain;
 pub use linear::{linear_response, linear_response_under};
 pub use modes::{dense_modes, Modes, ZERO_MODE_TOLERANCE};

@@ -85,9 +85,11 @@
 
 use super::{midpoint, Phase, RelaxedState, Search, SearchEnd, SearchMode, ShearParams};
 use crate::boundary::box_coords;
-use crate::response::{linear_response_under, Response, ResponseParams};
+use crate::response::{
+    gap_curvature, linear_response_under, GapCurvature, Response, ResponseParams,
+};
 use crate::Boundary;
-use jamkit_core::{Harmonic, Packing, Real};
+use jamkit_core::{Cell, Harmonic, Packing, Real};
 use std::collections::HashMap;
 
 /// The relative error assumed for a prediction before any has been checked.
@@ -148,6 +150,16 @@ pub fn predict(
     shear_per_gamma: Real,
 ) -> Result<(Option<Prediction>, Sample), crate::response::ResponseError> {
     let r: Response = linear_response_under(&lo.packing, &Harmonic::default(), params, boundary)?;
+    Ok(predict_with(&r, lo, scale, shear_per_gamma))
+}
+
+/// [`predict`] from the linear response `r` of `lo`.
+fn predict_with(
+    r: &Response,
+    lo: &RelaxedState,
+    scale: Real,
+    shear_per_gamma: Real,
+) -> (Option<Prediction>, Sample) {
     // per unit γ: strains of ε_xy divide by dε_xy/dγ, slopes multiply (exact at 1)
     let f = shear_per_gamma;
     let bound = r.make_search_bound / f;
@@ -171,7 +183,7 @@ pub fn predict(
         .map(|q| ((q.i, q.j), (q.gap, q.u_par * f / scale)))
         .collect();
     let lambda = r.lambda_min / r.lambda_max_bound;
-    Ok((
+    (
         pred.map(|(dg, [i, j], bounded)| Prediction {
             x: lo.x + scale * dg,
             pair: (i, j),
@@ -183,7 +195,7 @@ pub fn predict(
             gaps,
             lambda,
         },
-    ))
+    )
 }
 
 /// How far beyond the later of two samples (in units of their distance) [`refine`] trusts
@@ -528,11 +540,89 @@ impl Purpose {
 /// dε_xy/dγ of the box of `lo` on `path`: e^{2η} when the aspect is free (the box
 /// s·D(η)·S(γ)·h₀ of [`crate::boundary`]), else exactly 1.
 fn shear_per_gamma(path: &super::ShearPath, lo: &RelaxedState) -> Real {
+    shear_per_gamma_of(path, &lo.packing.cell)
+}
+
+/// dε_xy/dγ of a box `cell` on `path` (as [`shear_per_gamma`]).
+fn shear_per_gamma_of(path: &super::ShearPath, cell: &Cell) -> Real {
     if path.params.boundary.free_aspect() {
-        (2.0 * box_coords(&path.cell0, &lo.packing.cell).eta).exp()
+        (2.0 * box_coords(&path.cell0, cell).eta).exp()
     } else {
         1.0
     }
+}
+
+/// The distance δ of [`gap_curvature`]'s difference, in units of the distance to the first
+/// predicted change (or to the completeness bound, if nearer).
+pub const CURVATURE_STEP: Real = 1e-3;
+
+/// Every listed gap of the relaxed state `lo` on `path` to second order along the path:
+/// h, dh/dx and d²h/dx² per schedule unit ([`gap_curvature`] with dε_xy/dx =
+/// [`shear_per_gamma`]/scale at each box), from its linear response `r` (under the path's
+/// boundary, harmonic pairs) and the responses of two states displaced by ±`step`
+/// (schedule units) along the path's tangent.
+pub fn path_curvature(
+    lo: &RelaxedState,
+    path: &super::ShearPath,
+    params: &ResponseParams,
+    r: &Response,
+    step: Real,
+) -> Result<GapCurvature, crate::response::ResponseError> {
+    let rate = |c: &Cell| shear_per_gamma_of(path, c) / path.scale;
+    gap_curvature(
+        &lo.packing,
+        &Harmonic::default(),
+        params,
+        path.params.boundary,
+        r,
+        &rate,
+        step,
+    )
+}
+
+/// The first root s > 0 of h + d·s + c·s²/2 (a sign change from h's), if any, up to `limit`.
+fn first_root_quadratic(h: Real, d: Real, c: Real, limit: Real) -> Option<Real> {
+    let a = 0.5 * c;
+    // roots of a·s² + d·s + h, in the stable form
+    let roots: Vec<Real> = if a == 0.0 || (a.abs() * limit * limit) < 1e-12 * d.abs() * limit {
+        if d == 0.0 {
+            vec![]
+        } else {
+            vec![-h / d]
+        }
+    } else {
+        let disc = d * d - 4.0 * a * h;
+        if disc <= 0.0 {
+            vec![]
+        } else {
+            let q = -0.5 * (d + d.signum() * disc.sqrt());
+            let q = if q == 0.0 { -0.5 * disc.sqrt() } else { q };
+            vec![q / a, h / q]
+        }
+    };
+    roots
+        .into_iter()
+        .filter(|&s| s.is_finite() && s > 0.0 && s <= limit)
+        .reduce(Real::min)
+}
+
+/// The quadratic prediction from `lo` (at `lo_x`): the earliest first root over the pairs of
+/// `curv` of h + h′s + h″s²/2, up to `limit` beyond `lo_x` (schedule units), with its pair.
+pub fn predict_quadratic(
+    lo_x: Real,
+    curv: &GapCurvature,
+    limit: Real,
+) -> Option<(Real, (u32, u32))> {
+    let mut best: Option<(Real, (u32, u32))> = None;
+    for (&pair, &[h, d, c]) in &curv.pairs {
+        let lim = best.map_or(limit, |(s, _)| s);
+        if let Some(s) = first_root_quadratic(h, d, c, lim) {
+            if best.is_none_or(|(b, q)| s < b || (s == b && pair < q)) {
+                best = Some((s, pair));
+            }
+        }
+    }
+    best.map(|(s, pair)| (lo_x + s, pair))
 }
 
 /// A prediction made during the current search, kept to learn the error model.
