@@ -140,9 +140,10 @@ fn event_search_finds_the_stepping_searchs_changes_on_the_reference_packings() {
         explained.len() <= 2,
         "more differences than investigated: {explained:#?}"
     );
-    // measured: 3.77 (total, every relaxation of both runs; 4.52 search only)
+    // measured: 4.13 (total, every relaxation of both runs; 5.08 search only) with the
+    // second-order first prediction of each search (3.77 and 4.52 with the linear one)
     assert!(
-        relax_step as Real >= 3.75 * relax_event as Real,
+        relax_step as Real >= 4.1 * relax_event as Real,
         "event search: {relax_event} relaxations, stepping {relax_step}"
     );
 }
@@ -308,7 +309,7 @@ fn gap_curvatures_match_finite_differences_of_relaxed_states() {
             let r = linear_response_under(&lo.packing, &Harmonic::default(), &rp, b).unwrap();
             let (next, _) = predict(&lo, per, &rp, b, f(&lo)).unwrap();
             let step = CURVATURE_STEP * (next.unwrap().x - x0);
-            let curv = path_curvature(&lo, &path, &rp, &r, step).unwrap();
+            let curv = path_curvature(&lo, &path, &rp, &r, step);
             assert!(curv.pairs.len() > n, "{b}: {} pairs", curv.pairs.len());
             assert!(!curv.one_sided && curv.solves == 2, "{curv:?}");
             let (mut e_slope, mut e_curv, mut big_slope, mut big_curv): (Real, Real, Real, Real) =

@@ -18,7 +18,8 @@
 //! and its contacts between non-rattlers) is checked against the state's own; if the state
 //! behind fails (a change just passed, as right after a bracket), the one-sided difference
 //! of x₀, x₀ + δ·x′ and x₀ + 2δ·x′ (also O(δ²)) is taken; if that fails too, δ is divided by
-//! [`STEP_REDUCTION`], at most [`STEP_TRIES`] times.
+//! [`STEP_REDUCTION`], at most [`STEP_TRIES`] times. A displaced state whose response fails
+//! (not rigid to the solver) counts as one with another network.
 
 use std::collections::HashMap;
 
@@ -121,7 +122,8 @@ fn slopes(r: &Response, rate: Real) -> Slopes {
 /// predicted change is safe).
 ///
 /// [`GapCurvature::pairs`] is empty (and its step 0) if every step tried changes the network
-/// of a displaced state; an error if a displaced state's response fails.
+/// of a displaced state (a displaced state whose response fails, or whose box is invalid,
+/// counts as one).
 pub fn gap_curvature<P: PairPotential>(
     p: &Packing,
     pot: &P,
@@ -130,9 +132,9 @@ pub fn gap_curvature<P: PairPotential>(
     base: &Response,
     rate: &dyn Fn(&Cell) -> Real,
     step: Real,
-) -> Result<GapCurvature, ResponseError> {
+) -> GapCurvature {
     if !(step.is_finite() && step > 0.0) {
-        return Ok(GapCurvature::default());
+        return GapCurvature::default();
     }
     let rate0 = rate(&p.cell);
     let (e, v) = path_tangent(base, boundary);
@@ -144,19 +146,21 @@ pub fn gap_curvature<P: PairPotential>(
         let t = delta * rate0;
         // the response of the state displaced by k·δ along the tangent, if its network is
         // the state's own
-        let mut at = |k: Real| -> Result<Option<Slopes>, ResponseError> {
-            let q = displaced_along(p, e, &v, k * t)?;
+        let mut at = |k: Real| -> Option<Slopes> {
+            // an invalid displaced box (only for an absurd step) counts as another network
+            let q = displaced_along(p, e, &v, k * t).ok()?;
             solves += 1;
-            let r = linear_response_under(&q, pot, params, boundary)?;
-            Ok((network(&r) == own).then(|| slopes(&r, rate(&q.cell))))
+            // so does a displaced state that is not rigid to the solver
+            let r = linear_response_under(&q, pot, params, boundary).ok()?;
+            (network(&r) == own).then(|| slopes(&r, rate(&q.cell)))
         };
-        let Some(ahead) = at(1.0)? else {
+        let Some(ahead) = at(1.0) else {
             delta /= STEP_REDUCTION;
             continue;
         };
-        let (other, one_sided) = match at(-1.0)? {
+        let (other, one_sided) = match at(-1.0) {
             Some(behind) => (behind, false),
-            None => match at(2.0)? {
+            None => match at(2.0) {
                 Some(far) => (far, true),
                 None => {
                     delta /= STEP_REDUCTION;
@@ -177,15 +181,15 @@ pub fn gap_curvature<P: PairPotential>(
                 Some((*pair, [h, d0, curv]))
             })
             .collect();
-        return Ok(GapCurvature {
+        return GapCurvature {
             pairs,
             step: delta,
             one_sided,
             solves,
-        });
+        };
     }
-    Ok(GapCurvature {
+    GapCurvature {
         solves,
         ..Default::default()
-    })
+    }
 }

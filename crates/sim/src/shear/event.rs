@@ -14,6 +14,24 @@
 //! predicted change lies beyond the bound, the bound itself is probed first (it is no
 //! prediction of a change, only the point up to which nothing unlisted can close).
 //!
+//! **Second-order first prediction** ([`path_curvature`], [`predict_quadratic`]). The first
+//! prediction of each search (from its first relaxed state, which has no earlier state to
+//! re-predict with) is of second order: every listed gap's curvature d²h/dx² along the
+//! relaxed path comes from the linear responses of the two states displaced by
+//! ±[`CURVATURE_STEP`]·Δ along the path's tangent ([`gap_curvature`]: two response solves, no
+//! relaxation; one-sided, or with a smaller step, when a displaced state's network differs),
+//! and the prediction is the earliest first root of h + h′s + h″s²/2 over the pairs, up to
+//! [`QUADRATIC_RANGE`] times the linear distance and never beyond the completeness bound
+//! (without such a root, or without curvatures, the linear prediction stands). On the
+//! reference packings its error is typically 1e-4 of Δ (linear: 5e-3) and below 0.3 of its
+//! second-order correction (the distance to the same pair's linear root) in 95 % of the
+//! searches; its margin is that fraction ([`CORRECTION_MARGIN`]) of the correction, at least
+//! [`QUADRATIC_MARGIN`]·Δ, so that the approach probe lies about 0.99 of the way and the
+//! re-prediction from it closes the bracket with one below and one end probe in about three
+//! searches of four with a bracket (an error model c₃·Δ³ from the search's own history, as
+//! the linear one's, was measured and gave larger margins for no fewer second approaches).
+//! [`ProbeCounts::curvature_solves`] counts the extra solves.
+//!
 //! **Re-prediction from two states** ([`refine`]). Every relaxed state of the search also gives
 //! each listed network pair's gap h and its slope dh/dx along the relaxed path (the linear
 //! response is the path's tangent). From the second unchanged state of a search on, each pair
@@ -42,7 +60,9 @@
 //!   again from there.
 //!
 //! A search thus takes three probes when the first re-prediction is precise (approach, below,
-//! end), four when it needs a second approach.
+//! end), four when it needs a second approach. The second-order prediction's error (about
+//! 1e-4 of Δ) is far above the bracket tolerance (1e-6 of x), so the approach is never
+//! skipped in practice, though the rules above would allow it.
 //!
 //! **Fallbacks.** A probe that already shows a change closes a bracket with the last unchanged
 //! state. Inside it, the search takes (at most [`BRACKET_PREDICTIONS`] times) the root of a
@@ -70,8 +90,9 @@
 //! and with the same classification as the stepping search.
 //!
 //! **Where the relaxations go** (the reference packings, five changes each; `cargo test
-//! --profile ci -p jamkit-sim --test shear_event -- --nocapture` prints the table): about 3.5
-//! probes per change for the approach/below/end sequence, and about 2 per change for the one
+//! --profile ci -p jamkit-sim --test shear_event -- --nocapture` prints the table): about 3.2
+//! probes per change for the approach/below/end sequence (3.5 with a linear first
+//! prediction), and about 2 per change for the one
 //! search in ten whose change no prediction sees (a former rattler joining, a multi-contact
 //! rearrangement) and which is bisected like the stepping search; the start, G0 and modulus
 //! relaxations (1.4 per change) are the same in both searches. Every bracket that took
@@ -106,6 +127,17 @@ pub const BRACKET_PREDICTIONS: usize = 3;
 /// is at least this fraction of its distance: the re-prediction from the probe there, with
 /// the gaps of both states, is precise enough to bracket the change with two more probes.
 pub const LINEAR_MARGIN: Real = 0.2;
+/// The margin of a second-order prediction ([`predict_quadratic`], the first of each
+/// search) is at least this fraction of its distance.
+pub const QUADRATIC_MARGIN: Real = 0.01;
+/// The margin of a second-order prediction is at least this fraction of its second-order
+/// correction (the distance from the same pair's linear root): on the reference packings
+/// the error of the second-order root is below 0.3 of the correction in 95 % of searches.
+pub const CORRECTION_MARGIN: Real = 0.3;
+/// A second-order prediction is looked for up to this many times the distance of the linear
+/// one (and never beyond the completeness bound); without a root there, the linear
+/// prediction stands.
+pub const QUADRATIC_RANGE: Real = 2.0;
 
 /// What the linear response of a relaxed state says about the next change.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -479,6 +511,10 @@ pub struct ProbeCounts {
     pub unpredicted: [usize; 6],
     /// Their bisection probes, by class.
     pub unpredicted_bisections: [usize; 6],
+    /// Linear responses of displaced states for the second-order predictions
+    /// ([`path_curvature`]): no relaxations, two per second-order prediction (more when a
+    /// displaced state's network differs).
+    pub curvature_solves: usize,
 }
 
 impl ProbeCounts {
@@ -518,6 +554,7 @@ impl ProbeCounts {
             self.unpredicted_bisections[k] += o.unpredicted_bisections[k];
         }
         self.searches += o.searches;
+        self.curvature_solves += o.curvature_solves;
     }
 }
 
@@ -557,17 +594,17 @@ fn shear_per_gamma_of(path: &super::ShearPath, cell: &Cell) -> Real {
 pub const CURVATURE_STEP: Real = 1e-3;
 
 /// Every listed gap of the relaxed state `lo` on `path` to second order along the path:
-/// h, dh/dx and d²h/dx² per schedule unit ([`gap_curvature`] with dε_xy/dx =
-/// [`shear_per_gamma`]/scale at each box), from its linear response `r` (under the path's
-/// boundary, harmonic pairs) and the responses of two states displaced by ±`step`
-/// (schedule units) along the path's tangent.
+/// h, dh/dx and d²h/dx² per schedule unit ([`gap_curvature`] with dε_xy/dx = dε_xy/dγ/scale
+/// at each box: e^{2η}/scale under a free aspect, else 1/scale), from its linear response `r`
+/// (under the path's boundary, harmonic pairs) and the responses of two states displaced by
+/// ±`step` (schedule units) along the path's tangent.
 pub fn path_curvature(
     lo: &RelaxedState,
     path: &super::ShearPath,
     params: &ResponseParams,
     r: &Response,
     step: Real,
-) -> Result<GapCurvature, crate::response::ResponseError> {
+) -> GapCurvature {
     let rate = |c: &Cell| shear_per_gamma_of(path, c) / path.scale;
     gap_curvature(
         &lo.packing,
@@ -630,6 +667,8 @@ pub fn predict_quadratic(
 struct Made {
     from: Real,
     pred: Prediction,
+    /// Whether `pred` is second order (its error ∝ Δ³, not Δ²).
+    quadratic: bool,
 }
 
 /// The state of the event search across the searches of one run: its response settings and
@@ -668,7 +707,7 @@ impl EventSearch {
         }
     }
 
-    /// The estimated error of a prediction made at distance `delta` (schedule units).
+    /// The estimated error of a linear prediction made at distance `delta` (schedule units).
     fn error(&self, delta: Real) -> Real {
         match self.curvature.iter().copied().reduce(Real::max) {
             Some(c) => c * delta * delta,
@@ -676,23 +715,84 @@ impl EventSearch {
         }
     }
 
-    /// Predict from `lo`, counting failures as `None`.
+    /// The second-order prediction from `lo` (with its linear response `r` and its linear
+    /// prediction `lin`): the first root of the gaps' quadratics ([`predict_quadratic`]) up to
+    /// [`QUADRATIC_RANGE`] times the linear distance and the completeness bound `bound`
+    /// (schedule units), with the size of its second-order correction (schedule units: the
+    /// distance between the quadratic's root and the linear root of the same pair); `None`
+    /// if there is none or the curvature cannot be had.
+    fn second_order(
+        &mut self,
+        lo: &RelaxedState,
+        path: &super::ShearPath,
+        r: &Response,
+        lin: &Prediction,
+        bound: Real,
+    ) -> Option<(Prediction, Real)> {
+        let delta = lin.x - lo.x;
+        if !(delta > 0.0) {
+            return None;
+        }
+        let curv = path_curvature(lo, path, &self.response, r, CURVATURE_STEP * delta);
+        self.counts.curvature_solves += curv.solves;
+        if curv.pairs.is_empty() {
+            return None;
+        }
+        let limit = if lin.bounded {
+            delta
+        } else {
+            (QUADRATIC_RANGE * delta).min(bound - lo.x)
+        };
+        let (x, pair) = predict_quadratic(lo.x, &curv, limit)?;
+        // the second-order correction: the distance to the same pair's linear root (the
+        // whole distance if the pair does not close to first order)
+        let [h, d, _] = curv.pairs[&pair];
+        let linear_root = lo.x - h / d;
+        let correction = if linear_root > lo.x {
+            (linear_root - x).abs()
+        } else {
+            x - lo.x
+        };
+        Some((
+            Prediction {
+                x,
+                pair,
+                bounded: false,
+                error: None,
+            },
+            correction,
+        ))
+    }
+
+    /// Predict from `lo`, counting failures as `None`; to second order if `second` (and the
+    /// second-order prediction exists: then its correction's size is returned too).
     fn predict_from(
         &mut self,
         lo: &RelaxedState,
         path: &super::ShearPath,
-    ) -> (Option<Prediction>, Option<Sample>) {
+        second: bool,
+    ) -> (Option<Prediction>, Option<Sample>, Option<Real>) {
         self.predictions += 1;
         let boundary = path.params.boundary;
         let f = shear_per_gamma(path, lo);
-        let (p, sample) = match predict(lo, path.scale, &self.response, boundary, f) {
-            Ok((p, s)) => (p, Some(s)),
-            Err(_) => (None, None),
+        let r = linear_response_under(&lo.packing, &Harmonic::default(), &self.response, boundary);
+        let Ok(r) = r else {
+            self.failed += 1;
+            return (None, None, None);
         };
+        let (p, sample) = predict_with(&r, lo, path.scale, f);
         if p.is_none() {
             self.failed += 1;
         }
-        (p, sample)
+        let bound = lo.x + path.scale * r.make_search_bound / f;
+        let quadratic = match &p {
+            Some(lin) if second => self.second_order(lo, path, &r, lin, bound),
+            _ => None,
+        };
+        match quadratic {
+            Some((q, correction)) => (Some(q), Some(sample), Some(correction)),
+            None => (p, Some(sample), None),
+        }
     }
 
     /// The next probe from `lo` (and the bracket's upper end `hi`, once there is one).
@@ -702,6 +802,7 @@ impl EventSearch {
         lo: &RelaxedState,
         hi: Option<&RelaxedState>,
         pred: Option<&Prediction>,
+        quadratic: Option<Real>,
         predicted_run: usize,
     ) -> (Real, Purpose) {
         let sch = search.schedule;
@@ -733,7 +834,12 @@ impl EventSearch {
             let delta = p.x - lo.x;
             let margin = match p.error {
                 Some(e) => SAFETY * e,
-                None => (SAFETY * self.error(delta)).max(LINEAR_MARGIN * delta),
+                None => match quadratic {
+                    Some(correction) => {
+                        (CORRECTION_MARGIN * correction).max(QUADRATIC_MARGIN * delta)
+                    }
+                    None => (SAFETY * self.error(delta)).max(LINEAR_MARGIN * delta),
+                },
             };
             let end = lo.x * (1.0 + tol);
             if p.x + margin <= end {
@@ -770,6 +876,9 @@ impl EventSearch {
         let mut lo = last;
         let mut hi: Option<RelaxedState> = None;
         let mut pred: Option<Option<Prediction>> = None;
+        // the size of the second-order correction if `pred` is the second-order prediction
+        // (the first of the search)
+        let mut pred_quadratic: Option<Real> = None;
         let mut prev_sample: Option<Sample> = None;
         let mut lo_sample: Option<Sample> = None;
         let (mut predicted_run, mut in_bracket) = (0usize, 0usize);
@@ -806,11 +915,13 @@ impl EventSearch {
             }
             let allowed = hi.is_none() || in_bracket < BRACKET_PREDICTIONS;
             if pred.is_none() && allowed {
-                let (lin, sample) = self.predict_from(&lo, search.path);
+                let second = prev_sample.is_none();
+                let (lin, sample, quadratic) = self.predict_from(&lo, search.path, second);
                 let p = match (lin, &prev_sample, &sample) {
                     (Some(l), Some(a), Some(b)) => Some(refine(a, b, l)),
                     _ => lin,
                 };
+                pred_quadratic = quadratic;
                 if let (true, Some(smp)) = (start_lambda.is_nan(), &sample) {
                     start_lambda = smp.lambda;
                 }
@@ -818,9 +929,10 @@ impl EventSearch {
                 lo_sample = sample;
                 if let Some(p) = lin.filter(|p| !p.bounded) {
                     // the previous prediction of the same pair, from farther away
+                    // (linear predictions only: a second-order one's margin is its correction's)
                     if let Some(m) = made
                         .last()
-                        .filter(|m| !m.pred.bounded && m.pred.pair == p.pair)
+                        .filter(|m| !m.quadratic && !m.pred.bounded && m.pred.pair == p.pair)
                     {
                         let d = p.x - m.from;
                         if d > 0.0 {
@@ -830,6 +942,7 @@ impl EventSearch {
                     made.push(Made {
                         from: lo.x,
                         pred: p,
+                        quadratic: quadratic.is_some(),
                     });
                 }
                 pred = Some(p);
@@ -855,7 +968,14 @@ impl EventSearch {
             }
             let (mut x, mut purpose) = match close_at {
                 Some(x) => (x, Purpose::End),
-                None => self.next_probe(search, &lo, hi.as_ref(), current.as_ref(), predicted_run),
+                None => self.next_probe(
+                    search,
+                    &lo,
+                    hi.as_ref(),
+                    current.as_ref(),
+                    pred_quadratic.filter(|_| current == pred.flatten()),
+                    predicted_run,
+                ),
             };
             if let (Purpose::Bisect, Some(h)) = (purpose, &hi) {
                 let near = h.x / (1.0 + tol).sqrt();
@@ -922,7 +1042,8 @@ impl EventSearch {
             for m in &made {
                 let d = x_star - m.from;
                 let pair = m.pred.pair;
-                if d > 1e3 * tol * x_star && (c.made.contains(&pair) || c.broken.contains(&pair)) {
+                let took_part = c.made.contains(&pair) || c.broken.contains(&pair);
+                if !m.quadratic && d > 1e3 * tol * x_star && took_part {
                     self.observe((m.pred.x - x_star).abs() / (d * d));
                 }
             }

@@ -195,10 +195,11 @@ impl Breakdown {
         }
         let ratio = |a: Real, b: Real| a / b;
         out.push_str(&format!(
-            "  changes found: event {}, step {}; linear-response predictions per change (event) {:.2}\n",
+            "  changes found: event {}, step {}; linear-response predictions per change (event) {:.2}, curvature solves (responses of displaced states, no relaxations) {:.2}\n",
             self.changes[0],
             self.changes[1],
-            per(self.predictions, 0)
+            per(self.predictions, 0),
+            per(self.event.curvature_solves, 0)
         ));
         out.push_str(&format!(
             "  ratio step/event of relaxations per change: total {:.2}, search only {:.2}\n",
