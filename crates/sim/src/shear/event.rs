@@ -23,13 +23,14 @@
 //! and the prediction is the earliest first root of h + h′s + h″s²/2 over the pairs, up to
 //! [`QUADRATIC_RANGE`] times the linear distance and never beyond the completeness bound
 //! (without such a root, or without curvatures, the linear prediction stands). On the
-//! reference packings its error is typically 1e-4 of Δ (linear: 5e-3) and below 0.3 of its
-//! second-order correction (the distance to the same pair's linear root) in 95 % of the
-//! searches; its margin is that fraction ([`CORRECTION_MARGIN`]) of the correction, at least
-//! [`QUADRATIC_MARGIN`]·Δ, so that the approach probe lies about 0.99 of the way and the
-//! re-prediction from it closes the bracket with one below and one end probe in about three
-//! searches of four with a bracket (an error model c₃·Δ³ from the search's own history, as
-//! the linear one's, was measured and gave larger margins for no fewer second approaches).
+//! reference packings its error is a median 2e-4 of Δ (the linear one's 5e-3) and below 0.3
+//! of its second-order correction (the distance to the same pair's linear root) in 95 % of
+//! the searches; its margin is that fraction ([`CORRECTION_MARGIN`]) of the correction, at
+//! least [`QUADRATIC_MARGIN`]·Δ, so that the approach probe lies about 0.99 of the way and
+//! the re-prediction from it closes the bracket with one below and one end probe in seven
+//! searches of ten (an error model c₃·Δ³ from the search's own history, like the linear
+//! one's, was measured too: its margins were larger, its ratio lower — 4.05 against 4.13 on
+//! the reference packings, 3.99 against 4.05 on 20 created ones).
 //! [`ProbeCounts::curvature_solves`] counts the extra solves.
 //!
 //! **Re-prediction from two states** ([`refine`]). Every relaxed state of the search also gives
@@ -667,7 +668,7 @@ pub fn predict_quadratic(
 struct Made {
     from: Real,
     pred: Prediction,
-    /// Whether `pred` is second order (its error ∝ Δ³, not Δ²).
+    /// Whether `pred` is second order (then it does not feed the linear error model).
     quadratic: bool,
 }
 
