@@ -140,10 +140,10 @@ fn event_search_finds_the_stepping_searchs_changes_on_the_reference_packings() {
         explained.len() <= 2,
         "more differences than investigated: {explained:#?}"
     );
-    // measured: 4.13 (total, every relaxation of both runs; 5.08 search only) with the
+    // measured: 4.09 (total, every relaxation of both runs; 5.02 search only) with the
     // second-order first prediction of each search (3.77 and 4.52 with the linear one)
     assert!(
-        relax_step as Real >= 4.1 * relax_event as Real,
+        relax_step as Real >= 4.05 * relax_event as Real,
         "event search: {relax_event} relaxations, stepping {relax_step}"
     );
 }
@@ -256,7 +256,8 @@ fn free_box_gap_slopes_match_finite_differences_of_relaxed_states() {
 }
 
 /// The gap curvatures d²h/dx² of the event search's second-order prediction
-/// (`path_curvature`, from the responses of two states displaced along the path's tangent)
+/// (`path_curvature`, from the responses of states displaced along the path's tangent, by
+/// the central and by the forward difference)
 /// against finite differences of the gaps of three relaxed states at nearby strains, on
 /// created packings (N = 32 and 64, P0 = 1e-3 and 1e-5) at fixed area, fixed pressure and
 /// fixed shear stress (a free aspect, whose dε_xy/dx changes along the path):
@@ -265,7 +266,7 @@ fn free_box_gap_slopes_match_finite_differences_of_relaxed_states() {
 #[test]
 fn gap_curvatures_match_finite_differences_of_relaxed_states() {
     use jamkit_core::Harmonic;
-    use jamkit_sim::response::{linear_response_under, ResponseParams};
+    use jamkit_sim::response::{linear_response_under, Difference, ResponseParams};
     use jamkit_sim::shear::event::{path_curvature, predict, CURVATURE_STEP};
     use jamkit_sim::Boundary;
     for (n, p0, index) in [(32, 1e-3, 0), (64, 1e-5, 1), (64, 1e-3, 2), (32, 1e-5, 3)] {
@@ -309,38 +310,49 @@ fn gap_curvatures_match_finite_differences_of_relaxed_states() {
             let r = linear_response_under(&lo.packing, &Harmonic::default(), &rp, b).unwrap();
             let (next, _) = predict(&lo, per, &rp, b, f(&lo)).unwrap();
             let step = CURVATURE_STEP * (next.unwrap().x - x0);
-            let curv = path_curvature(&lo, &path, &rp, &r, step);
-            assert!(curv.pairs.len() > n, "{b}: {} pairs", curv.pairs.len());
-            assert!(!curv.one_sided && curv.solves == 2, "{curv:?}");
-            let (mut e_slope, mut e_curv, mut big_slope, mut big_curv): (Real, Real, Real, Real) =
-                (0.0, 0.0, 0.0, 0.0);
-            let (mut e_lin, mut e_quad): (Real, Real) = (0.0, 0.0);
-            for (&pair, &[h, d, c]) in &curv.pairs {
-                let (hm, h0, hp) = (
-                    gap_of(&minus.packing, pair),
-                    gap_of(&lo.packing, pair),
-                    gap_of(&plus.packing, pair),
-                );
-                assert!((h - h0).abs() < 1e-12, "{pair:?}: gap {h} vs {h0}");
-                let fd_slope = (hp - hm) / (2.0 * eta);
-                let fd_curv = (hp - 2.0 * h0 + hm) / (eta * eta);
-                e_slope = e_slope.max((d - fd_slope).abs());
-                e_curv = e_curv.max((c - fd_curv).abs());
-                big_slope = big_slope.max(fd_slope.abs());
-                big_curv = big_curv.max(fd_curv.abs());
-                for (s, hs) in [(-eta, hm), (eta, hp)] {
-                    e_lin = e_lin.max((h + d * s - hs).abs());
-                    e_quad = e_quad.max((h + d * s + 0.5 * c * s * s - hs).abs());
+            for diff in [Difference::Central, Difference::Forward] {
+                let curv = path_curvature(&lo, &path, &rp, &r, step, diff);
+                assert!(curv.pairs.len() > n, "{b}: {} pairs", curv.pairs.len());
+                let central = diff == Difference::Central;
+                assert_eq!(curv.one_sided, !central, "{diff:?}");
+                assert_eq!(curv.solves, if central { 2 } else { 1 }, "{diff:?}");
+                let (mut e_slope, mut e_curv, mut big_slope, mut big_curv): (
+                    Real,
+                    Real,
+                    Real,
+                    Real,
+                ) = (0.0, 0.0, 0.0, 0.0);
+                let (mut e_lin, mut e_quad): (Real, Real) = (0.0, 0.0);
+                for (&pair, &[h, d, c]) in &curv.pairs {
+                    let (hm, h0, hp) = (
+                        gap_of(&minus.packing, pair),
+                        gap_of(&lo.packing, pair),
+                        gap_of(&plus.packing, pair),
+                    );
+                    assert!((h - h0).abs() < 1e-12, "{pair:?}: gap {h} vs {h0}");
+                    let fd_slope = (hp - hm) / (2.0 * eta);
+                    let fd_curv = (hp - 2.0 * h0 + hm) / (eta * eta);
+                    e_slope = e_slope.max((d - fd_slope).abs());
+                    e_curv = e_curv.max((c - fd_curv).abs());
+                    big_slope = big_slope.max(fd_slope.abs());
+                    big_curv = big_curv.max(fd_curv.abs());
+                    for (s, hs) in [(-eta, hm), (eta, hp)] {
+                        e_lin = e_lin.max((h + d * s - hs).abs());
+                        e_quad = e_quad.max((h + d * s + 0.5 * c * s * s - hs).abs());
+                    }
                 }
+                let (rs, rc) = (e_slope / big_slope, e_curv / big_curv);
+                println!(
+                    "N {n} P0 {p0:.0e} {b} {diff:?}: distance {dist:.3e}, step {:.3e}; relative error slope {rs:.2e}, curvature {rc:.2e}; gap error at ±{eta:.2e}: linear {e_lin:.2e}, quadratic {e_quad:.2e}",
+                    curv.step
+                );
+                assert!(rs < 1e-2, "{b} {diff:?}: slopes off by {rs:.2e}");
+                assert!(rc < 5e-2, "{b} {diff:?}: curvatures off by {rc:.2e}");
+                assert!(
+                    e_quad < 0.2 * e_lin,
+                    "{b} {diff:?}: {e_quad:.2e} vs {e_lin:.2e}"
+                );
             }
-            let (rs, rc) = (e_slope / big_slope, e_curv / big_curv);
-            println!(
-                "N {n} P0 {p0:.0e} {b}: distance {dist:.3e}, step {:.3e}; relative error slope {rs:.2e}, curvature {rc:.2e}; gap error at ±{eta:.2e}: linear {e_lin:.2e}, quadratic {e_quad:.2e}",
-                curv.step
-            );
-            assert!(rs < 1e-2, "{b}: slopes off by {rs:.2e}");
-            assert!(rc < 5e-2, "{b}: curvatures off by {rc:.2e}");
-            assert!(e_quad < 0.2 * e_lin, "{b}: {e_quad:.2e} vs {e_lin:.2e}");
         }
     }
 }

@@ -18,7 +18,9 @@
 //! and its contacts between non-rattlers) is checked against the state's own; if the state
 //! behind fails (a change just passed, as right after a bracket), the one-sided difference
 //! of x₀, x₀ + δ·x′ and x₀ + 2δ·x′ (also O(δ²)) is taken; if that fails too, δ is divided by
-//! [`STEP_REDUCTION`], at most [`STEP_TRIES`] times. A displaced state whose response fails
+//! [`STEP_REDUCTION`], at most [`STEP_TRIES`] times. [`Difference::Forward`] takes the forward
+//! difference of x₀ and x₀ + δ·x′ alone: O(δ), one solve — enough for a prediction whose
+//! error is dominated by the truncation of the series at second order. A displaced state whose response fails
 //! (not rigid to the solver) counts as one with another network.
 
 use std::collections::HashMap;
@@ -35,6 +37,29 @@ pub const STEP_TRIES: usize = 3;
 /// Factor by which δ shrinks when a displaced state's network differs.
 pub const STEP_REDUCTION: Real = 8.0;
 
+/// Which difference of the displaced states' slopes [`gap_curvature`] takes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Difference {
+    /// Central, x₀ ± δ·x′: O(δ²), two solves (the one-sided three-point difference of x₀,
+    /// x₀ + δ·x′ and x₀ + 2δ·x′, also O(δ²), when the state behind has another network).
+    Central,
+    /// Forward, x₀ + δ·x′ only: O(δ) (relative error about δ over the distance on which the
+    /// curvature changes), one solve.
+    Forward,
+}
+
+/// The difference [`gap_curvature`] takes: its kind and its step δ (units of the path
+/// parameter x).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Differencing {
+    /// δ (units of x): small against the distance to the first change, large against the
+    /// round-off of the solves (a thousandth of the distance to the first predicted change is
+    /// safe).
+    pub step: Real,
+    /// Central or forward.
+    pub kind: Difference,
+}
+
 /// The gaps of one relaxed state to second order along its path.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct GapCurvature {
@@ -44,8 +69,8 @@ pub struct GapCurvature {
     pub pairs: HashMap<(u32, u32), [Real; 3]>,
     /// The step δ of the difference that was used (units of x; 0 if none kept the network).
     pub step: Real,
-    /// Whether the difference was one-sided (forward), the state behind having another
-    /// network.
+    /// Whether the difference was one-sided (forward): asked for, or the state behind had
+    /// another network.
     pub one_sided: bool,
     /// Linear responses computed for it (of displaced states; the state's own not counted).
     pub solves: usize,
@@ -117,9 +142,7 @@ fn slopes(r: &Response, rate: Real) -> Slopes {
 /// response `base` under `boundary` (from [`linear_response_under`] with the same `pot` and
 /// `params`). The path parameter x has dε_xy/dx = `rate(cell)` at a box `cell` (1/scale at
 /// fixed area; under a free aspect it changes with the box, which the difference takes into
-/// account). `step` is δ in units of x: small against the distance to the first change,
-/// large against round-off of the solves (a thousandth of the distance to the first
-/// predicted change is safe).
+/// account). `differencing` is the difference and its step δ (units of x).
 ///
 /// [`GapCurvature::pairs`] is empty (and its step 0) if every step tried changes the network
 /// of a displaced state (a displaced state whose response fails, or whose box is invalid,
@@ -131,8 +154,12 @@ pub fn gap_curvature<P: PairPotential>(
     boundary: Boundary,
     base: &Response,
     rate: &dyn Fn(&Cell) -> Real,
-    step: Real,
+    differencing: Differencing,
 ) -> GapCurvature {
+    let Differencing {
+        step,
+        kind: difference,
+    } = differencing;
     if !(step.is_finite() && step > 0.0) {
         return GapCurvature::default();
     }
@@ -158,25 +185,34 @@ pub fn gap_curvature<P: PairPotential>(
             delta /= STEP_REDUCTION;
             continue;
         };
-        let (other, one_sided) = match at(-1.0) {
-            Some(behind) => (behind, false),
-            None => match at(2.0) {
-                Some(far) => (far, true),
-                None => {
-                    delta /= STEP_REDUCTION;
-                    continue;
-                }
+        // the second state: behind (central), twice ahead (three-point), none (forward)
+        let (other, one_sided) = match difference {
+            Difference::Forward => (None, true),
+            Difference::Central => match at(-1.0) {
+                Some(behind) => (Some(behind), false),
+                None => match at(2.0) {
+                    Some(far) => (Some(far), true),
+                    None => {
+                        delta /= STEP_REDUCTION;
+                        continue;
+                    }
+                },
             },
         };
         let pairs = s0
             .iter()
             .filter_map(|(pair, &(h, d0))| {
                 let &(_, d1) = ahead.get(pair)?;
-                let &(_, d2) = other.get(pair)?;
-                let curv = if one_sided {
-                    (4.0 * d1 - 3.0 * d0 - d2) / (2.0 * delta)
-                } else {
-                    (d1 - d2) / (2.0 * delta)
+                let curv = match &other {
+                    None => (d1 - d0) / delta,
+                    Some(o) => {
+                        let &(_, d2) = o.get(pair)?;
+                        if one_sided {
+                            (4.0 * d1 - 3.0 * d0 - d2) / (2.0 * delta)
+                        } else {
+                            (d1 - d2) / (2.0 * delta)
+                        }
+                    }
                 };
                 Some((*pair, [h, d0, curv]))
             })

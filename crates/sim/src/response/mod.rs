@@ -92,7 +92,8 @@ mod refine;
 mod solve;
 
 pub use curvature::{
-    displaced_along, gap_curvature, path_tangent, GapCurvature, STEP_REDUCTION, STEP_TRIES,
+    displaced_along, gap_curvature, path_tangent, Difference, Differencing, GapCurvature,
+    STEP_REDUCTION, STEP_TRIES,
 };
 pub use free_box::box_shear_strain;
 pub use linear::{linear_response, linear_response_under};

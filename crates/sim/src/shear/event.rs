@@ -17,9 +17,10 @@
 //! **Second-order first prediction** ([`path_curvature`], [`predict_quadratic`]). The first
 //! prediction of each search (from its first relaxed state, which has no earlier state to
 //! re-predict with) is of second order: every listed gap's curvature d²h/dx² along the
-//! relaxed path comes from the linear responses of the two states displaced by
-//! ±[`CURVATURE_STEP`]·Δ along the path's tangent ([`gap_curvature`]: two response solves, no
-//! relaxation; one-sided, or with a smaller step, when a displaced state's network differs),
+//! relaxed path comes from the difference of the gap slopes of the state and of the state
+//! displaced by [`CURVATURE_STEP`]·Δ along the path's tangent ([`gap_curvature`] with
+//! [`CURVATURE_DIFFERENCE`], forward: one response solve, no relaxation; a smaller step when
+//! the displaced state's network differs),
 //! and the prediction is the earliest first root of h + h′s + h″s²/2 over the pairs, up to
 //! [`QUADRATIC_RANGE`] times the linear distance and never beyond the completeness bound
 //! (without such a root, or without curvatures, the linear prediction stands). On the
@@ -30,8 +31,10 @@
 //! the re-prediction from it closes the bracket with one below and one end probe in seven
 //! searches of ten (an error model c₃·Δ³ from the search's own history, like the linear
 //! one's, was measured too: its margins were larger, its ratio lower — 4.05 against 4.13 on
-//! the reference packings, 3.99 against 4.05 on 20 created ones).
-//! [`ProbeCounts::curvature_solves`] counts the extra solves.
+//! the reference packings, 3.99 against 4.05 on 20 created ones, both with the central
+//! difference). [`ProbeCounts::curvature_solves`] counts the extra solves: the central
+//! difference (two solves) gave the same ratios within noise (reference packings 4.13
+//! against 4.09, 20 created 4.05 and 4.05, 100 created 3.91 against 3.92).
 //!
 //! **Re-prediction from two states** ([`refine`]). Every relaxed state of the search also gives
 //! each listed network pair's gap h and its slope dh/dx along the relaxed path (the linear
@@ -108,7 +111,8 @@
 use super::{midpoint, Phase, RelaxedState, Search, SearchEnd, SearchMode, ShearParams};
 use crate::boundary::box_coords;
 use crate::response::{
-    gap_curvature, linear_response_under, GapCurvature, Response, ResponseParams,
+    gap_curvature, linear_response_under, Difference, Differencing, GapCurvature, Response,
+    ResponseParams,
 };
 use crate::Boundary;
 use jamkit_core::{Cell, Harmonic, Packing, Real};
@@ -513,8 +517,8 @@ pub struct ProbeCounts {
     /// Their bisection probes, by class.
     pub unpredicted_bisections: [usize; 6],
     /// Linear responses of displaced states for the second-order predictions
-    /// ([`path_curvature`]): no relaxations, two per second-order prediction (more when a
-    /// displaced state's network differs).
+    /// ([`path_curvature`]): no relaxations, one per second-order prediction with the
+    /// forward difference (more when a displaced state's network differs).
     pub curvature_solves: usize,
 }
 
@@ -594,17 +598,23 @@ fn shear_per_gamma_of(path: &super::ShearPath, cell: &Cell) -> Real {
 /// predicted change (or to the completeness bound, if nearer).
 pub const CURVATURE_STEP: Real = 1e-3;
 
+/// The difference the search's curvatures take: forward (one response solve; its O(δ) error,
+/// about 1e-3 of the curvature, moves the second-order root by far less than the series'
+/// truncation does).
+pub const CURVATURE_DIFFERENCE: Difference = Difference::Forward;
+
 /// Every listed gap of the relaxed state `lo` on `path` to second order along the path:
 /// h, dh/dx and d²h/dx² per schedule unit ([`gap_curvature`] with dε_xy/dx = dε_xy/dγ/scale
 /// at each box: e^{2η}/scale under a free aspect, else 1/scale), from its linear response `r`
-/// (under the path's boundary, harmonic pairs) and the responses of two states displaced by
-/// ±`step` (schedule units) along the path's tangent.
+/// (under the path's boundary, harmonic pairs) and the responses of the states displaced by
+/// `step` (schedule units) along the path's tangent for `difference`.
 pub fn path_curvature(
     lo: &RelaxedState,
     path: &super::ShearPath,
     params: &ResponseParams,
     r: &Response,
     step: Real,
+    difference: Difference,
 ) -> GapCurvature {
     let rate = |c: &Cell| shear_per_gamma_of(path, c) / path.scale;
     gap_curvature(
@@ -614,7 +624,10 @@ pub fn path_curvature(
         path.params.boundary,
         r,
         &rate,
-        step,
+        Differencing {
+            step,
+            kind: difference,
+        },
     )
 }
 
@@ -734,7 +747,8 @@ impl EventSearch {
         if !(delta > 0.0) {
             return None;
         }
-        let curv = path_curvature(lo, path, &self.response, r, CURVATURE_STEP * delta);
+        let step = CURVATURE_STEP * delta;
+        let curv = path_curvature(lo, path, &self.response, r, step, CURVATURE_DIFFERENCE);
         self.counts.curvature_solves += curv.solves;
         if curv.pairs.is_empty() {
             return None;
