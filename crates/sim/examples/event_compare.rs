@@ -25,6 +25,22 @@
 //! search jumped onto the other branch) or, at N 128 P0 1e-5 #0, the same bracket landing on
 //! another state after a loss of rigidity; the fixed-pressure differences are the same five.
 //!
+//! At fixed area (issue 11), the second-order first prediction of each search (event.rs:
+//! the gaps' curvatures from the forward difference of the linear response along the path's
+//! tangent, one response solve per search), against the linear one before it (1b9f534),
+//! `--count 100 --changes 10` and `--count 20`:
+//!
+//! | members | agree, linear | agree, second order | ratio, linear | ratio, second order |
+//! |---|---|---|---|---|
+//! | 100 | 892/901 | 890/899 | 3.78 (4.43) | 3.92 (4.63) |
+//! | 20 | 180/181 | 180/181 | 3.90 (4.60) | 4.05 (4.82) |
+//!
+//! Per change (100 members): approach probes 1.42 → 1.23, searches' relaxations 5.20 → 4.97,
+//! 1.00 curvature solve (a response of a displaced state, no relaxation); the ten differences
+//! are the same kinds as before (nine of them the same members; N 128 P0 1e-6 #1 change 8 is
+//! new, the same bracket landing on another state, and N 256 P0 1e-6 #0 is gone). The central
+//! difference (two solves) gave 897/905 and 3.91 (4.62).
+//!
 //! `--count` members in all, spread round-robin over the (N, P0) grid. Prints one line per
 //! member, one per difference with its diagnosis, and the totals: changes compared and
 //! agreeing, relaxations per change of each search and their ratio, wall time of each.
