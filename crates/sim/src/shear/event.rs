@@ -14,8 +14,8 @@
 //! predicted change lies beyond the bound, the bound itself is probed first (it is no
 //! prediction of a change, only the point up to which nothing unlisted can close).
 //!
-//! **Second-order first prediction** ([`path_curvature`], [`predict_quadratic`]). The first
-//! prediction of each search (from its first relaxed state, which has no earlier state to
+//! **Second-order first prediction** ([`path_curvature`], [`predict_quadratic`]; at fixed
+//! area, see below). The first prediction of each search (from its first relaxed state, which has no earlier state to
 //! re-predict with) is of second order: every listed gap's curvature d²h/dx² along the
 //! relaxed path comes from the difference of the gap slopes of the state and of the state
 //! displaced by [`CURVATURE_STEP`]·Δ along the path's tangent ([`gap_curvature`] with
@@ -35,6 +35,12 @@
 //! difference). [`ProbeCounts::curvature_solves`] counts the extra solves: the central
 //! difference (two solves) gave the same ratios within noise (reference packings 4.13
 //! against 4.09, 20 created 4.05 and 4.05, 100 created 3.91 against 3.92).
+//!
+//! At fixed area only: under a free box (fixed pressure, 20 created packings) the approach
+//! probes fell as at fixed area (1.36 → 1.25 per change) but the brackets dropped after a
+//! long jump onto another branch rose more (19 → 28 searches, their bisections 1.17 → 1.44
+//! per change), and the ratio fell from 3.11 to 2.93; free boxes keep the linear first
+//! prediction.
 //!
 //! **Re-prediction from two states** ([`refine`]). Every relaxed state of the search also gives
 //! each listed network pair's gap h and its slope dh/dx along the relaxed path (the linear
@@ -930,7 +936,9 @@ impl EventSearch {
             }
             let allowed = hi.is_none() || in_bracket < BRACKET_PREDICTIONS;
             if pred.is_none() && allowed {
-                let second = prev_sample.is_none();
+                // second order at fixed area only (module docs: under a free box the
+                // closer approach lands on other branches more often than it saves)
+                let second = prev_sample.is_none() && search.path.params.boundary.free_dofs() == 0;
                 let (lin, sample, quadratic) = self.predict_from(&lo, search.path, second);
                 let p = match (lin, &prev_sample, &sample) {
                     (Some(l), Some(a), Some(b)) => Some(refine(a, b, l)),
