@@ -14,6 +14,34 @@
 //! predicted change lies beyond the bound, the bound itself is probed first (it is no
 //! prediction of a change, only the point up to which nothing unlisted can close).
 //!
+//! **Second-order first prediction** ([`path_curvature`], [`predict_quadratic`]; at fixed
+//! area, see below). The first prediction of each search (from its first relaxed state, which has no earlier state to
+//! re-predict with) is of second order: every listed gap's curvature d²h/dx² along the
+//! relaxed path comes from the difference of the gap slopes of the state and of the state
+//! displaced by [`CURVATURE_STEP`]·Δ along the path's tangent ([`gap_curvature`] with
+//! [`CURVATURE_DIFFERENCE`], forward: one response solve, no relaxation; a smaller step when
+//! the displaced state's network differs),
+//! and the prediction is the earliest first root of h + h′s + h″s²/2 over the pairs, up to
+//! [`QUADRATIC_RANGE`] times the linear distance and never beyond the completeness bound
+//! (without such a root, or without curvatures, the linear prediction stands). On the
+//! reference packings its error is a median 2e-4 of Δ (the linear one's 5e-3) and below 0.3
+//! of its second-order correction (the distance to the same pair's linear root) in 95 % of
+//! the searches; its margin is that fraction ([`CORRECTION_MARGIN`]) of the correction, at
+//! least [`QUADRATIC_MARGIN`]·Δ, so that the approach probe lies about 0.99 of the way and
+//! the re-prediction from it closes the bracket with one below and one end probe in seven
+//! searches of ten (an error model c₃·Δ³ from the search's own history, like the linear
+//! one's, was measured too: its margins were larger, its ratio lower — 4.05 against 4.13 on
+//! the reference packings, 3.99 against 4.05 on 20 created ones, both with the central
+//! difference). [`ProbeCounts::curvature_solves`] counts the extra solves: the central
+//! difference (two solves) gave the same ratios within noise (reference packings 4.13
+//! against 4.09, 20 created 4.05 and 4.05, 100 created 3.91 against 3.92).
+//!
+//! At fixed area only: under a free box (fixed pressure, 20 created packings) the approach
+//! probes fell as at fixed area (1.36 → 1.25 per change) but the brackets dropped after a
+//! long jump onto another branch rose more (19 → 28 searches, their bisections 1.17 → 1.44
+//! per change), and the ratio fell from 3.11 to 2.93; free boxes keep the linear first
+//! prediction.
+//!
 //! **Re-prediction from two states** ([`refine`]). Every relaxed state of the search also gives
 //! each listed network pair's gap h and its slope dh/dx along the relaxed path (the linear
 //! response is the path's tangent). From the second unchanged state of a search on, each pair
@@ -55,7 +83,9 @@
 //!   again from there.
 //!
 //! A search thus takes three probes when the first re-prediction is precise (approach, below,
-//! end), four when it needs a second approach.
+//! end), four when it needs a second approach. The second-order prediction's error (about
+//! 1e-4 of Δ) is far above the bracket tolerance (1e-6 of x), so the approach is never
+//! skipped in practice, though the rules above would allow it.
 //!
 //! **Fallbacks.** A probe that already shows a change closes a bracket with the last unchanged
 //! state. Inside it, the search takes (at most [`BRACKET_PREDICTIONS`] times) the root of a
@@ -83,12 +113,13 @@
 //! and with the same classification as the stepping search.
 //!
 //! **Where the relaxations go** (the reference packings, five changes each; `cargo test
-//! --profile ci -p jamkit-sim --test shear_event -- --nocapture` prints the table): about 3.5
-//! probes per change for the approach/below/end sequence, and about 0.5 per change for the
-//! searches whose change no prediction sees (a multi-contact rearrangement, a loss of
-//! stability, a bracket dropped) and which are bisected like the stepping
-//! search; the start, G0 and modulus relaxations (1.4 per change) are the same in both
-//! searches. Every bracket that took bisection probes is classified ([`Unpredicted`], counted
+//! --profile ci -p jamkit-sim --test shear_event -- --nocapture` prints the table): about 3.2
+//! probes per change for the approach/below/end sequence (3.5 with a linear first
+//! prediction), and about 0.5 per change for the searches whose change no prediction sees (a
+//! multi-contact rearrangement, a loss of stability, a bracket dropped) and which are bisected
+//! like the stepping search; the start and G0 relaxations (0.4 per change) are the same in
+//! both searches, and the event search takes no modulus probe (the stepping search's 1 per
+//! change). Every bracket that took bisection probes is classified ([`Unpredicted`], counted
 //! in [`ProbeCounts::unpredicted`]): on the reference packings and on 20 created ones, before
 //! the creep probe about half of the bisections went to former rattlers joining and nearly as
 //! many to brackets that were dropped (a long jump that the path from closer below does not
@@ -101,9 +132,12 @@
 use super::cage::{self, ClusterCage};
 use super::{midpoint, Phase, RelaxedState, Search, SearchEnd, SearchMode, ShearParams};
 use crate::boundary::box_coords;
-use crate::response::{linear_response_under, Response, ResponseParams};
+use crate::response::{
+    gap_curvature, linear_response_under, Difference, Differencing, GapCurvature, Response,
+    ResponseParams,
+};
 use crate::Boundary;
-use jamkit_core::{Packing, Potential, Real};
+use jamkit_core::{Cell, Packing, Potential, Real};
 use std::collections::HashMap;
 
 /// The relative error assumed for a prediction before any has been checked.
@@ -114,12 +148,26 @@ pub const SAFETY: Real = 2.0;
 pub const HISTORY: usize = 3;
 /// Predicted probes allowed in one search before a stepping step is taken instead.
 pub const MAX_PREDICTED: usize = 12;
-/// Predicted probes allowed inside one bracket before plain bisection takes over.
-pub const BRACKET_PREDICTIONS: usize = 3;
+/// Predicted probes allowed inside one bracket before plain bisection takes over (5: with 3,
+/// N16~P1e-3~0007's third search, a former rattler joining inside a bracket left by an
+/// overshooting approach, ran out of them just when the cage's root was precise to 5e-9 and
+/// bisected the bracket in 18 probes; on the reference packings 5.69× → 5.82×).
+pub const BRACKET_PREDICTIONS: usize = 5;
 /// The margin of a linear prediction (one made without an earlier state of the same search)
 /// is at least this fraction of its distance: the re-prediction from the probe there, with
 /// the gaps of both states, is precise enough to bracket the change with two more probes.
 pub const LINEAR_MARGIN: Real = 0.2;
+/// The margin of a second-order prediction ([`predict_quadratic`], the first of each
+/// search) is at least this fraction of its distance.
+pub const QUADRATIC_MARGIN: Real = 0.01;
+/// The margin of a second-order prediction is at least this fraction of its second-order
+/// correction (the distance from the same pair's linear root): on the reference packings
+/// the error of the second-order root is below 0.3 of the correction in 95 % of searches.
+pub const CORRECTION_MARGIN: Real = 0.3;
+/// A second-order prediction is looked for up to this many times the distance of the linear
+/// one (and never beyond the completeness bound); without a root there, the linear
+/// prediction stands.
+pub const QUADRATIC_RANGE: Real = 2.0;
 
 /// What the linear response of a relaxed state says about the next change.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -176,6 +224,18 @@ pub fn predict(
     shear_per_gamma: Real,
 ) -> Result<(Option<Prediction>, Sample), crate::response::ResponseError> {
     let r: Response = linear_response_under(&lo.packing, pot, params, boundary)?;
+    Ok(predict_with(&r, lo, scale, pot, boundary, shear_per_gamma))
+}
+
+/// [`predict`] from the linear response `r` of `lo`.
+fn predict_with(
+    r: &Response,
+    lo: &RelaxedState,
+    scale: Real,
+    pot: &Potential,
+    boundary: Boundary,
+    shear_per_gamma: Real,
+) -> (Option<Prediction>, Sample) {
     // per unit γ: strains of ε_xy divide by dε_xy/dγ, slopes multiply (exact at 1)
     let f = shear_per_gamma;
     let bound = r.make_search_bound / f;
@@ -200,8 +260,8 @@ pub fn predict(
             })
             .min_by(|a, b| a.strain.total_cmp(&b.strain))
     };
-    let cages = cage::cages(&lo.packing, &r, boundary);
-    let clusters = cage::cluster_cages(&lo.packing, &r, boundary, &cages);
+    let cages = cage::cages(&lo.packing, r, boundary);
+    let clusters = cage::cluster_cages(&lo.packing, r, boundary, &cages);
     let first = first
         .filter(|e| e.strain.is_finite() && e.strain > 0.0)
         .map(|e| (e.strain, e.pair));
@@ -245,7 +305,7 @@ pub fn predict(
     }
     let lambda = r.lambda_min / r.lambda_max_bound;
     let modulus = r.shear_modulus(boundary) * f;
-    Ok((
+    (
         pred.map(|(dg, [i, j], bounded)| Prediction {
             x: lo.x + scale * dg,
             pair: (i, j),
@@ -260,7 +320,7 @@ pub fn predict(
             lambda,
             modulus,
         },
-    ))
+    )
 }
 
 /// A pair's gap h (R_s) and its slope d (per schedule unit) as the search follows them, for a
@@ -601,6 +661,10 @@ pub struct ProbeCounts {
     pub unpredicted: [usize; 6],
     /// Their bisection probes, by class.
     pub unpredicted_bisections: [usize; 6],
+    /// Linear responses of displaced states for the second-order predictions
+    /// ([`path_curvature`]): no relaxations, one per second-order prediction with the
+    /// forward difference (more when a displaced state's network differs).
+    pub curvature_solves: usize,
 }
 
 impl ProbeCounts {
@@ -640,6 +704,7 @@ impl ProbeCounts {
             self.unpredicted_bisections[k] += o.unpredicted_bisections[k];
         }
         self.searches += o.searches;
+        self.curvature_solves += o.curvature_solves;
     }
 }
 
@@ -662,11 +727,110 @@ impl Purpose {
 /// dε_xy/dγ of the box of `lo` on `path`: e^{2η} when the aspect is free (the box
 /// s·D(η)·S(γ)·h₀ of [`crate::boundary`]), else exactly 1.
 fn shear_per_gamma(path: &super::ShearPath, lo: &RelaxedState) -> Real {
+    shear_per_gamma_of(path, &lo.packing.cell)
+}
+
+/// dε_xy/dγ of a box `cell` on `path` (as [`shear_per_gamma`]).
+fn shear_per_gamma_of(path: &super::ShearPath, cell: &Cell) -> Real {
     if path.params.boundary.free_aspect() {
-        (2.0 * box_coords(&path.cell0, &lo.packing.cell).eta).exp()
+        (2.0 * box_coords(&path.cell0, cell).eta).exp()
     } else {
         1.0
     }
+}
+
+/// The distance δ of [`gap_curvature`]'s difference, in units of the distance to the first
+/// predicted change (or to the completeness bound, if nearer).
+pub const CURVATURE_STEP: Real = 1e-3;
+
+/// The difference the search's curvatures take: forward (one response solve; its O(δ) error,
+/// about 1e-3 of the curvature, moves the second-order root by far less than the series'
+/// truncation does).
+pub const CURVATURE_DIFFERENCE: Difference = Difference::Forward;
+
+/// Every listed gap of the relaxed state `lo` on `path` to second order along the path:
+/// h, dh/dx and d²h/dx² per schedule unit ([`gap_curvature`] with dε_xy/dx = dε_xy/dγ/scale
+/// at each box: e^{2η}/scale under a free aspect, else 1/scale), from its linear response `r`
+/// (under the path's boundary, harmonic pairs) and the responses of the states displaced by
+/// `step` (schedule units) along the path's tangent for `difference`.
+pub fn path_curvature(
+    lo: &RelaxedState,
+    path: &super::ShearPath,
+    params: &ResponseParams,
+    r: &Response,
+    step: Real,
+    difference: Difference,
+) -> GapCurvature {
+    let rate = |c: &Cell| shear_per_gamma_of(path, c) / path.scale;
+    gap_curvature(
+        &lo.packing,
+        &path.params.potential,
+        params,
+        path.params.boundary,
+        r,
+        &rate,
+        Differencing {
+            step,
+            kind: difference,
+        },
+    )
+}
+
+/// The first root s > 0 of h + d·s + c·s²/2 (a sign change from h's), if any, up to `limit`.
+fn first_root_quadratic(h: Real, d: Real, c: Real, limit: Real) -> Option<Real> {
+    let a = 0.5 * c;
+    // roots of a·s² + d·s + h, in the stable form
+    let roots: Vec<Real> = if a == 0.0 || (a.abs() * limit * limit) < 1e-12 * d.abs() * limit {
+        if d == 0.0 {
+            vec![]
+        } else {
+            vec![-h / d]
+        }
+    } else {
+        let disc = d * d - 4.0 * a * h;
+        if disc <= 0.0 {
+            vec![]
+        } else {
+            let q = -0.5 * (d + d.signum() * disc.sqrt());
+            let q = if q == 0.0 { -0.5 * disc.sqrt() } else { q };
+            vec![q / a, h / q]
+        }
+    };
+    roots
+        .into_iter()
+        .filter(|&s| s.is_finite() && s > 0.0 && s <= limit)
+        .reduce(Real::min)
+}
+
+/// The quadratic prediction from `lo` (at `lo_x`): the earliest first root over the pairs of
+/// `curv` of h + h′s + h″s²/2, up to `limit` beyond `lo_x` (schedule units), with its pair.
+pub fn predict_quadratic(
+    lo_x: Real,
+    curv: &GapCurvature,
+    limit: Real,
+) -> Option<(Real, (u32, u32))> {
+    let mut best: Option<(Real, (u32, u32))> = None;
+    for (&pair, &[h, d, c]) in &curv.pairs {
+        let lim = best.map_or(limit, |(s, _)| s);
+        if let Some(s) = first_root_quadratic(h, d, c, lim) {
+            if best.is_none_or(|(b, q)| s < b || (s == b && pair < q)) {
+                best = Some((s, pair));
+            }
+        }
+    }
+    best.map(|(s, pair)| (lo_x + s, pair))
+}
+
+/// What [`EventSearch::predict_from`] gives: the prediction, the sample of the state, and the
+/// size of the second-order correction if the prediction is second order.
+type Predicted = (Option<Prediction>, Option<Sample>, Option<Real>);
+
+/// Whether the first prediction of a search on `path` is second order: at fixed area with the
+/// harmonic potential (module docs: under a free box the closer approach lands on other
+/// branches more often than it saves; the curvatures are of the gaps, not of the Hertzian
+/// contacts' forces the search follows).
+fn second_order_under(path: &super::ShearPath) -> bool {
+    path.params.boundary.free_dofs() == 0 && path.params.potential == Potential::Harmonic
 }
 
 /// A prediction made during the current search, kept to learn the error model.
@@ -674,6 +838,8 @@ fn shear_per_gamma(path: &super::ShearPath, lo: &RelaxedState) -> Real {
 struct Made {
     from: Real,
     pred: Prediction,
+    /// Whether `pred` is second order (then it does not feed the linear error model).
+    quadratic: bool,
 }
 
 /// The state of the event search across the searches of one run: its response settings and
@@ -691,7 +857,7 @@ pub struct EventSearch {
     /// The prediction made from the state just after the last change (for its modulus), kept
     /// for the first prediction of the next search, which starts there: its strain, the
     /// prediction and the sample.
-    ahead: Option<(Real, Option<Prediction>, Option<Sample>)>,
+    ahead: Option<(Real, Predicted)>,
 }
 
 impl EventSearch {
@@ -719,9 +885,9 @@ impl EventSearch {
         hi: &RelaxedState,
         path: &super::ShearPath,
     ) -> Option<Real> {
-        let (p, sample) = self.predict_from(hi, path);
-        let modulus = sample.as_ref().map(|s| s.modulus);
-        self.ahead = Some((hi.x, p, sample));
+        let made = self.predict_from(hi, path, second_order_under(path));
+        let modulus = made.1.as_ref().map(|s| s.modulus);
+        self.ahead = Some((hi.x, made));
         modulus
     }
 
@@ -734,7 +900,7 @@ impl EventSearch {
         }
     }
 
-    /// The estimated error of a prediction made at distance `delta` (schedule units).
+    /// The estimated error of a linear prediction made at distance `delta` (schedule units).
     fn error(&self, delta: Real) -> Real {
         match self.curvature.iter().copied().reduce(Real::max) {
             Some(c) => c * delta * delta,
@@ -742,36 +908,112 @@ impl EventSearch {
         }
     }
 
-    /// Predict from `lo`, counting failures as `None` (the prediction [`Self::modulus_after`]
-    /// kept, if it was made from `lo`).
+    /// The second-order prediction from `lo` (with its linear response `r` and its linear
+    /// prediction `lin`): the first root of the gaps' quadratics ([`predict_quadratic`]) up to
+    /// [`QUADRATIC_RANGE`] times the linear distance and the completeness bound `bound`
+    /// (schedule units), with the size of its second-order correction (schedule units: the
+    /// distance between the quadratic's root and the linear root of the same pair); `None`
+    /// if there is none or the curvature cannot be had.
+    fn second_order(
+        &mut self,
+        lo: &RelaxedState,
+        path: &super::ShearPath,
+        r: &Response,
+        lin: &Prediction,
+        bound: Real,
+    ) -> Option<(Prediction, Real)> {
+        let delta = lin.x - lo.x;
+        if !(delta > 0.0) {
+            return None;
+        }
+        let step = CURVATURE_STEP * delta;
+        let curv = path_curvature(lo, path, &self.response, r, step, CURVATURE_DIFFERENCE);
+        self.counts.curvature_solves += curv.solves;
+        if curv.pairs.is_empty() {
+            return None;
+        }
+        let limit = if lin.bounded {
+            delta
+        } else {
+            (QUADRATIC_RANGE * delta).min(bound - lo.x)
+        };
+        let (x, pair) = predict_quadratic(lo.x, &curv, limit)?;
+        // the second-order correction: the distance to the same pair's linear root (the
+        // whole distance if the pair does not close to first order)
+        let [h, d, _] = curv.pairs[&pair];
+        let linear_root = lo.x - h / d;
+        let correction = if linear_root > lo.x {
+            (linear_root - x).abs()
+        } else {
+            x - lo.x
+        };
+        Some((
+            Prediction {
+                x,
+                pair,
+                bounded: false,
+                error: None,
+            },
+            correction,
+        ))
+    }
+
+    /// Predict from `lo`, counting failures as `None`; to second order if `second` (and the
+    /// second-order prediction exists: then its correction's size is returned too). The
+    /// prediction [`Self::modulus_after`] kept is returned if it was made from `lo`.
     fn predict_from(
         &mut self,
         lo: &RelaxedState,
         path: &super::ShearPath,
-    ) -> (Option<Prediction>, Option<Sample>) {
-        if let Some((x, p, sample)) = self.ahead.take() {
+        second: bool,
+    ) -> Predicted {
+        if let Some((x, made)) = self.ahead.take() {
             if x == lo.x {
-                return (p, sample);
+                return made;
             }
         }
         self.predictions += 1;
         let boundary = path.params.boundary;
         let f = shear_per_gamma(path, lo);
-        let (p, sample) = match predict(
-            lo,
-            path.scale,
-            &path.params.potential,
-            &self.response,
-            boundary,
-            f,
-        ) {
-            Ok((p, s)) => (p, Some(s)),
-            Err(_) => (None, None),
+        let pot = &path.params.potential;
+        let r = linear_response_under(&lo.packing, pot, &self.response, boundary);
+        let Ok(r) = r else {
+            self.failed += 1;
+            return (None, None, None);
         };
+        let (p, sample) = predict_with(&r, lo, path.scale, pot, boundary, f);
         if p.is_none() {
             self.failed += 1;
         }
-        (p, sample)
+        let bound = lo.x + path.scale * r.make_search_bound / f;
+        // the curvatures cover the listed pairs, not the rattlers' cages: a cage predicted
+        // first keeps its linear prediction, and one that closes (to first order) before a
+        // pair's second-order root is predicted instead of it
+        let quadratic = match &p {
+            Some(lin) if second && lin.pair.0 != lin.pair.1 => {
+                self.second_order(lo, path, &r, lin, bound)
+            }
+            _ => None,
+        };
+        let cage_first = sample
+            .gaps
+            .iter()
+            .filter(|(k, &(h, d))| k.0 == k.1 && h > 0.0 && d < 0.0)
+            .map(|(&k, &(h, d))| (lo.x - h / d, k))
+            .min_by(|a, b| a.0.total_cmp(&b.0));
+        match (quadratic, cage_first) {
+            (Some((q, _)), Some((x, pair))) if x < q.x => {
+                let cage = Prediction {
+                    x,
+                    pair,
+                    bounded: false,
+                    error: None,
+                };
+                (Some(cage), Some(sample), None)
+            }
+            (Some((q, correction)), _) => (Some(q), Some(sample), Some(correction)),
+            (None, _) => (p, Some(sample), None),
+        }
     }
 
     /// The next probe from `lo` (and the bracket's upper end `hi`, once there is one).
@@ -781,6 +1023,7 @@ impl EventSearch {
         lo: &RelaxedState,
         hi: Option<&RelaxedState>,
         pred: Option<&Prediction>,
+        quadratic: Option<Real>,
         predicted_run: usize,
     ) -> (Real, Purpose) {
         let sch = search.schedule;
@@ -812,7 +1055,12 @@ impl EventSearch {
             let delta = p.x - lo.x;
             let margin = match p.error {
                 Some(e) => SAFETY * e,
-                None => (SAFETY * self.error(delta)).max(LINEAR_MARGIN * delta),
+                None => match quadratic {
+                    Some(correction) => {
+                        (CORRECTION_MARGIN * correction).max(QUADRATIC_MARGIN * delta)
+                    }
+                    None => (SAFETY * self.error(delta)).max(LINEAR_MARGIN * delta),
+                },
             };
             let end = lo.x * (1.0 + tol);
             if p.x + margin <= end {
@@ -850,6 +1098,9 @@ impl EventSearch {
         let mut lo = last;
         let mut hi: Option<RelaxedState> = None;
         let mut pred: Option<Option<Prediction>> = None;
+        // the size of the second-order correction if `pred` is the second-order prediction
+        // (the first of the search)
+        let mut pred_quadratic: Option<Real> = None;
         let mut prev_sample: Option<Sample> = None;
         let mut lo_sample: Option<Sample> = None;
         let (mut predicted_run, mut in_bracket) = (0usize, 0usize);
@@ -886,11 +1137,15 @@ impl EventSearch {
             }
             let allowed = hi.is_none() || in_bracket < BRACKET_PREDICTIONS;
             if pred.is_none() && allowed {
-                let (lin, sample) = self.predict_from(&lo, search.path);
+                // second order at fixed area only (module docs: under a free box the
+                // closer approach lands on other branches more often than it saves)
+                let second = prev_sample.is_none() && second_order_under(search.path);
+                let (lin, sample, quadratic) = self.predict_from(&lo, search.path, second);
                 let p = match (lin, &prev_sample, &sample) {
                     (Some(l), Some(a), Some(b)) => Some(refine(a, b, l)),
                     _ => lin,
                 };
+                pred_quadratic = quadratic;
                 if let (true, Some(smp)) = (start_lambda.is_nan(), &sample) {
                     start_lambda = smp.lambda;
                 }
@@ -898,9 +1153,10 @@ impl EventSearch {
                 lo_sample = sample;
                 if let Some(p) = lin.filter(|p| !p.bounded) {
                     // the previous prediction of the same pair, from farther away
+                    // (linear predictions only: a second-order one's margin is its correction's)
                     if let Some(m) = made
                         .last()
-                        .filter(|m| !m.pred.bounded && m.pred.pair == p.pair)
+                        .filter(|m| !m.quadratic && !m.pred.bounded && m.pred.pair == p.pair)
                     {
                         let d = p.x - m.from;
                         if d > 0.0 {
@@ -910,6 +1166,7 @@ impl EventSearch {
                     made.push(Made {
                         from: lo.x,
                         pred: p,
+                        quadratic: quadratic.is_some(),
                     });
                 }
                 pred = Some(p);
@@ -935,7 +1192,14 @@ impl EventSearch {
             }
             let (mut x, mut purpose) = match close_at {
                 Some(x) => (x, Purpose::End),
-                None => self.next_probe(search, &lo, hi.as_ref(), current.as_ref(), predicted_run),
+                None => self.next_probe(
+                    search,
+                    &lo,
+                    hi.as_ref(),
+                    current.as_ref(),
+                    pred_quadratic.filter(|_| current == pred.flatten()),
+                    predicted_run,
+                ),
             };
             if let (Purpose::Bisect, Some(h)) = (purpose, &hi) {
                 let near = h.x / (1.0 + tol).sqrt();
@@ -1003,7 +1267,7 @@ impl EventSearch {
             for m in &made {
                 let d = x_star - m.from;
                 let pair = m.pred.pair;
-                if d > 1e3 * tol * x_star && changed.contains(&pair) {
+                if !m.quadratic && d > 1e3 * tol * x_star && changed.contains(&pair) {
                     self.observe((m.pred.x - x_star).abs() / (d * d));
                 }
             }
