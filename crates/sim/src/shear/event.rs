@@ -14,6 +14,18 @@
 //! predicted change lies beyond the bound, the bound itself is probed first (it is no
 //! prediction of a change, only the point up to which nothing unlisted can close).
 //!
+//! **Pair potential.** The responses are of the run's potential ([`ShearParams::potential`]).
+//! For U ∝ δ^a a contact is followed by its force −δ^{a−1} rather than its overlap
+//! (`force_gap`): the force vanishes linearly at a break, the Hertzian overlap as its 2/3
+//! power, whose slope diverges there, so a straight-line break strain of the overlap is a − 1
+//! times too far. For the harmonic potential the two are the same. On Hertzian packings the
+//! search is 2.1× cheaper than stepping (`tests/hertzian.rs`; 1.0× with a harmonic response).
+//!
+//! **Modulus after a change.** The response of the state just after a change, which
+//! predicts the next one, also gives its tangent modulus under the boundary
+//! ([`Sample::modulus`], [`EventSearch::modulus_after`]); the event search takes no
+//! finite-difference modulus probe (see [`super::ChangeEvent::modulus_after`]).
+//!
 //! **Second-order first prediction** ([`path_curvature`], [`predict_quadratic`]; at fixed
 //! area, see below). The first prediction of each search (from its first relaxed state, which has no earlier state to
 //! re-predict with) is of second order: every listed gap's curvature d²h/dx² along the
