@@ -2,6 +2,9 @@
 //! finite-difference shear modulus at small strain matches the linear-response modulus of
 //! that boundary condition (the Schur complement over the free box directions).
 
+// the post-change packings' observer (`Tally`); the comparison helpers are not used here
+#[allow(dead_code)]
+mod common;
 use jamkit_core::{Packing, Real};
 use jamkit_sim::create::{create, CreateParams};
 use jamkit_sim::response::{linear_response, ResponseParams};
@@ -224,20 +227,6 @@ fn both_free_finishes_a_failed_fixed_box_start() {
     assert!(steps > 100, "{steps}");
 }
 
-/// Keeps the post-change packings of a run.
-#[derive(Default)]
-struct Afters(Vec<Packing>);
-
-impl ShearObserver for Afters {
-    fn step(&mut self, _: &StepRecord) -> Result<(), SimError> {
-        Ok(())
-    }
-    fn event(&mut self, _: &ChangeEvent, after: &Packing) -> Result<(), SimError> {
-        self.0.push(after.clone());
-        Ok(())
-    }
-}
-
 /// The event search reports the post-change modulus from the linear response of the state
 /// just after each change (no probe): under every boundary it is the slope dσxy/dγ of the
 /// relaxed path from that state, here a Richardson-extrapolated forward difference of two
@@ -254,12 +243,12 @@ fn event_search_modulus_after_a_change_is_the_relaxed_slope() {
             search: jamkit_sim::shear::SearchMode::Event,
             ..Default::default()
         };
-        let mut afters = Afters::default();
+        let mut afters = common::event_compare::Tally::default();
         let run = find_changes(&made, &params, &mut afters).unwrap();
         assert!(!run.events.is_empty(), "{b}: no change");
         let mut path = ShearPath::new(&made, &params);
         path.relax_at(&made, 0.0).unwrap();
-        for (e, after) in run.events.iter().zip(&afters.0) {
+        for (e, after) in run.events.iter().zip(&afters.after) {
             if !e.rigid {
                 continue;
             }

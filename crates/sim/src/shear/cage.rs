@@ -307,22 +307,35 @@ fn neighbours_of(p: &Packing, rattler: u32, others: impl Iterator<Item = u32>) -
         .collect()
 }
 
-/// The cage of every rattler of `p` (with its linear response `r`, computed under
-/// `boundary`) that has one (module docs): its vertex reached by ascent from the rattler's
-/// centre among the pairs `r` lists (gaps below [`Response::gap_cutoff`]), and the rate of its
-/// clearance per unit ε_xy.
-pub fn cages(p: &Packing, r: &Response, boundary: Boundary) -> Vec<Cage> {
+/// The box strain e per unit ε_xy that keeps `boundary`'s conditions
+/// ([`box_shear_strain`]) and the non-affine velocity of particle i along it (Σ_s e_s·v_s,i,
+/// R_s per unit ε_xy; zero for rattlers); `None` if e is not finite.
+fn box_and_velocities(
+    r: &Response,
+    boundary: Boundary,
+) -> Option<([Real; 3], impl Fn(usize) -> [Real; 2] + '_)> {
     let e = box_shear_strain(boundary, &r.elastic, r.stress, r.p0);
     if e.iter().any(|x| !x.is_finite()) {
-        return Vec::new();
+        return None;
     }
-    let v = |i: usize| {
+    let v = move |i: usize| {
         let mut v = [0.0; 2];
         for (s, es) in e.iter().enumerate() {
             v[0] += es * r.nonaffine[s][i][0];
             v[1] += es * r.nonaffine[s][i][1];
         }
         v
+    };
+    Some((e, v))
+}
+
+/// The cage of every rattler of `p` (with its linear response `r`, computed under
+/// `boundary`) that has one (module docs): its vertex reached by ascent from the rattler's
+/// centre among the pairs `r` lists (gaps below [`Response::gap_cutoff`]), and the rate of its
+/// clearance per unit ε_xy.
+pub fn cages(p: &Packing, r: &Response, boundary: Boundary) -> Vec<Cage> {
+    let Some((e, v)) = box_and_velocities(r, boundary) else {
+        return Vec::new();
     };
     let mut listed: Vec<Vec<u32>> = vec![Vec::new(); p.n()];
     for q in r.pairs.iter().filter(|q| q.rattler) {
@@ -763,17 +776,8 @@ pub fn cluster_cages(
     boundary: Boundary,
     single: &[Cage],
 ) -> Vec<ClusterCage> {
-    let e = box_shear_strain(boundary, &r.elastic, r.stress, r.p0);
-    if e.iter().any(|x| !x.is_finite()) {
+    let Some((e, v)) = box_and_velocities(r, boundary) else {
         return Vec::new();
-    }
-    let v = |i: usize| {
-        let mut v = [0.0; 2];
-        for (s, es) in e.iter().enumerate() {
-            v[0] += es * r.nonaffine[s][i][0];
-            v[1] += es * r.nonaffine[s][i][1];
-        }
-        v
     };
     let mut listed: Vec<Vec<u32>> = vec![Vec::new(); p.n()];
     for q in r.pairs.iter().filter(|q| q.rattler) {
