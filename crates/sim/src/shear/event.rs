@@ -23,7 +23,7 @@
 //!
 //! **Modulus after a change.** The response of the state just after a change, which
 //! predicts the next one, also gives its tangent modulus under the boundary
-//! ([`Sample::modulus`], [`EventSearch::modulus_after`]); the event search takes no
+//! ([`Sample::modulus`]); the event search takes no
 //! finite-difference modulus probe (see [`super::ChangeEvent::modulus_after`]).
 //!
 //! **Second-order first prediction** ([`path_curvature`], [`predict_quadratic`]; at fixed
