@@ -815,7 +815,24 @@ impl Search<'_, '_> {
         x: Real,
         phase: Phase,
     ) -> Result<Result<RelaxedState, StopReason>, SimError> {
-        let s = self.path.relax_at(&base.packing, x)?;
+        self.probe_from(base, None, x, phase)
+    }
+
+    /// [`Self::probe`], the relaxation starting from `start` (`base` moved along its linear
+    /// response, see [`event::Sample::start_for`]) instead of `base` itself; if that
+    /// relaxation is not usable, the probe is relaxed again from `base` (both are counted).
+    fn probe_from(
+        &mut self,
+        base: &RelaxedState,
+        start: Option<&Packing>,
+        x: Real,
+        phase: Phase,
+    ) -> Result<Result<RelaxedState, StopReason>, SimError> {
+        let mut s = self.path.relax_at(start.unwrap_or(&base.packing), x)?;
+        if start.is_some() && !usable(&s.relaxation) {
+            // the start moved along the tangent did not relax: from `base`'s own positions
+            s = self.path.relax_at(&base.packing, x)?;
+        }
         record(self.observer, self.k, phase, &s, self.reference)?;
         if !usable(&s.relaxation) {
             return Ok(Err(not_converged(&s.relaxation)));

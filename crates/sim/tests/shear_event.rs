@@ -140,7 +140,7 @@ fn event_search_finds_the_stepping_searchs_changes_on_the_reference_packings() {
         explained.len() <= 2,
         "more differences than investigated: {explained:#?}"
     );
-    // measured: 5.82 (total, every relaxation of both runs; 6.07 search only); 3.77 (4.52)
+    // measured: 5.93 (total, every relaxation of both runs; 6.20 search only); 3.77 (4.52)
     // with the linear prediction, a modulus probe and no rattlers' cages
     assert!(
         relax_step as Real >= 5.6 * relax_event as Real,
@@ -384,4 +384,53 @@ fn gap_curvatures_match_finite_differences_of_relaxed_states() {
             }
         }
     }
+}
+
+/// A probe relaxed from the state moved along its linear response (`Sample::start_for`)
+/// reaches the state the probe relaxed from the lower end itself reaches — the same network
+/// and positions to the relaxation tolerance — in fewer Newton iterations: here at 0.9 of the
+/// way to the predicted first change of three reference packings.
+#[test]
+fn probes_start_on_the_linear_response_and_reach_the_same_state() {
+    use jamkit_sim::response::ResponseParams;
+    use jamkit_sim::shear::event::predict;
+    use jamkit_sim::Boundary;
+    let (mut from_lo, mut from_start) = (0, 0);
+    for name in [
+        "N64~P1e-3~0001.txt",
+        "N128~P1e-4~0001.txt",
+        "N16~P1e-3~0002.txt",
+    ] {
+        let p = jamkit_io::read_reference(data_dir().join("packings").join(name))
+            .unwrap()
+            .packing;
+        let params = ShearParams::default();
+        let mut path = ShearPath::new(&p, &params);
+        let lo = path.relax_at(&p, 0.0).unwrap();
+        let rp = ResponseParams::default();
+        let scale = 1.0 + p.cell.delta();
+        let (pred, sample) = predict(
+            &lo,
+            scale,
+            &Potential::Harmonic,
+            &rp,
+            Boundary::FixedArea,
+            1.0,
+        )
+        .unwrap();
+        let x = 0.9 * pred.unwrap().x;
+        let start = sample.start_for(&lo, x).expect("a start at fixed area");
+        let a = path.relax_at(&lo.packing, x).unwrap();
+        let b = path.relax_at(&start, x).unwrap();
+        assert!(a.relaxation.outcome.converged() && b.relaxation.outcome.converged());
+        assert_eq!(a.analysis.network, b.analysis.network, "{name}");
+        let d = a
+            .packing
+            .max_displacement_from(&b.packing, &a.analysis.rattler);
+        assert!(d < 1e-8, "{name}: states {d:e} apart");
+        from_lo += a.relaxation.outcome.iterations;
+        from_start += b.relaxation.outcome.iterations;
+    }
+    eprintln!("Newton iterations: from the lower end {from_lo}, from its tangent {from_start}");
+    assert!(from_start < from_lo, "{from_start} vs {from_lo}");
 }

@@ -86,7 +86,13 @@
 //! enough for the two closing probes in about two searches of three.
 //!
 //! **Probes** (all relaxed from the lower end of the bracket, like every probe of the stepping
-//! search; [`Purpose`] names them, [`ProbeCounts`] counts them), with t = bracket_tol:
+//! search; [`Purpose`] names them, [`ProbeCounts`] counts them), with t = bracket_tol. At
+//! fixed area a probe at x starts from the lower end moved along its linear response, each
+//! particle by (x − x_lo) times its non-affine velocity ([`Sample::start_for`]; the box applies
+//! the affine part), not from the lower end's positions: the relaxation starts on the path's
+//! tangent. On 20 created packings this took event relaxations per change from 4.39 to 3.91
+//! and the event search's time from 6.9 s to 4.4 s, with 181 of 182 changes agreeing (179 of
+//! 181 before); the relaxed states are the same (`tests/shear_event.rs`):
 //! * *end*: when x_p + margin ≤ x_lo·(1 + t), probe x_lo·(1 + t): a change there closes the
 //!   bracket;
 //! * *below*: when the margin fits in half the bracket (margin ≤ t·x_p/2), probe x_p/√(1 + t),
@@ -211,6 +217,11 @@ pub struct Sample {
     /// The cluster of each rattler whose pseudo-gap is its cluster's
     /// ([`cage::cluster_cages`]: every member carries the cluster's clearance and rate).
     pub clusters: HashMap<u32, ClusterCage>,
+    /// At fixed area, every particle's non-affine velocity along the path (the response's
+    /// non-affine displacement per unit ε_xy times dε_xy/dx; Cartesian, R_s per schedule unit;
+    /// zero for rattlers): a probe at x starts from the state displaced by (x − x_lo) times it
+    /// ([`Sample::start_for`]). Empty under a free box.
+    pub velocity: Vec<[Real; 2]>,
     /// The response's lowest non-zero eigenvalue of the particle Hessian relative to its
     /// largest (its estimate): it falls towards zero as the state nears a loss of stability.
     pub lambda: Real,
@@ -218,6 +229,27 @@ pub struct Sample {
     /// the box, as the stepping search's finite-difference probe measures it):
     /// [`Response::shear_modulus`] times dε_xy/dγ.
     pub modulus: Real,
+}
+
+impl Sample {
+    /// The start of a probe at strain `x` from `lo` (the state this sample is of): `lo` with
+    /// every particle moved along its non-affine velocity by x − x_lo (the affine part is the
+    /// box's, applied by the relaxation), so that the relaxation starts on the linear response's
+    /// tangent instead of at `lo`'s positions; `None` if the sample is not of `lo` or has no
+    /// velocities (a free box).
+    pub fn start_for(&self, lo: &RelaxedState, x: Real) -> Option<Packing> {
+        if self.x != lo.x || self.velocity.len() != lo.packing.n() {
+            return None;
+        }
+        let dx = x - lo.x;
+        let mut p = lo.packing.clone();
+        for (s, v) in p.frac.iter_mut().zip(&self.velocity) {
+            let d = lo.packing.cell.to_frac([dx * v[0], dx * v[1]]);
+            s[0] += d[0];
+            s[1] += d[1];
+        }
+        Some(p)
+    }
 }
 
 /// Predict the next change from `lo` (at strain `lo.x`, schedule units with x = scale·γ), with
@@ -329,6 +361,14 @@ fn predict_with(
             gaps,
             cages: cage_of,
             clusters: cluster_of,
+            velocity: if boundary.free_dofs() == 0 {
+                r.nonaffine[crate::response::SHEAR]
+                    .iter()
+                    .map(|v| [v[0] * f / scale, v[1] * f / scale])
+                    .collect()
+            } else {
+                Vec::new()
+            },
             lambda,
             modulus,
         },
@@ -1237,7 +1277,8 @@ impl EventSearch {
                 Phase::Step => predicted_run = 0,
                 _ => {}
             }
-            let s = match search.probe(&lo, x, phase)? {
+            let start = lo_sample.as_ref().and_then(|smp| smp.start_for(&lo, x));
+            let s = match search.probe_from(&lo, start.as_ref(), x, phase)? {
                 Ok(s) => s,
                 Err(reason) => return Ok(SearchEnd::Stop(reason)),
             };
