@@ -114,7 +114,7 @@ fn hertzian_linear_response_matches_the_shear_slope() {
 
 /// The event search predicts with the run's potential: on Hertzian packings it finds the
 /// stepping search's changes (class and pairs; brackets within the bracket tolerance) in
-/// fewer relaxations. Measured on these two packings (10 changes): 2.12× fewer; 1.46× with
+/// fewer relaxations. Measured on these two packings (10 changes): 2.08× fewer; 1.46× with
 /// the Hertzian response but the overlap followed instead of the contact force (whose slope
 /// stays finite at a break), 0.97× with the harmonic response. Less than harmonic's 4.4×: the
 /// stiffness of a Hertzian contact vanishes as δ^{1/2} at its break, so the whole path bends
