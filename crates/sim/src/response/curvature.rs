@@ -81,17 +81,7 @@ pub struct GapCurvature {
 /// the relaxed path.
 pub fn path_tangent(r: &Response, boundary: Boundary) -> ([Real; 3], Vec<[Real; 2]>) {
     let e = box_shear_strain(boundary, &r.elastic, r.stress, r.p0);
-    let v = (0..r.n)
-        .map(|i| {
-            let mut v = [0.0; 2];
-            for (s, es) in e.iter().enumerate() {
-                v[0] += es * r.nonaffine[s][i][0];
-                v[1] += es * r.nonaffine[s][i][1];
-            }
-            v
-        })
-        .collect();
-    (e, v)
+    (e, super::free_box::nonaffine_along(e, &r.nonaffine))
 }
 
 /// `p` displaced by `t` (units of ε_xy) along the tangent (`e`, `v`) of [`path_tangent`]:

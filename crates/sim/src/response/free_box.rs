@@ -59,6 +59,22 @@ fn conditions(c: &[[Real; 3]; 3], stress: [Real; 3], p0: Real, e: [Real; 3]) -> 
     ]
 }
 
+/// The particles' non-affine velocities along a box strain `e` (per unit ε_xy): v_i = Σ_s
+/// e_s·v_s,i from the non-affine displacements per unit strain of (ε_xx, ε_xy, ε_yy)
+/// (Cartesian, R_s; zero for rattlers).
+pub fn nonaffine_along(e: [Real; 3], nonaffine: &[Vec<[Real; 2]>; 3]) -> Vec<[Real; 2]> {
+    (0..nonaffine[0].len())
+        .map(|i| {
+            let mut v = [0.0; 2];
+            for (s, es) in e.iter().enumerate() {
+                v[0] += es * nonaffine[s][i][0];
+                v[1] += es * nonaffine[s][i][1];
+            }
+            v
+        })
+        .collect()
+}
+
 /// dσ_xy/dγ (k) along the box strain `e` of a state with elastic constants `c` and stress
 /// `stress`: the σ_xy row of the linearised stress, with its pre-stress term.
 pub(crate) fn shear_stress_rate(c: &[[Real; 3]; 3], stress: [Real; 3], e: [Real; 3]) -> Real {

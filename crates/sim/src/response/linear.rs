@@ -116,16 +116,7 @@ pub fn linear_response_under<P: PairPotential>(
         if e.iter().any(|x| !x.is_finite()) {
             return Err(ResponseError::NonFinite("box response to shear"));
         }
-        let vs: Vec<[Real; 2]> = (0..p.n())
-            .map(|i| {
-                let mut v = [0.0; 2];
-                for (s, es) in e.iter().enumerate() {
-                    v[0] += es * m.nonaffine[s][i][0];
-                    v[1] += es * m.nonaffine[s][i][1];
-                }
-                v
-            })
-            .collect();
+        let vs = super::free_box::nonaffine_along(e, &m.nonaffine);
         predictions(p, &nl, &ra, e, &vs, gap_cutoff, d_max)
     };
     let t_pred = t.elapsed().as_secs_f64();

@@ -42,7 +42,7 @@
 //! Σ λ_i ∂g_i/∂x with the maximum's multipliers λ (the envelope theorem; for one rattler the
 //! same as the 3×3 solve).
 
-use crate::response::{box_shear_strain, Response};
+use crate::response::{path_tangent, Response};
 use crate::Boundary;
 use jamkit_core::{Packing, Real};
 
@@ -307,26 +307,11 @@ fn neighbours_of(p: &Packing, rattler: u32, others: impl Iterator<Item = u32>) -
         .collect()
 }
 
-/// The box strain e per unit ε_xy that keeps `boundary`'s conditions
-/// ([`box_shear_strain`]) and the non-affine velocity of particle i along it (Σ_s e_s·v_s,i,
-/// R_s per unit ε_xy; zero for rattlers); `None` if e is not finite.
-fn box_and_velocities(
-    r: &Response,
-    boundary: Boundary,
-) -> Option<([Real; 3], impl Fn(usize) -> [Real; 2] + '_)> {
-    let e = box_shear_strain(boundary, &r.elastic, r.stress, r.p0);
-    if e.iter().any(|x| !x.is_finite()) {
-        return None;
-    }
-    let v = move |i: usize| {
-        let mut v = [0.0; 2];
-        for (s, es) in e.iter().enumerate() {
-            v[0] += es * r.nonaffine[s][i][0];
-            v[1] += es * r.nonaffine[s][i][1];
-        }
-        v
-    };
-    Some((e, v))
+/// The box strain per unit ε_xy under `boundary` and the particles' non-affine velocities
+/// along it ([`path_tangent`]); `None` if the box strain is not finite.
+fn box_and_velocities(r: &Response, boundary: Boundary) -> Option<([Real; 3], Vec<[Real; 2]>)> {
+    let (e, v) = path_tangent(r, boundary);
+    e.iter().all(|x| x.is_finite()).then_some((e, v))
 }
 
 /// The cage of every rattler of `p` (with its linear response `r`, computed under
@@ -334,9 +319,10 @@ fn box_and_velocities(
 /// centre among the pairs `r` lists (gaps below [`Response::gap_cutoff`]), and the rate of its
 /// clearance per unit ε_xy.
 pub fn cages(p: &Packing, r: &Response, boundary: Boundary) -> Vec<Cage> {
-    let Some((e, v)) = box_and_velocities(r, boundary) else {
+    let Some((e, vel)) = box_and_velocities(r, boundary) else {
         return Vec::new();
     };
+    let v = |i: usize| vel[i];
     let mut listed: Vec<Vec<u32>> = vec![Vec::new(); p.n()];
     for q in r.pairs.iter().filter(|q| q.rattler) {
         for (a, b) in [(q.i, q.j), (q.j, q.i)] {
@@ -776,9 +762,10 @@ pub fn cluster_cages(
     boundary: Boundary,
     single: &[Cage],
 ) -> Vec<ClusterCage> {
-    let Some((e, v)) = box_and_velocities(r, boundary) else {
+    let Some((e, vel)) = box_and_velocities(r, boundary) else {
         return Vec::new();
     };
+    let v = |i: usize| vel[i];
     let mut listed: Vec<Vec<u32>> = vec![Vec::new(); p.n()];
     for q in r.pairs.iter().filter(|q| q.rattler) {
         listed[q.i as usize].push(q.j);
