@@ -993,9 +993,6 @@ mod tests {
     #[test]
     fn cage_rates_match_relaxed_states_of_created_packings() {
         use crate::create::{create, CreateParams};
-        use crate::response::{linear_response_under, ResponseParams};
-        use crate::shear::{ShearParams, ShearPath, StrainUnits};
-        use jamkit_core::Harmonic;
         let mut checked = 0;
         for (index, b) in [
             (0, Boundary::FixedArea),
@@ -1006,28 +1003,8 @@ mod tests {
             let packing = create(&CreateParams::new(32, 1e-3, 5, index))
                 .unwrap()
                 .packing;
-            let mut params = ShearParams {
-                boundary: b,
-                ..Default::default()
-            };
-            params.schedule.units = StrainUnits::Gamma;
-            let mut path = ShearPath::new(&packing, &params);
-            let start = path.relax_at(&packing, 0.0).unwrap();
-            let (x0, dx) = (1e-6, 1e-7);
-            let lo = path.relax_at(&start.packing, x0).unwrap();
-            let minus = path.relax_at(&lo.packing, x0 - dx).unwrap();
-            let plus = path.relax_at(&lo.packing, x0 + dx).unwrap();
-            for s in [&lo, &minus, &plus] {
-                assert!(s.relaxation.outcome.converged());
-                assert_eq!(s.analysis.network, start.analysis.network, "a change");
-            }
-            let r = linear_response_under(
-                &lo.packing,
-                &Harmonic::default(),
-                &ResponseParams::default(),
-                b,
-            )
-            .unwrap();
+            let dx = 1e-7;
+            let (lo, minus, plus, r) = relaxed_around(&packing, b, 1e-6, dx);
             // dε_xy/dγ = 1 (fixed aspect)
             for cage in cages(&lo.packing, &r, b) {
                 let at = |p: &Packing| triple_clearance(p, cage.rattler, cage.neighbours).unwrap();
@@ -1141,29 +1118,13 @@ mod tests {
     #[test]
     fn cluster_rates_match_relaxed_states_of_created_packings() {
         use crate::create::{create, CreateParams};
-        use crate::response::{linear_response_under, ResponseParams};
-        use crate::shear::{ShearParams, ShearPath, StrainUnits};
-        use jamkit_core::Harmonic;
         let mut checked = 0;
         for index in 0..12 {
             let packing = create(&CreateParams::new(64, 1e-3, 5, index))
                 .unwrap()
                 .packing;
-            let mut params = ShearParams::default();
-            params.schedule.units = StrainUnits::Gamma;
-            let mut path = ShearPath::new(&packing, &params);
-            let start = path.relax_at(&packing, 0.0).unwrap();
-            let (x0, dx) = (1e-6, 1e-7);
-            let lo = path.relax_at(&start.packing, x0).unwrap();
-            let minus = path.relax_at(&lo.packing, x0 - dx).unwrap();
-            let plus = path.relax_at(&lo.packing, x0 + dx).unwrap();
-            let r = linear_response_under(
-                &lo.packing,
-                &Harmonic::default(),
-                &ResponseParams::default(),
-                Boundary::FixedArea,
-            )
-            .unwrap();
+            let dx = 1e-7;
+            let (lo, minus, plus, r) = relaxed_around(&packing, Boundary::FixedArea, 1e-6, dx);
             let single = cages(&lo.packing, &r, Boundary::FixedArea);
             for cl in cluster_cages(&lo.packing, &r, Boundary::FixedArea, &single) {
                 let cut = r.gap_cutoff;
@@ -1184,5 +1145,45 @@ mod tests {
             }
         }
         assert!(checked >= 1, "no cluster checked");
+    }
+
+    /// `packing` relaxed at γ = 0, then at `x0` and `x0 ∓ dx` (γ) from there under `boundary`,
+    /// each converged with the start's network, and the harmonic linear response of the
+    /// state at `x0`: (state at x0, at x0 − dx, at x0 + dx, its response).
+    fn relaxed_around(
+        packing: &Packing,
+        boundary: Boundary,
+        x0: Real,
+        dx: Real,
+    ) -> (
+        crate::shear::RelaxedState,
+        crate::shear::RelaxedState,
+        crate::shear::RelaxedState,
+        Response,
+    ) {
+        use crate::response::{linear_response_under, ResponseParams};
+        use crate::shear::{ShearParams, ShearPath, StrainUnits};
+        let mut params = ShearParams {
+            boundary,
+            ..Default::default()
+        };
+        params.schedule.units = StrainUnits::Gamma;
+        let mut path = ShearPath::new(packing, &params);
+        let start = path.relax_at(packing, 0.0).unwrap();
+        let lo = path.relax_at(&start.packing, x0).unwrap();
+        let minus = path.relax_at(&lo.packing, x0 - dx).unwrap();
+        let plus = path.relax_at(&lo.packing, x0 + dx).unwrap();
+        for s in [&lo, &minus, &plus] {
+            assert!(s.relaxation.outcome.converged());
+            assert_eq!(s.analysis.network, start.analysis.network, "a change");
+        }
+        let r = linear_response_under(
+            &lo.packing,
+            &jamkit_core::Harmonic::default(),
+            &ResponseParams::default(),
+            boundary,
+        )
+        .unwrap();
+        (lo, minus, plus, r)
     }
 }
