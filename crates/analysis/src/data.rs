@@ -88,36 +88,7 @@ pub struct PackingRow {
     pub q: f64,
 }
 
-/// Class of a contact change.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
-pub enum EventKind {
-    /// One or more contacts broken.
-    Break,
-    /// One or more contacts made, none involving a rattler.
-    Make,
-    /// A contact made by a (former) rattler joining the network.
-    MakeRattler,
-    /// Contacts both made and broken.
-    Mixed,
-}
-
-impl EventKind {
-    /// All kinds, in the order of the stacked-probability figure.
-    pub const ALL: [EventKind; 4] = [Self::Break, Self::Make, Self::MakeRattler, Self::Mixed];
-    /// The table's name for the kind.
-    pub fn name(&self) -> &'static str {
-        match self {
-            Self::Break => "break",
-            Self::Make => "make",
-            Self::MakeRattler => "make_rattler",
-            Self::Mixed => "mixed",
-        }
-    }
-    /// Parse the table's name (None for an unknown one).
-    pub fn parse(s: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|k| k.name() == s)
-    }
-}
+pub use jamkit_core::{Boundary, ChangeKind, StopReason};
 
 /// Row of the `events` table: one contact change of one member.
 #[derive(Clone, Debug, PartialEq)]
@@ -127,7 +98,7 @@ pub struct EventRow {
     /// 1 for the first change, 2 for the second, …
     pub change: u32,
     /// Class.
-    pub kind: EventKind,
+    pub kind: ChangeKind,
     /// Last strain before the change.
     pub gamma_before: f64,
     /// First strain after the change (γ* of this change).
@@ -229,8 +200,8 @@ pub struct PathEvent {
 /// The changes of every member under one shear boundary condition.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct BoundaryPaths {
-    /// The boundary condition's name (`fixed-area`, `fixed-pressure`, …).
-    pub boundary: String,
+    /// The boundary condition.
+    pub boundary: Boundary,
     /// Its events, in table order.
     pub events: Vec<PathEvent>,
 }
@@ -256,7 +227,7 @@ pub struct StudyData {
     pub boundaries: Vec<BoundaryPaths>,
     /// How the contact-change searches ended: (boundary, stop, members), from the packings
     /// table's per-search stops ([`crate::search_stops`]).
-    pub search_stops: Vec<(String, String, usize)>,
+    pub search_stops: Vec<(Boundary, StopReason, usize)>,
 }
 
 /// One member with its rows gathered.

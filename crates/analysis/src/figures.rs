@@ -4,7 +4,7 @@
 //! Names follow the paper's figure labels; captions say what is plotted, from how many
 //! packings, and which estimator is used.
 
-use crate::data::EventKind;
+use crate::data::ChangeKind;
 use crate::plot::{colors, palette, Corner, Figure, Marker, Panel, Series, Style};
 use crate::stats::{self, Ecdf, SyntheticKind};
 use crate::summary::EnsembleSummary;
@@ -154,7 +154,7 @@ pub fn fig03(s: &[EnsembleSummary]) -> FigResult {
         let cols = [colors::BLUE, colors::RED, colors::PINK, colors::BLACK];
         let mut lower: Vec<f64> = vec![0.0; group.len()];
         let mut out = Vec::new();
-        for (k, kind) in EventKind::ALL.iter().enumerate() {
+        for (k, kind) in ChangeKind::ALL.iter().enumerate() {
             let mut pts = Vec::new();
             let mut err = Vec::new();
             for (i, e) in group.iter().enumerate() {
@@ -1621,7 +1621,7 @@ pub fn fig01(groups: &[crate::data::Ensemble<'_>]) -> FigResult {
             key.p0(),
             m.packing.map_or(0, |p| p.key.index),
             crate::plot::short_num(g0),
-            f.kind.name(),
+            f.kind.as_str(),
             gs,
             crate::plot::short_num(f.g_after)
         ),
@@ -1762,7 +1762,7 @@ pub type ExcessPath = (Vec<i64>, i64);
 pub fn boundary_paths(
     data: &crate::data::StudyData,
     ensemble: crate::data::EnsembleKey,
-) -> Vec<(String, Vec<ExcessPath>)> {
+) -> Vec<(crate::data::Boundary, Vec<ExcessPath>)> {
     use std::collections::BTreeMap;
     let starts: BTreeMap<u64, &crate::data::PackingRow> = data
         .packings
@@ -1795,7 +1795,7 @@ pub fn boundary_paths(
                     (path, min)
                 })
                 .collect();
-            (b.boundary.clone(), paths)
+            (b.boundary, paths)
         })
         .collect()
 }
@@ -1828,7 +1828,7 @@ pub fn fig_boundaries(data: &crate::data::StudyData) -> FigResult {
         let total = paths.len().max(1) as f64;
         let series = path_diagram(&paths.iter().map(|(p, _)| p.clone()).collect::<Vec<_>>());
         panels.push(Panel {
-            title: name.clone(),
+            title: name.to_string(),
             x_label: "number of contact changes".into(),
             y_label: "N_c − 2N'".into(),
             series,
@@ -1853,7 +1853,7 @@ pub fn fig_boundaries(data: &crate::data::StudyData) -> FigResult {
                 .join(", ")
         ));
         dist_series.push(Series::new(
-            name.clone(),
+            name.to_string(),
             [colors::BLUE, colors::RED, colors::GREEN, colors::PURPLE][k % 4],
             Style::Points(Marker::Dot, 7),
             pts,

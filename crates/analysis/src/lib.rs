@@ -20,6 +20,7 @@ pub mod tables;
 pub use report::write_html_report;
 pub use tables::{from_tables, read_study_data};
 
+use jamkit_core::{Boundary, ChangeKind, StopReason};
 use jamkit_io::tables::{EventRow, PackingRow, ResponseRow, StudyTables};
 use serde::Serialize;
 use std::collections::HashMap;
@@ -103,7 +104,7 @@ pub struct EnsembleStats {
     pub with_problems: usize,
 }
 
-const KINDS: [&str; 4] = ["break", "make", "make_rattler", "mixed"];
+const KINDS: &[ChangeKind] = ChangeKind::ALL;
 
 /// A member's keys with P0 as bits (hashable).
 type Key = (u32, u64, u64, u64);
@@ -265,13 +266,13 @@ fn est(e: &Estimate) -> String {
 /// sorted, from the typed per-search stops of the packings table (`shear_boundaries`,
 /// `shear_stops`; a study with one boundary lists it alone). Used by `report.md` and the HTML
 /// report alike.
-pub fn search_stops(packings: &[PackingRow]) -> Vec<(String, String, usize)> {
-    let mut stops: Vec<(String, String, usize)> = Vec::new();
+pub fn search_stops(packings: &[PackingRow]) -> Vec<(Boundary, StopReason, usize)> {
+    let mut stops: Vec<(Boundary, StopReason, usize)> = Vec::new();
     for r in packings {
-        for (b, stop) in r.shear_boundaries.iter().zip(&r.shear_stops) {
-            match stops.iter_mut().find(|(x, y, _)| x == b && y == stop) {
+        for (&b, &stop) in r.shear_boundaries.iter().zip(&r.shear_stops) {
+            match stops.iter_mut().find(|(x, y, _)| *x == b && *y == stop) {
                 Some(e) => e.2 += 1,
-                None => stops.push((b.clone(), stop.clone(), 1)),
+                None => stops.push((b, stop, 1)),
             }
         }
     }
@@ -405,9 +406,9 @@ mod tests {
             converged: true,
             g0: Some(0.1),
             changes_found: 1,
-            shear_stop: Some("completed".into()),
-            shear_boundaries: vec!["fixed-area".into()],
-            shear_stops: vec!["completed".into()],
+            shear_stop: Some("completed".parse().unwrap()),
+            shear_boundaries: vec!["fixed-area".parse().unwrap()],
+            shear_stops: vec!["completed".parse().unwrap()],
             ..Default::default()
         });
         t.events.push(EventRow {
@@ -416,7 +417,7 @@ mod tests {
             seed: 1,
             index,
             event: 1,
-            kind: kind.into(),
+            kind: kind.parse().unwrap(),
             gamma_before: gamma * 0.999999,
             gamma_after: gamma,
             broken_i: vec![pair[0]],
@@ -476,8 +477,12 @@ mod tests {
         assert!(!md.contains("without a result"));
         assert!(md.contains("| fixed-area | completed | 3 |"), "{md}");
         // a second boundary whose search stopped unconverged is counted under its name
-        t.packings[2].shear_boundaries.push("fixed-pressure".into());
-        t.packings[2].shear_stops.push("not_converged".into());
+        t.packings[2]
+            .shear_boundaries
+            .push("fixed-pressure".parse().unwrap());
+        t.packings[2]
+            .shear_stops
+            .push("not_converged".parse().unwrap());
         let md = report_markdown("t", &t);
         assert!(
             md.contains("| fixed-pressure | not_converged | 1 |"),

@@ -5,7 +5,7 @@
 //!
 //! Everything is computed from the stored tables ([`StudyData`]); nothing is re-simulated.
 
-use crate::data::{group, EventKind, StudyData};
+use crate::data::{group, ChangeKind, StudyData};
 use crate::figures::{self, BranchFits};
 use crate::plot::{Figure, PlotError};
 use crate::stats::{self, RangeFit};
@@ -79,7 +79,7 @@ pub struct Report {
     /// Figures the study cannot support: (paper label, reason).
     pub unsupported: Vec<(String, String)>,
     /// How the contact-change searches ended: (boundary, stop, members) ([`StudyData::search_stops`]).
-    pub search_stops: Vec<(String, String, usize)>,
+    pub search_stops: Vec<(crate::data::Boundary, crate::data::StopReason, usize)>,
 }
 
 /// Error while writing the report.
@@ -106,7 +106,7 @@ fn headline_rows(s: &[EnsembleSummary]) -> Vec<HeadlineRow> {
             members: e.members,
             gamma_cc: e.gamma_cc,
             gamma_cc_sem: e.gamma_cc_sem,
-            p_break: e.fraction(EventKind::Break),
+            p_break: e.fraction(ChangeKind::Break),
             p_make: e.p_make,
             ad_a2: e.ad.map_or(f64::NAN, |a| a.a2_modified),
             ad_p: e.ad.map_or(f64::NAN, |a| a.p_value),
@@ -425,8 +425,8 @@ pub fn render_html(r: &Report) -> Result<String, ReportError> {
             let _ = writeln!(
                 s,
                 "<tr><td>{}</td><td>{}</td><td>{k}</td></tr>",
-                esc(b),
-                esc(stop)
+                b.as_str(),
+                stop.as_str()
             );
         }
         s.push_str("</table>\n");

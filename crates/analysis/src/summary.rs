@@ -7,7 +7,7 @@
 //! events; γ*_LR = min(γ*_bk^LR, γ*_mk^LR) of the unstrained packing; widths of heavy-tailed
 //! quantities (Q, λ, G1/G0, γ*_LR/γ*) are the robust half 16–84 % widths.
 
-use crate::data::{Ensemble, EnsembleKey, EventKind};
+use crate::data::{ChangeKind, Ensemble, EnsembleKey};
 use crate::stats::{self, AndersonDarling};
 
 /// Statistics of one (N, P0) ensemble.
@@ -90,12 +90,12 @@ impl EnsembleSummary {
         stats::n2p_log(self.n, self.p)
     }
     /// Fraction of first changes of a class.
-    pub fn fraction(&self, kind: EventKind) -> f64 {
+    pub fn fraction(&self, kind: ChangeKind) -> f64 {
         let total: usize = self.kinds.iter().sum();
         if total == 0 {
             return f64::NAN;
         }
-        let k = EventKind::ALL.iter().position(|x| *x == kind).unwrap_or(0);
+        let k = ChangeKind::ALL.iter().position(|x| *x == kind).unwrap_or(0);
         self.kinds[k] as f64 / total as f64
     }
 }
@@ -121,12 +121,12 @@ fn summarize_one(e: &Ensemble<'_>) -> EnsembleSummary {
     for m in &e.members {
         let Some(f) = m.first() else { continue };
         with_change += 1;
-        let k = EventKind::ALL
+        let k = ChangeKind::ALL
             .iter()
             .position(|x| *x == f.kind)
             .unwrap_or(0);
         kinds[k] += 1;
-        let rattler = f.kind == EventKind::MakeRattler;
+        let rattler = f.kind == ChangeKind::MakeRattler;
         if !rattler && f.gamma_after.is_finite() && f.gamma_after > 0.0 {
             gamma_first.push(f.gamma_after);
             if f.sigma_xy_before.is_finite() {

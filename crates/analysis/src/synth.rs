@@ -120,28 +120,28 @@ fn member(d: &mut StudyData, spec: &SynthSpec, n: usize, p: f64, index: u64, r: 
     let u: f64 = r.random::<f64>();
     let pmixed = 0.03 * (p / 1e-2).powf(0.3);
     let kind = if u < pmixed {
-        EventKind::Mixed
+        ChangeKind::Mixed
     } else if u < pmixed + pmake * 0.9 {
-        EventKind::Make
+        ChangeKind::Make
     } else if u < pmixed + pmake {
-        EventKind::MakeRattler
+        ChangeKind::MakeRattler
     } else {
-        EventKind::Break
+        ChangeKind::Break
     };
     let sig_lr = 0.05 * (16.0 / nf).powf(0.6) * (1.0 + (p / 1e-2).powf(0.3)) / 2.0;
     let pair = [r.random_range(0..n as u32), r.random_range(0..n as u32)];
     let lr = gamma * (1.0 + sig_lr * normal(r));
     let other = gamma * (1.0 + exponential(r, 1.0 + 1.0 / y.max(1e-3).sqrt()));
     let (gbk, gmk) = match kind {
-        EventKind::Break | EventKind::Mixed => (lr, other),
-        EventKind::Make => (other, lr),
+        ChangeKind::Break | ChangeKind::Mixed => (lr, other),
+        ChangeKind::Make => (other, lr),
         // a rattler's position is arbitrary: linear response cannot predict this event
-        EventKind::MakeRattler => (other, gamma * 10f64.powf(r.random_range(-1.0..2.5))),
+        ChangeKind::MakeRattler => (other, gamma * 10f64.powf(r.random_range(-1.0..2.5))),
     };
     let right = r.random::<f64>() < 0.93;
     let wrong = [pair[0] ^ 1, pair[1] ^ 1];
     let (pair_bk, pair_mk) = match kind {
-        EventKind::Make | EventKind::MakeRattler => (wrong, if right { pair } else { wrong }),
+        ChangeKind::Make | ChangeKind::MakeRattler => (wrong, if right { pair } else { wrong }),
         _ => (if right { pair } else { wrong }, wrong),
     };
     d.response.push(ResponseRow {
@@ -195,17 +195,17 @@ fn member(d: &mut StudyData, spec: &SynthSpec, n: usize, p: f64, index: u64, r: 
             // alternate make / break after two breaks at low N²P; independent otherwise
             let k = if y < 1.0 {
                 if c == 1 || c % 2 == 0 {
-                    EventKind::Make
+                    ChangeKind::Make
                 } else {
-                    EventKind::Break
+                    ChangeKind::Break
                 }
             } else if r.random::<f64>() < pmake {
-                EventKind::Make
+                ChangeKind::Make
             } else {
-                EventKind::Break
+                ChangeKind::Break
             };
             let k = if y < 1.0 && c == 1 {
-                EventKind::Break
+                ChangeKind::Break
             } else {
                 k
             };
@@ -216,14 +216,14 @@ fn member(d: &mut StudyData, spec: &SynthSpec, n: usize, p: f64, index: u64, r: 
         let s_before = gcur * gam;
         gcur *= ratio;
         nc = match kind_c {
-            EventKind::Break => nc.saturating_sub(if r.random::<f64>() < 0.08 { 3 } else { 1 }),
-            EventKind::Make | EventKind::MakeRattler => nc + 1,
-            EventKind::Mixed => nc,
+            ChangeKind::Break => nc.saturating_sub(if r.random::<f64>() < 0.08 { 3 } else { 1 }),
+            ChangeKind::Make | ChangeKind::MakeRattler => nc + 1,
+            ChangeKind::Mixed => nc,
         };
         let (made, broken) = match kind_c {
-            EventKind::Break => (vec![], vec![pair]),
-            EventKind::Make | EventKind::MakeRattler => (vec![pair], vec![]),
-            EventKind::Mixed => (vec![pair], vec![wrong]),
+            ChangeKind::Break => (vec![], vec![pair]),
+            ChangeKind::Make | ChangeKind::MakeRattler => (vec![pair], vec![]),
+            ChangeKind::Mixed => (vec![pair], vec![wrong]),
         };
         d.events.push(EventRow {
             key,
@@ -271,11 +271,11 @@ fn member(d: &mut StudyData, spec: &SynthSpec, n: usize, p: f64, index: u64, r: 
     }
 }
 
-fn g1_over_g0(r: &mut StatRng, y: f64, kind: EventKind) -> f64 {
+fn g1_over_g0(r: &mut StatRng, y: f64, kind: ChangeKind) -> f64 {
     let sign = match kind {
-        EventKind::Break => -1.0,
-        EventKind::Make | EventKind::MakeRattler => 1.0,
-        EventKind::Mixed => 0.0,
+        ChangeKind::Break => -1.0,
+        ChangeKind::Make | ChangeKind::MakeRattler => 1.0,
+        ChangeKind::Mixed => 0.0,
     };
     if y < 0.3 {
         return if sign < 0.0 {

@@ -2,6 +2,7 @@
 //! report's input [`StudyData`].
 
 use crate::data::*;
+use jamkit_core::Series;
 use jamkit_io::tables::{read_study_tables, StudyTables};
 use std::path::Path;
 
@@ -11,22 +12,6 @@ pub enum ConvertError {
     /// The tables could not be read.
     #[error(transparent)]
     Read(#[from] jamkit_io::IoError),
-    /// An event kind the report does not know.
-    #[error(
-        "events table: row {row} (N = {n}, P0 = {p0:e}, member {index}): unknown kind {kind:?}"
-    )]
-    UnknownKind {
-        /// Row number.
-        row: usize,
-        /// N.
-        n: u32,
-        /// P0.
-        p0: f64,
-        /// Member index.
-        index: u64,
-        /// The kind.
-        kind: String,
-    },
 }
 
 fn key(n: u32, p0: f64, seed: u64, index: u64) -> MemberKey {
@@ -71,17 +56,11 @@ pub fn from_tables(title: &str, t: &StudyTables) -> Result<StudyData, ConvertErr
     if boundaries.len() < 2 {
         boundaries.clear();
     }
-    for (row, e) in t.events.iter().enumerate() {
+    for e in &t.events {
         if Some(&e.boundary) != primary.as_ref() {
             continue;
         }
-        let kind = EventKind::parse(&e.kind).ok_or_else(|| ConvertError::UnknownKind {
-            row,
-            n: e.n,
-            p0: e.p0,
-            index: e.index,
-            kind: e.kind.clone(),
-        })?;
+        let kind = e.kind;
         events.push(EventRow {
             key: key(e.n, e.p0, e.seed, e.index),
             change: e.event,
@@ -156,7 +135,8 @@ pub fn from_tables(title: &str, t: &StudyTables) -> Result<StudyData, ConvertErr
             .stress
             .iter()
             .filter(|s| {
-                s.series == "fit" && Some(&s.boundary) == primary.as_ref().or(Some(&s.boundary))
+                s.series == Series::Fit
+                    && Some(&s.boundary) == primary.as_ref().or(Some(&s.boundary))
             })
             .map(|s| StressRow {
                 key: key(s.n, s.p0, s.seed, s.index),
@@ -195,7 +175,7 @@ mod tests {
             seed: 1,
             index: 2,
             event: 1,
-            kind: "make_rattler".into(),
+            kind: ChangeKind::MakeRattler,
             gamma_before: 1e-4,
             gamma_after: 1.1e-4,
             dalpha_after: 1.1e-4,
@@ -217,16 +197,13 @@ mod tests {
             g_lr_after: None,
             g_fd_after: None,
             rigid: true,
-            boundary: "fixed-area".into(),
+            boundary: Boundary::FixedArea,
         });
         let d = from_tables("t", &t).unwrap();
         let e = &d.events[0];
-        assert_eq!(e.kind, EventKind::MakeRattler);
+        assert_eq!(e.kind, ChangeKind::MakeRattler);
         assert_eq!(e.made, vec![[3, 7]]);
         assert!(e.g_after.is_nan());
         assert_eq!((e.key.n, e.key.index), (16, 2));
-        t.events[0].kind = "explode".into();
-        let err = from_tables("t", &t).unwrap_err().to_string();
-        assert!(err.contains("explode") && err.contains("row 0"), "{err}");
     }
 }

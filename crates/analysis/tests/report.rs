@@ -1,7 +1,7 @@
 //! The HTML report rendered from a synthetic study: every figure file exists and is not
 //! trivial, and the headline numbers equal a direct computation from the tables.
 
-use jamkit_analysis::data::{EventKind, StudyData};
+use jamkit_analysis::data::{Boundary, ChangeKind, StopReason, StudyData};
 use jamkit_analysis::report::build_report;
 use jamkit_analysis::stats;
 use jamkit_analysis::synth::{synthetic_study, SynthSpec};
@@ -76,7 +76,7 @@ fn headline_numbers_match_a_direct_computation() {
             .collect();
         let g: Vec<f64> = first
             .iter()
-            .filter(|e| e.kind != EventKind::MakeRattler)
+            .filter(|e| e.kind != ChangeKind::MakeRattler)
             .map(|e| e.gamma_after)
             .collect();
         let mean = g.iter().sum::<f64>() / g.len() as f64;
@@ -86,9 +86,9 @@ fn headline_numbers_match_a_direct_computation() {
             row.n,
             row.p
         );
-        let brk = first.iter().filter(|e| e.kind == EventKind::Break).count() as f64;
+        let brk = first.iter().filter(|e| e.kind == ChangeKind::Break).count() as f64;
         assert!((row.p_break - brk / first.len() as f64).abs() < 1e-12);
-        let mk = first.iter().filter(|e| e.kind == EventKind::Make).count() as f64;
+        let mk = first.iter().filter(|e| e.kind == ChangeKind::Make).count() as f64;
         assert!((row.p_make - mk / (mk + brk)).abs() < 1e-12);
         let ad = stats::anderson_darling_exponential(&g).unwrap();
         assert!((row.ad_a2 - ad.a2_modified).abs() < 1e-9);
@@ -97,7 +97,7 @@ fn headline_numbers_match_a_direct_computation() {
         // σ(γ*_LR/γ*) over ordinary events, by hand
         let ratios: Vec<f64> = first
             .iter()
-            .filter(|e| e.kind != EventKind::MakeRattler)
+            .filter(|e| e.kind != ChangeKind::MakeRattler)
             .map(|e| {
                 let r = data
                     .response
@@ -175,9 +175,9 @@ fn the_html_report_tables_the_stops_of_every_boundary() {
     let mut data = tiny_study();
     // the stops of two boundaries, as `from_tables` gathers them (`search_stops`)
     data.search_stops = vec![
-        ("fixed-area".to_string(), "completed".to_string(), 3),
-        ("fixed-pressure".to_string(), "completed".to_string(), 2),
-        ("fixed-pressure".to_string(), "lost_rigidity".to_string(), 1),
+        (Boundary::FixedArea, StopReason::Completed, 3),
+        (Boundary::FixedPressure, StopReason::Completed, 2),
+        (Boundary::FixedPressure, StopReason::LostRigidity, 1),
     ];
     let r = build_report(&data);
     assert_eq!(r.search_stops, data.search_stops);

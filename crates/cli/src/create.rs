@@ -148,7 +148,7 @@ fn file_name(args: &Args, index: u64) -> String {
     let (n, p0, seed) = (args.n, args.pressure, args.seed);
     match args.potential {
         jamkit_core::Potential::Harmonic => format!("N{n}-P{p0:e}-s{seed}-{index:05}.jamkit"),
-        other => format!("N{n}-P{p0:e}-s{seed}-{}-{index:05}.jamkit", other.name()),
+        other => format!("N{n}-P{p0:e}-s{seed}-{}-{index:05}.jamkit", other.as_str()),
     }
 }
 

@@ -390,7 +390,7 @@ impl ShearObserver for Writer {
                     ("dalpha".into(), format!("{:?}", e.after.dalpha)),
                 ];
                 if self.potential != jamkit_core::Potential::Harmonic {
-                    extra.push(("potential".into(), self.potential.name().into()));
+                    extra.push(("potential".into(), self.potential.as_str().into()));
                 }
                 // where a resumed run continues from (`resume`)
                 extra.push((resume::SCHEDULE_STRAIN.into(), format!("{:?}", e.x_after)));
@@ -616,7 +616,7 @@ fn manifest(a: &Args, p: &jamkit_core::Packing, pot: jamkit_core::Potential) -> 
         bracket_tol: a.bracket_tol,
         max_strain: a.max_strain,
         force_tol: a.force_tol,
-        potential: (pot != jamkit_core::Potential::Harmonic).then(|| pot.name().to_owned()),
+        potential: (pot != jamkit_core::Potential::Harmonic).then(|| pot.as_str().to_owned()),
         boundary: a.boundary.as_str().to_string(),
     }
 }
@@ -879,7 +879,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         }
         return stop_status(
             &source,
-            &run.stop,
+            (run.stop, run.failed),
             run.states.len().saturating_sub(1),
             "step(s)",
         );
@@ -982,15 +982,25 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             run.relaxations
         );
     }
-    stop_status(&source, &run.stop, run.events.len(), "change(s)")
+    stop_status(
+        &source,
+        (run.stop, run.failed),
+        run.events.len(),
+        "change(s)",
+    )
 }
 
 /// The run's exit: an error (exit code 3) when a relaxation did not converge.
-fn stop_status(source: &str, stop: &StopReason, done: usize, what: &str) -> anyhow::Result<()> {
+fn stop_status(
+    source: &str,
+    (stop, failed): (StopReason, Option<jamkit_sim::Termination>),
+    done: usize,
+    what: &str,
+) -> anyhow::Result<()> {
     match stop {
-        StopReason::NotConverged(t) => Err(crate::NotConverged(format!(
+        StopReason::NotConverged => Err(crate::NotConverged(format!(
             "{source}: the shear stopped after {done} {what}: a relaxation did not converge ({}); the results before it are reported",
-            t.as_str()
+            failed.map_or("not converged", |t| t.as_str())
         ))
         .into()),
         _ => Ok(()),
@@ -1013,13 +1023,18 @@ mod tests {
 
     #[test]
     fn a_relaxation_that_did_not_converge_is_exit_code_3() {
-        let stop = StopReason::NotConverged(jamkit_sim::Termination::MaxIterations);
-        let e = stop_status("f.txt", &stop, 2, "change(s)").unwrap_err();
+        let stop = (
+            StopReason::NotConverged,
+            Some(jamkit_sim::Termination::MaxIterations),
+        );
+        let e = stop_status("f.txt", stop, 2, "change(s)").unwrap_err();
         let nc = e
             .downcast_ref::<crate::NotConverged>()
             .expect("NotConverged");
         assert!(
-            nc.0.contains("f.txt") && nc.0.contains("after 2 change(s)"),
+            nc.0.contains("f.txt")
+                && nc.0.contains("after 2 change(s)")
+                && nc.0.contains("(max_iterations)"),
             "{}",
             nc.0
         );
@@ -1028,7 +1043,7 @@ mod tests {
             StopReason::MaxStrain,
             StopReason::LostRigidity,
         ] {
-            assert!(stop_status("f.txt", &ok, 1, "change(s)").is_ok());
+            assert!(stop_status("f.txt", (ok, None), 1, "change(s)").is_ok());
         }
     }
 

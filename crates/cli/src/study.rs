@@ -331,13 +331,14 @@ pub fn run_report(args: ReportArgs) -> Result<()> {
 /// searches (one per boundary condition, the typed `shear_stops` column) stopped
 /// `not_converged`, naming the member and its recorded problems.
 fn unconverged_members(tables: &StudyTables) -> Vec<String> {
-    let not_converged =
-        jamkit_sim::shear::StopReason::NotConverged(jamkit_sim::Termination::MaxIterations)
-            .as_str();
     tables
         .packings
         .iter()
-        .filter(|r| !r.converged || r.shear_stops.iter().any(|s| s == not_converged))
+        .filter(|r| {
+            !r.converged
+                || r.shear_stops
+                    .contains(&jamkit_sim::shear::StopReason::NotConverged)
+        })
         .map(|r| {
             format!(
                 "  {} (N = {}, P0 = {:e}, index {}): {}",
@@ -355,6 +356,7 @@ fn unconverged_members(tables: &StudyTables) -> Vec<String> {
 mod tests {
     use super::*;
     use jamkit_io::tables::PackingRow;
+    use jamkit_sim::Boundary;
 
     #[test]
     fn a_search_under_any_boundary_that_stopped_unconverged_is_named() {
@@ -364,11 +366,8 @@ mod tests {
             index,
             file: format!("m{index}"),
             converged: true,
-            shear_boundaries: ["fixed-area", "fixed-pressure"][..stops.len()]
-                .iter()
-                .map(|s| s.to_string())
-                .collect(),
-            shear_stops: stops.iter().map(|s| s.to_string()).collect(),
+            shear_boundaries: Boundary::ALL[..stops.len()].to_vec(),
+            shear_stops: stops.iter().map(|s| s.parse().unwrap()).collect(),
             ..Default::default()
         };
         let mut t = StudyTables::default();

@@ -27,8 +27,9 @@ pub const MAX_ITER_MAX: usize = 1_000_000_000;
 
 /// `--potential`: the pair potential by name (`harmonic` or `hertzian`).
 pub fn potential(s: &str) -> Result<jamkit_core::Potential, String> {
-    jamkit_core::Potential::from_name(s.trim())
-        .ok_or_else(|| format!("`{s}` is not a pair potential: harmonic or hertzian"))
+    s.trim()
+        .parse()
+        .map_err(|e: jamkit_core::UnknownName| e.to_string())
 }
 
 /// A shear boundary condition by name (`jamkit_sim::Boundary`); an unknown name is refused
@@ -36,7 +37,7 @@ pub fn potential(s: &str) -> Result<jamkit_core::Potential, String> {
 pub fn boundary(s: &str) -> Result<jamkit_sim::Boundary, String> {
     s.trim()
         .parse()
-        .map_err(|e: jamkit_sim::boundary::UnknownBoundary| e.to_string())
+        .map_err(|e: jamkit_core::UnknownName| e.to_string())
 }
 
 fn integer(s: &str) -> Result<u128, String> {

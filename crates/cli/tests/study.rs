@@ -77,11 +77,19 @@ fn one_process_array_tasks_and_kills_give_the_same_tables() {
     assert_eq!(t.response.iter().filter(|r| r.state == 0).count(), 6);
     assert!(!t.contacts.is_empty() && !t.events.is_empty());
     assert!(
-        t.stress.iter().any(|r| r.series == "steps") && t.stress.iter().any(|r| r.series == "fit")
+        t.stress
+            .iter()
+            .any(|r| r.series == jamkit_core::Series::Steps)
+            && t.stress
+                .iter()
+                .any(|r| r.series == jamkit_core::Series::Fit)
     );
     // one `steps` row per step plus the start, per member
     assert_eq!(
-        t.stress.iter().filter(|r| r.series == "steps").count(),
+        t.stress
+            .iter()
+            .filter(|r| r.series == jamkit_core::Series::Steps)
+            .count(),
         6 * 4
     );
     // each event's response row after it

@@ -3,7 +3,8 @@
 //! State and physics kernels for two-dimensional packings of soft frictionless disks in a
 //! periodic, deformable box. Nothing here performs I/O or linear algebra: it is plain data
 //! ([`Packing`], [`Cell`]) and functions that read it (energy, forces, stress, contacts,
-//! rattlers, Hessian entries).
+//! rattlers, Hessian entries), and the vocabulary every crate shares ([`vocab`]: boundary
+//! conditions, searches, contact-change classes, stop reasons, …, each with one spelling).
 //!
 //! Conventions (see `ARCHITECTURE.md` and the design guide):
 //! * units: small radius R_s = 1, spring constant k = 1, energies k·R_s²;
@@ -32,6 +33,7 @@ pub mod neighbor;
 pub mod observables;
 pub mod packing;
 pub mod potential;
+pub mod vocab;
 
 pub use cell::{Cell, CellInverse};
 pub use contacts::{contacts, rattler_analysis, Contact, RattlerAnalysis};
@@ -43,6 +45,10 @@ pub use observables::{
 };
 pub use packing::Packing;
 pub use potential::{Harmonic, Hertzian, PairPotential, Potential};
+pub use vocab::{
+    Boundary, ChangeKind, Phase, Protocol, SearchMode, Series, StopReason, StrainUnits,
+    Termination, UnknownName,
+};
 
 /// The scalar type of all physics. Kept in one place so that an extended-precision build
 /// remains possible.

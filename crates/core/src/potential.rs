@@ -73,35 +73,18 @@ pub enum Potential {
     Hertzian,
 }
 
+crate::vocab::named!(Potential ("potential") {
+    Harmonic = "harmonic",
+    Hertzian = "hertzian",
+});
+
 impl Potential {
-    /// Every potential, in the order of [`Potential::name`]'s list.
-    pub const ALL: [Potential; 2] = [Potential::Harmonic, Potential::Hertzian];
-
-    /// The name used in files and on the command line: `harmonic` or `hertzian`.
-    pub fn name(&self) -> &'static str {
-        match self {
-            Potential::Harmonic => "harmonic",
-            Potential::Hertzian => "hertzian",
-        }
-    }
-
-    /// The potential called `name` (see [`Potential::name`]).
-    pub fn from_name(name: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|p| p.name() == name)
-    }
-
     /// The exponent a of U ∝ δ^a (2 harmonic, 5/2 Hertzian): the force grows as δ^(a−1).
     pub fn exponent(&self) -> Real {
         match self {
             Potential::Harmonic => 2.0,
             Potential::Hertzian => 2.5,
         }
-    }
-}
-
-impl std::fmt::Display for Potential {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
     }
 }
 
@@ -143,10 +126,10 @@ mod tests {
 
     #[test]
     fn potentials_by_name_dispatch_to_their_kernels() {
-        for p in Potential::ALL {
-            assert_eq!(Potential::from_name(p.name()), Some(p));
+        for &p in Potential::ALL {
+            assert_eq!(p.as_str().parse::<Potential>(), Ok(p));
         }
-        assert_eq!(Potential::from_name("lj"), None);
+        assert!("lj".parse::<Potential>().is_err());
         let (r, d) = (2.1, 2.4);
         assert_eq!(
             Potential::Harmonic.eval(r, d),

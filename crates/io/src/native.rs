@@ -373,9 +373,7 @@ mod tests {
 pub fn potential_of(meta: &Metadata) -> Result<jamkit_core::Potential, String> {
     match meta.extra.iter().find(|(k, _)| k == "potential") {
         None => Ok(jamkit_core::Potential::Harmonic),
-        Some((_, v)) => jamkit_core::Potential::from_name(v).ok_or_else(|| {
-            format!("`potential = {v}` is not a known pair potential (harmonic or hertzian)")
-        }),
+        Some((_, v)) => v.parse().map_err(|e| format!("`potential = {v}`: {e}")),
     }
 }
 

@@ -32,6 +32,7 @@ use arrow_array::{
     UInt32Array, UInt64Array,
 };
 use arrow_schema::{DataType, Field, Schema};
+use jamkit_core::{Boundary, ChangeKind, Phase, Protocol, Series, StopReason, Termination};
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::arrow::ArrowWriter;
 use parquet::basic::Compression;
@@ -255,6 +256,77 @@ impl Column for Vec<String> {
     }
 }
 
+/// Columns of the vocabulary ([`jamkit_core::vocab`]): stored as their names (Utf8), read
+/// back as the same type; a name outside the vocabulary is an error naming it.
+macro_rules! named_column {
+    ($($t:ty),+) => {$(
+        impl Column for $t {
+            fn data_type() -> DataType {
+                DataType::Utf8
+            }
+            fn to_array(values: Vec<Self>) -> ArrayRef {
+                String::to_array(values.iter().map(|v| v.to_string()).collect())
+            }
+            fn from_array(a: &dyn Array) -> Result<Vec<Self>, String> {
+                parse_names(String::from_array(a)?)
+            }
+        }
+        impl Column for Option<$t> {
+            fn data_type() -> DataType {
+                DataType::Utf8
+            }
+            const NULLABLE: bool = true;
+            fn to_array(values: Vec<Self>) -> ArrayRef {
+                Option::<String>::to_array(
+                    values.iter().map(|v| v.as_ref().map(|v| v.to_string())).collect(),
+                )
+            }
+            fn from_array(a: &dyn Array) -> Result<Vec<Self>, String> {
+                Option::<String>::from_array(a)?
+                    .into_iter()
+                    .map(|v| v.map(|v| v.parse().map_err(|e| format!("{e}"))).transpose())
+                    .collect()
+            }
+        }
+        impl Column for Vec<$t> {
+            fn data_type() -> DataType {
+                Vec::<String>::data_type()
+            }
+            fn to_array(values: Vec<Self>) -> ArrayRef {
+                Vec::<String>::to_array(
+                    values
+                        .iter()
+                        .map(|v| v.iter().map(|v| v.to_string()).collect())
+                        .collect(),
+                )
+            }
+            fn from_array(a: &dyn Array) -> Result<Vec<Self>, String> {
+                Vec::<String>::from_array(a)?.into_iter().map(parse_names).collect()
+            }
+        }
+    )+};
+}
+
+fn parse_names<T: std::str::FromStr>(names: Vec<String>) -> Result<Vec<T>, String>
+where
+    T::Err: std::fmt::Display,
+{
+    names
+        .iter()
+        .map(|v| v.parse().map_err(|e: T::Err| e.to_string()))
+        .collect()
+}
+
+named_column!(
+    Boundary,
+    ChangeKind,
+    Phase,
+    Protocol,
+    Series,
+    StopReason,
+    Termination
+);
+
 /// One row type of a stored table.
 pub trait TableRow: Sized + Clone {
     /// The table's name (`packings`, `events`, …).
@@ -385,7 +457,7 @@ table! {
         /// FIRE iterations of every creation stage.
         iterations: u64,
         /// Why the final creation stage stopped (`converged`, …).
-        termination: String,
+        termination: Termination,
         /// Whether the creation met its criteria (termination = converged).
         converged: bool,
         /// Largest non-rattler net force / mean contact force at the end.
@@ -401,7 +473,7 @@ table! {
         /// The round-off floor c·ε·L/f̄ at the end (relative).
         floor: f64,
         /// Creation protocol (`direct`, or `ladder(START)`).
-        protocol: String,
+        protocol: Protocol,
         /// Wall time of the creation (s).
         create_seconds: f64,
         /// G0 = (σxy(γ₀) − σxy(0))/γ₀ from the shear simulation (k); null without shear or
@@ -417,7 +489,7 @@ table! {
         changes_found: u32,
         /// Why the shear run ended (`completed`, `max_strain`, `lost_rigidity`,
         /// `not_converged`); null without shear.
-        shear_stop: Option<String>,
+        shear_stop: Option<StopReason>,
         /// Relaxations of the shear run (0 without shear).
         relaxations: u64,
         /// Wall time of the shear run and fixed-strain steps (s); null without shear.
@@ -426,10 +498,10 @@ table! {
         problems: Option<String>,
         /// The boundary conditions of the member's contact-change searches, in the study's
         /// order (the primary first; names as in `events.boundary`); empty without searches.
-        shear_boundaries: Vec<String>,
+        shear_boundaries: Vec<Boundary>,
         /// Why each of those searches ended (`completed`, `max_strain`, `lost_rigidity`,
         /// `not_converged`), aligned with `shear_boundaries`.
-        shear_stops: Vec<String>,
+        shear_stops: Vec<StopReason>,
         /// Relaxations of each of those searches that took the free-box relaxer's robust path
         /// (FIRE over particles and the free box directions, after the nested Newton failed),
         /// aligned with `shear_boundaries`; 0 at fixed area.
@@ -443,7 +515,7 @@ table! {
         /// 1 for the first change, 2 for the second, …
         event: u32,
         /// `break`, `make`, `make_rattler` or `mixed`.
-        kind: String,
+        kind: ChangeKind,
         /// Last strain without the change (γ).
         gamma_before: f64,
         /// First strain with the change (γ).
@@ -491,7 +563,7 @@ table! {
         rigid: bool,
         /// Shear boundary condition of the search (`fixed-area`, `fixed-pressure`,
         /// `fixed-shear-stress`, `fixed-pressure-and-shear-stress`).
-        boundary: String,
+        boundary: Boundary,
     }
 }
 
@@ -582,11 +654,11 @@ table! {
     /// study asks for them (`series = "steps"`).
     StressRow = "stress" {
         /// `fit` or `steps`.
-        series: String,
+        series: Series,
         /// 0, 1, 2, … in the order relaxed within the series.
         step: u32,
         /// `start` (γ = 0), `g0`, `step`, `bisect` or `fixed`.
-        phase: String,
+        phase: Phase,
         /// Strain γ.
         gamma: f64,
         /// The reference code's Δα = (1 + δ)·γ.
@@ -612,7 +684,7 @@ table! {
         /// Rattlers.
         rattlers: u32,
         /// Shear boundary condition of the path (as in `events`).
-        boundary: String,
+        boundary: Boundary,
     }
 }
 
@@ -916,4 +988,30 @@ pub fn read_study_tables(dir: impl AsRef<Path>) -> Result<StudyTables, IoError> 
     sort_rows(&mut out.contacts);
     sort_rows(&mut out.stress);
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn vocabulary_columns_refuse_unknown_names_and_read_back_typed() {
+        let a = StringArray::from(vec!["break", "explode"]);
+        let e = ChangeKind::from_array(&a).unwrap_err();
+        assert!(e.contains("'explode'") && e.contains("make_rattler"), "{e}");
+        let kinds = vec![ChangeKind::MakeRattler, ChangeKind::Mixed];
+        let back = ChangeKind::from_array(ChangeKind::to_array(kinds.clone()).as_ref()).unwrap();
+        assert_eq!(back, kinds);
+        let stops = vec![None, Some(StopReason::NoNearbyMinimum)];
+        let arr = Option::<StopReason>::to_array(stops.clone());
+        assert_eq!(
+            Option::<StopReason>::from_array(arr.as_ref()).unwrap(),
+            stops
+        );
+        let lists = vec![vec![], vec![Boundary::FixedPressure, Boundary::FixedArea]];
+        let arr = Vec::<Boundary>::to_array(lists.clone());
+        assert_eq!(Vec::<Boundary>::from_array(arr.as_ref()).unwrap(), lists);
+        // stored as the names, so a reader without jamkit sees the same strings as before
+        assert_eq!(<ChangeKind as Column>::data_type(), DataType::Utf8);
+    }
 }

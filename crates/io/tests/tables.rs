@@ -40,7 +40,7 @@ fn event(n: u32, index: u64, event: u32) -> EventRow {
         seed: 7,
         index,
         event,
-        kind: "mixed".into(),
+        kind: "mixed".parse().unwrap(),
         gamma_before: 1.234_567_890_123_456_7e-4,
         gamma_after: 1.234_568e-4,
         dalpha_after: 1.3e-4,
@@ -62,7 +62,7 @@ fn event(n: u32, index: u64, event: u32) -> EventRow {
         g_lr_after: None,
         g_fd_after: Some(0.05),
         rigid: true,
-        boundary: "fixed-pressure".into(),
+        boundary: "fixed-pressure".parse().unwrap(),
     }
 }
 
@@ -88,7 +88,7 @@ fn packing(n: u32, p0: f64, index: u64) -> PackingRow {
         lyx: 0.0,
         lyy: 9.6,
         iterations: 12345,
-        termination: "converged".into(),
+        termination: "converged".parse().unwrap(),
         converged: true,
         res_force: 1e-13,
         res_pressure: 2e-13,
@@ -96,19 +96,25 @@ fn packing(n: u32, p0: f64, index: u64) -> PackingRow {
         res_tau: 4e-13,
         tolerance: 1e-12,
         floor: 1e-14,
-        protocol: "direct".into(),
+        protocol: "direct".parse().unwrap(),
         create_seconds: 0.25,
         g0: Some(0.1),
         g2: None,
         lambda: None,
         q: None,
         changes_found: 1,
-        shear_stop: Some("completed".into()),
+        shear_stop: Some("completed".parse().unwrap()),
         relaxations: 50,
         shear_seconds: Some(0.5),
         problems: None,
-        shear_boundaries: vec!["fixed-area".into(), "fixed-pressure".into()],
-        shear_stops: vec!["completed".into(), "not_converged".into()],
+        shear_boundaries: vec![
+            "fixed-area".parse().unwrap(),
+            "fixed-pressure".parse().unwrap(),
+        ],
+        shear_stops: vec![
+            "completed".parse().unwrap(),
+            "not_converged".parse().unwrap(),
+        ],
         shear_robust_relaxations: vec![0, 3],
     }
 }

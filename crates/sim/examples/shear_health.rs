@@ -157,8 +157,8 @@ fn main() {
             c(&|m| m.stop == StopReason::Completed),
             c(&|m| m.stop == StopReason::MaxStrain),
             c(&|m| m.stop == StopReason::LostRigidity),
-            c(&|m| matches!(m.stop, StopReason::NotConverged(_))),
-            c(&|m| matches!(m.stop, StopReason::NotConverged(_)) && m.events == 0),
+            c(&|m| matches!(m.stop, StopReason::NotConverged)),
+            c(&|m| matches!(m.stop, StopReason::NotConverged) && m.events == 0),
             ms.iter().map(|m| m.watch.fire).sum::<usize>(),
             ms.iter().map(|m| m.watch.nudges).sum::<usize>(),
             slowest
@@ -166,11 +166,11 @@ fn main() {
     }
     let total = members
         .iter()
-        .filter(|m| matches!(m.stop, StopReason::NotConverged(_)))
+        .filter(|m| matches!(m.stop, StopReason::NotConverged))
         .count();
     println!("not_converged: {total}");
     for m in &members {
-        if matches!(m.stop, StopReason::NotConverged(_)) {
+        if matches!(m.stop, StopReason::NotConverged) {
             let last = m.watch.last.as_ref().unwrap();
             let o = &last.relaxation.outcome;
             println!(

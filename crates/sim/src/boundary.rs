@@ -126,118 +126,8 @@ use crate::{SimError, Termination};
 use jamkit_core::{
     evaluate, Cell, CoreError, NeighborList, Observables, Packing, PairPotential, Real,
 };
-use std::fmt;
-use std::str::FromStr;
 
-/// What the box does while the packing is sheared.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Default)]
-pub enum Boundary {
-    /// Area and aspect fixed (the paper's protocol, the default).
-    #[default]
-    FixedArea,
-    /// The area relaxes so that P = P₀; aspect fixed.
-    FixedPressure,
-    /// The aspect relaxes so that τ stays at its initial value; area fixed.
-    FixedShearStress,
-    /// Both area and aspect relax: P = P₀ and τ = τ₀.
-    FixedPressureAndShearStress,
-}
-
-impl Boundary {
-    /// Every boundary condition, in a fixed order.
-    pub const ALL: [Boundary; 4] = [
-        Boundary::FixedArea,
-        Boundary::FixedPressure,
-        Boundary::FixedShearStress,
-        Boundary::FixedPressureAndShearStress,
-    ];
-
-    /// The name used on the command line, in study files and tables.
-    pub fn as_str(&self) -> &'static str {
-        match self {
-            Boundary::FixedArea => "fixed-area",
-            Boundary::FixedPressure => "fixed-pressure",
-            Boundary::FixedShearStress => "fixed-shear-stress",
-            Boundary::FixedPressureAndShearStress => "fixed-pressure-and-shear-stress",
-        }
-    }
-
-    /// Whether the area relaxes (at P₀).
-    pub fn free_area(&self) -> bool {
-        matches!(
-            self,
-            Boundary::FixedPressure | Boundary::FixedPressureAndShearStress
-        )
-    }
-
-    /// Whether the aspect relaxes (at τ₀).
-    pub fn free_aspect(&self) -> bool {
-        matches!(
-            self,
-            Boundary::FixedShearStress | Boundary::FixedPressureAndShearStress
-        )
-    }
-
-    /// Number of free box degrees of freedom (0, 1 or 2).
-    pub fn free_dofs(&self) -> usize {
-        self.free_area() as usize + self.free_aspect() as usize
-    }
-
-    /// The minimal contact number of a rigid network of `n_nonrattlers` particles (module
-    /// docs): 2N' − 1, or 2N' when the aspect is free. 0 for an empty network.
-    pub fn min_rigid_contacts(&self, n_nonrattlers: usize) -> usize {
-        if n_nonrattlers == 0 {
-            return 0;
-        }
-        2 * n_nonrattlers - 1 + self.free_aspect() as usize
-    }
-}
-
-impl fmt::Display for Boundary {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
-
-/// A boundary-condition name that is not one of [`Boundary::ALL`].
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct UnknownBoundary(pub String);
-
-impl fmt::Display for UnknownBoundary {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(
-            f,
-            "unknown boundary condition '{}' (expected one of: {})",
-            self.0,
-            Boundary::ALL.map(|b| b.as_str()).join(", ")
-        )
-    }
-}
-
-impl std::error::Error for UnknownBoundary {}
-
-impl FromStr for Boundary {
-    type Err = UnknownBoundary;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        Boundary::ALL
-            .into_iter()
-            .find(|b| b.as_str() == s)
-            .ok_or_else(|| UnknownBoundary(s.to_string()))
-    }
-}
-
-impl serde::Serialize for Boundary {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        s.serialize_str(self.as_str())
-    }
-}
-
-impl<'de> serde::Deserialize<'de> for Boundary {
-    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        let name = String::deserialize(d)?;
-        name.parse().map_err(serde::de::Error::custom)
-    }
-}
+pub use jamkit_core::Boundary;
 
 /// The free box coordinates of the parametrisation in the module docs.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
@@ -768,7 +658,7 @@ mod tests {
 
     #[test]
     fn names_round_trip_and_bad_names_are_named() {
-        for b in Boundary::ALL {
+        for &b in Boundary::ALL {
             assert_eq!(b.as_str().parse::<Boundary>().unwrap(), b);
         }
         let e = "fixed-volume".parse::<Boundary>().unwrap_err();

@@ -60,55 +60,7 @@ pub struct CreateParams {
     pub potential: Potential,
 }
 
-/// How the free-box stage reaches the target pressure P0.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Protocol {
-    /// The paper's protocol: minimise H = U + P0·A from the resolved random state.
-    Direct,
-    /// Minimise at `start` first (when it exceeds P0), then at pressures a decade apart down
-    /// to P0, each from the previous packing. Much faster at low pressure (about 25× at
-    /// N = 256, P0 = 1e-7 from 1e-4), but a different protocol: the decompressed packings are
-    /// denser (φ about 0.006 higher at N = 256, P0 = 1e-7), so ensembles meant to compare with
-    /// the paper use [`Protocol::Direct`].
-    Ladder {
-        /// The first pressure (k).
-        start: Real,
-    },
-    /// The paper's protocol with a second-order tail: FIRE from the resolved random state
-    /// until the residuals fall below 1e-3, then Newton steps on H over particles and box
-    /// ([`crate::enthalpy_newton::relax_hybrid`]), returning to FIRE when the contact network
-    /// changes. Ends in the same minimum as [`Protocol::Direct`] for almost every member (see
-    /// the ignored test `hybrid_same_minimum` in `crates/sim/tests/create.rs`).
-    Newton,
-}
-
-impl Protocol {
-    /// A short name for records: `direct`, `newton` or `ladder(START)`.
-    pub fn name(&self) -> String {
-        match self {
-            Protocol::Direct => "direct".into(),
-            Protocol::Newton => "newton".into(),
-            Protocol::Ladder { start } => format!("ladder({start:e})"),
-        }
-    }
-
-    /// The protocol a [`Protocol::name`] names (`None` for anything else, or a ladder whose
-    /// start is not a positive number).
-    pub fn from_name(name: &str) -> Option<Self> {
-        match name {
-            "direct" => Some(Protocol::Direct),
-            "newton" => Some(Protocol::Newton),
-            _ => {
-                let start: Real = name
-                    .strip_prefix("ladder(")?
-                    .strip_suffix(')')?
-                    .parse()
-                    .ok()?;
-                (start.is_finite() && start > 0.0).then_some(Protocol::Ladder { start })
-            }
-        }
-    }
-}
+pub use jamkit_core::Protocol;
 
 /// The creation record of a packing file's header ([`Created::header_record`]), read back
 /// typed.
@@ -156,14 +108,9 @@ impl CreationRecord {
         }
         let num = |k: &str| -> Result<Real, String> { number(k, need(k)?) };
         let termination = need("termination")?;
-        let termination = {
-            use serde::de::{value::Error, IntoDeserializer};
-            use serde::Deserialize;
-            crate::Termination::deserialize(IntoDeserializer::<Error>::into_deserializer(
-                termination,
-            ))
-            .map_err(|_| format!("`termination = {termination}` is not a known termination"))?
-        };
+        let termination: crate::Termination = termination
+            .parse()
+            .map_err(|e| format!("`termination = {termination}`: {e}"))?;
         let protocol = match get("protocol") {
             None => Protocol::Direct,
             Some(v) => Protocol::from_name(v)
@@ -171,9 +118,7 @@ impl CreationRecord {
         };
         let potential = match get("potential") {
             None => Potential::Harmonic,
-            Some(v) => Potential::from_name(v).ok_or_else(|| {
-                format!("`potential = {v}` is not a known pair potential (harmonic or hertzian)")
-            })?,
+            Some(v) => v.parse().map_err(|e| format!("`potential = {v}`: {e}"))?,
         };
         Ok(Self {
             iterations: number("iterations", need("iterations")?)?,
@@ -371,7 +316,7 @@ impl Created {
         // harmonic, the model's potential, is implied when absent (so harmonic records stay
         // as they were before the key existed)
         if self.potential != Potential::Harmonic {
-            record.push(("potential".into(), self.potential.name().into()));
+            record.push(("potential".into(), self.potential.as_str().into()));
         }
         record
     }

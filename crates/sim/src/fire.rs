@@ -153,40 +153,7 @@ impl FireParams {
     }
 }
 
-/// Why a minimisation stopped (serialised by its [`Termination::as_str`] name).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Termination {
-    /// Force (and stress) criteria met.
-    Converged,
-    /// Iteration budget used up before convergence.
-    MaxIterations,
-    /// No overlapping pairs at fixed box, or only pairs whose overlap rounds to zero (no
-    /// force): the packing is unjammed (U = 0 is an exact, trivial minimum). A free box never
-    /// stops for this: P0 > 0 compresses it.
-    NoContacts,
-    /// A non-finite number appeared in positions, forces or the box.
-    NonFinite,
-    /// The caller's stop condition returned true.
-    Stopped,
-    /// A free box coordinate of [`minimize_boundary`] moved beyond its allowed excursion:
-    /// no state holding the imposed stresses was found near the start.
-    Unbounded,
-}
-
-impl Termination {
-    /// Short lower-case name for tables.
-    pub fn as_str(&self) -> &'static str {
-        match self {
-            Termination::Converged => "converged",
-            Termination::MaxIterations => "max_iterations",
-            Termination::NoContacts => "no_contacts",
-            Termination::NonFinite => "non_finite",
-            Termination::Stopped => "stopped",
-            Termination::Unbounded => "unbounded",
-        }
-    }
-}
+pub use jamkit_core::Termination;
 
 /// Residuals of a state, each relative as defined in the module docs.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]

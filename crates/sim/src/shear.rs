@@ -84,23 +84,12 @@ pub mod event;
 use crate::boundary::{Boundary, BoxRelaxer};
 use crate::fire::Outcome;
 use crate::newton::{Newton, NewtonParams, Relaxation};
-use crate::{SimError, Termination};
+use crate::SimError;
 use jamkit_core::{
     contacts, evaluate, rattler_analysis, Cell, NeighborList, Observables, Packing, Potential,
-    RattlerAnalysis, Real,
+    RattlerAnalysis, Real, Termination,
 };
-
-/// The strain variable of a schedule (`--units`; serialised as "dalpha" / "gamma").
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
-#[serde(rename_all = "lowercase")]
-pub enum StrainUnits {
-    /// The reference code's Δα = (1 + δ)·γ.
-    #[cfg_attr(feature = "clap", value(name = "dalpha"))]
-    DAlpha,
-    /// Geometric strain γ = ΔLyx/Lyy.
-    Gamma,
-}
+pub use jamkit_core::{ChangeKind, Phase, SearchMode, StopReason, StrainUnits};
 
 /// The contact-change search schedule (defaults: the reference code's).
 #[derive(Clone, Debug, PartialEq)]
@@ -172,31 +161,6 @@ impl Schedule {
             }
         }
         Ok(())
-    }
-}
-
-/// How a search moves through strain towards the next contact change (`--search`, the study
-/// key `search`; serialised as "step" / "event").
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
-#[serde(rename_all = "lowercase")]
-pub enum SearchMode {
-    /// Step through the schedule (×first factor, then ×later factor) and bisect: the
-    /// reference code's search.
-    #[default]
-    Step,
-    /// Jump from change to change on the linear-response prediction of the next one, with
-    /// bisection as the fallback (described in the shear::event module).
-    Event,
-}
-
-impl SearchMode {
-    /// Lower-case name for metadata and JSON ("step", "event").
-    pub fn as_str(&self) -> &'static str {
-        match self {
-            SearchMode::Step => "step",
-            SearchMode::Event => "event",
-        }
     }
 }
 
@@ -283,41 +247,6 @@ impl serde::Serialize for StateSummary {
     }
 }
 
-/// What a relaxed step was for.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Phase {
-    /// The starting packing relaxed at γ = 0.
-    Start,
-    /// The G0 probe.
-    G0,
-    /// A step of the search schedule.
-    Step,
-    /// A bisection probe.
-    Bisect,
-    /// A probe placed by the linear-response prediction of the next change (event search).
-    Predict,
-    /// The modulus probe after a change.
-    Modulus,
-    /// A step of fixed-strain stepping.
-    Fixed,
-}
-
-impl Phase {
-    /// Lower-case name for tables.
-    pub fn as_str(&self) -> &'static str {
-        match self {
-            Phase::Start => "start",
-            Phase::G0 => "g0",
-            Phase::Step => "step",
-            Phase::Bisect => "bisect",
-            Phase::Predict => "predict",
-            Phase::Modulus => "modulus",
-            Phase::Fixed => "fixed",
-        }
-    }
-}
-
 /// One relaxed strain step, as streamed to the observer.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StepRecord {
@@ -334,32 +263,6 @@ pub struct StepRecord {
     pub broken: usize,
     /// How the relaxation went.
     pub relaxation: Relaxation,
-}
-
-/// Class of a contact change (serialised by its [`ChangeKind::as_str`] name).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ChangeKind {
-    /// Contacts lost only (including a particle turning rattler).
-    Break,
-    /// Contacts gained only, between particles that were already in the network.
-    Make,
-    /// Contacts gained only, and a former rattler joins the network.
-    MakeRattler,
-    /// Contacts both gained and lost.
-    Mixed,
-}
-
-impl ChangeKind {
-    /// The name used in tables and JSON.
-    pub fn as_str(&self) -> &'static str {
-        match self {
-            ChangeKind::Break => "break",
-            ChangeKind::Make => "make",
-            ChangeKind::MakeRattler => "make_rattler",
-            ChangeKind::Mixed => "mixed",
-        }
-    }
 }
 
 /// The difference between two networks.
@@ -481,44 +384,6 @@ pub struct QuadraticFit {
     pub points: usize,
 }
 
-/// Why a run ended.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum StopReason {
-    /// All requested changes found (or all fixed steps done).
-    Completed,
-    /// The schedule reached its maximum strain.
-    MaxStrain,
-    /// A change left a network that is no longer rigid.
-    LostRigidity,
-    /// A relaxation did not converge; its state is not used.
-    NotConverged(Termination),
-    /// Under a free box ([`crate::boundary`]) the robust relaxation found no state holding the
-    /// imposed stresses within [`crate::boundary::MAX_BOX_EXCURSION`] of the start (its box
-    /// coordinates ran away, [`Termination::Unbounded`]): the stress-controlled packing flows.
-    NoNearbyMinimum,
-}
-
-/// Serialised by its [`StopReason::as_str`] name (the termination of `not_converged` is not
-/// part of it).
-impl serde::Serialize for StopReason {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        s.serialize_str(self.as_str())
-    }
-}
-
-impl StopReason {
-    /// Lower-case name for tables and JSON.
-    pub fn as_str(&self) -> &'static str {
-        match self {
-            StopReason::Completed => "completed",
-            StopReason::MaxStrain => "max_strain",
-            StopReason::LostRigidity => "lost_rigidity",
-            StopReason::NotConverged(_) => "not_converged",
-            StopReason::NoNearbyMinimum => "no_nearby_minimum",
-        }
-    }
-}
-
 /// Receives results as they are produced (writers, loggers). Errors abort the run.
 pub trait ShearObserver {
     /// A relaxed strain step.
@@ -553,6 +418,8 @@ pub struct ChangeRun {
     pub events: Vec<ChangeEvent>,
     /// Why the run ended.
     pub stop: StopReason,
+    /// With [`StopReason::NotConverged`]: how the relaxation that did not converge ended.
+    pub failed: Option<Termination>,
     /// Number of relaxations.
     pub relaxations: usize,
     /// Of those, the free-box relaxations whose fast (nested Newton) path failed and that took
@@ -785,7 +652,7 @@ enum SearchEnd {
         hi: RelaxedState,
     },
     /// The run stops here.
-    Stop(StopReason),
+    Stop(Stop),
 }
 
 /// The strain–stress points of the first search's unchanged states (for the G2/λ fit).
@@ -814,7 +681,7 @@ impl Search<'_, '_> {
         base: &RelaxedState,
         x: Real,
         phase: Phase,
-    ) -> Result<Result<RelaxedState, StopReason>, SimError> {
+    ) -> Result<Result<RelaxedState, Stop>, SimError> {
         self.probe_from(base, None, x, phase)
     }
 
@@ -827,7 +694,7 @@ impl Search<'_, '_> {
         start: Option<&Packing>,
         x: Real,
         phase: Phase,
-    ) -> Result<Result<RelaxedState, StopReason>, SimError> {
+    ) -> Result<Result<RelaxedState, Stop>, SimError> {
         let mut s = self.path.relax_at(start.unwrap_or(&base.packing), x)?;
         if start.is_some() && !usable(&s.relaxation) {
             // the start moved along the tangent did not relax: from `base`'s own positions
@@ -868,7 +735,7 @@ impl Search<'_, '_> {
         loop {
             let hi = loop {
                 if x > sch.max_strain {
-                    return Ok(SearchEnd::Stop(StopReason::MaxStrain));
+                    return Ok(SearchEnd::Stop(StopReason::MaxStrain.into()));
                 }
                 let s = match self.probe(&lo, x, Phase::Step)? {
                     Ok(s) => s,
@@ -956,11 +823,37 @@ fn usable(r: &Relaxation) -> bool {
 
 /// The stop reason for a relaxation that did not converge: an overlap-free state at fixed box
 /// (no contacts left) means the packing unjammed.
-fn not_converged(r: &Relaxation) -> StopReason {
+fn not_converged(r: &Relaxation) -> Stop {
     match r.outcome.reason {
-        Termination::NoContacts => StopReason::LostRigidity,
-        Termination::Unbounded => StopReason::NoNearbyMinimum,
-        reason => StopReason::NotConverged(reason),
+        Termination::NoContacts => StopReason::LostRigidity.into(),
+        Termination::Unbounded => StopReason::NoNearbyMinimum.into(),
+        reason => Stop {
+            reason: StopReason::NotConverged,
+            failed: Some(reason),
+        },
+    }
+}
+
+/// Why a search stopped: the reason, and with [`StopReason::NotConverged`] the termination of
+/// the relaxation that did not converge.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct Stop {
+    reason: StopReason,
+    failed: Option<Termination>,
+}
+
+impl From<Stop> for (StopReason, Option<Termination>) {
+    fn from(s: Stop) -> Self {
+        (s.reason, s.failed)
+    }
+}
+
+impl From<StopReason> for Stop {
+    fn from(reason: StopReason) -> Self {
+        Stop {
+            reason,
+            failed: None,
+        }
     }
 }
 
@@ -1035,6 +928,7 @@ pub fn find_changes(
         fit: None,
         events: Vec::new(),
         stop: StopReason::Completed,
+        failed: None,
         relaxations: 0,
         robust_relaxations: 0,
         predictions: 0,
@@ -1042,7 +936,7 @@ pub fn find_changes(
     };
     record(observer, 0, Phase::Start, &start, &start.analysis)?;
     if !start.relaxation.outcome.converged() {
-        run.stop = not_converged(&start.relaxation);
+        (run.stop, run.failed) = not_converged(&start.relaxation).into();
         path.count_into(&mut run);
         return Ok(run);
     }
@@ -1179,7 +1073,7 @@ fn search_from(
         let (lo, hi) = match end {
             SearchEnd::Bracket { lo, hi } => (lo, hi),
             SearchEnd::Stop(reason) => {
-                run.stop = reason;
+                (run.stop, run.failed) = reason.into();
                 break;
             }
         };
@@ -1240,6 +1134,8 @@ pub struct StepRun {
     pub states: Vec<StateSummary>,
     /// Why the run ended.
     pub stop: StopReason,
+    /// With [`StopReason::NotConverged`]: how the relaxation that did not converge ended.
+    pub failed: Option<Termination>,
 }
 
 /// Fixed-strain stepping for stress–strain curves: relax at x_m = x_max·m/M, m = 0 … M (x in
@@ -1267,10 +1163,11 @@ pub fn shear_steps(
     let mut run = StepRun {
         states: vec![prev.summary],
         stop: StopReason::Completed,
+        failed: None,
     };
     for m in 0..=steps {
         if !prev.relaxation.outcome.converged() {
-            run.stop = not_converged(&prev.relaxation);
+            (run.stop, run.failed) = not_converged(&prev.relaxation).into();
             break;
         }
         if m == steps {
@@ -1327,7 +1224,7 @@ mod tests {
             StopReason::Completed,
             StopReason::MaxStrain,
             StopReason::LostRigidity,
-            StopReason::NotConverged(Termination::MaxIterations),
+            StopReason::NotConverged,
         ] {
             assert_eq!(json(&st), format!("\"{}\"", st.as_str()));
         }

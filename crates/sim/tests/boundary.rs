@@ -20,7 +20,7 @@ use std::path::Path;
 fn fd_vs_lr(n: usize, p0: Real, seed: u64, gamma: Real, rel_tol: Real) {
     let made = create(&CreateParams::new(n, p0, seed, 0)).unwrap().packing;
     let mut report = Vec::new();
-    for b in Boundary::ALL {
+    for &b in Boundary::ALL {
         let mut params = ShearParams {
             boundary: b,
             ..Default::default()
@@ -236,7 +236,7 @@ fn both_free_finishes_a_failed_fixed_box_start() {
 fn event_search_modulus_after_a_change_is_the_relaxed_slope() {
     let made = create(&CreateParams::new(32, 1e-3, 4, 0)).unwrap().packing;
     let mut report = Vec::new();
-    for b in Boundary::ALL {
+    for &b in Boundary::ALL {
         let params = ShearParams {
             changes: 3,
             boundary: b,

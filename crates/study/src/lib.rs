@@ -26,7 +26,7 @@ pub mod spec;
 
 pub use estimate::{estimate, CostEstimate, EnsembleCost};
 pub use runner::{load, run_task, status, RunOptions, RunSummary, Status};
-pub use spec::{MemberKey, PotentialName, ProtocolName, Study};
+pub use spec::{MemberKey, ProtocolName, Study};
 
 use thiserror::Error;
 

@@ -9,7 +9,7 @@ use crate::spec::{MemberKey, Study};
 use crate::StudyError;
 use jamkit_core::{
     contacts, evaluate, rattler_analysis, NeighborList, Observables, Packing, PairPotential,
-    Potential,
+    Potential, Series,
 };
 use jamkit_io::tables::{ContactRow, EventRow, MemberRows, PackingRow, ResponseRow, StressRow};
 use jamkit_io::{read_jamkit, write_jamkit, JamkitPacking, Metadata};
@@ -31,7 +31,7 @@ pub fn create_packing(study: &Study, m: &MemberKey) -> Result<JamkitPacking, Stu
     let mut params = CreateParams::new(m.n, m.p0, study.seed, m.index);
     params.fire.max_iter = CREATE_MAX_ITER;
     params.protocol = study.protocol();
-    params.potential = study.potential.potential();
+    params.potential = study.potential;
     let t = Instant::now();
     let c = create(&params).map_err(|e| StudyError::Sim {
         stage: "creation",
@@ -81,7 +81,7 @@ pub fn stored_packing(
 
 /// Collects the fit points of the first search, fixed steps, and post-change packings.
 struct Collector {
-    series: &'static str,
+    series: Series,
     stress: Vec<StressRow>,
     after: Vec<Packing>,
     key: (u32, f64, u64, u64),
@@ -89,7 +89,7 @@ struct Collector {
 }
 
 impl Collector {
-    fn new(series: &'static str, key: (u32, f64, u64, u64), boundary: Boundary) -> Self {
+    fn new(series: Series, key: (u32, f64, u64, u64), boundary: Boundary) -> Self {
         Self {
             series,
             stress: Vec::new(),
@@ -106,11 +106,11 @@ impl ShearObserver for Collector {
             // before the first change: the states of the first search whose network is the
             // start's (what the G2/λ fit uses)
             Phase::Start | Phase::G0 | Phase::Step | Phase::Bisect | Phase::Predict => {
-                self.series == "fit" && s.search == 0 && s.made == 0 && s.broken == 0
+                self.series == Series::Fit && s.search == 0 && s.made == 0 && s.broken == 0
             }
-            Phase::Fixed => self.series == "steps",
+            Phase::Fixed => self.series == Series::Steps,
             Phase::Modulus => false,
-        } || (self.series == "steps" && s.phase == Phase::Start);
+        } || (self.series == Series::Steps && s.phase == Phase::Start);
         if keep {
             let st = &s.state;
             self.stress.push(StressRow {
@@ -118,9 +118,9 @@ impl ShearObserver for Collector {
                 p0: self.key.1,
                 seed: self.key.2,
                 index: self.key.3,
-                series: self.series.into(),
+                series: self.series,
                 step: self.stress.len() as u32,
-                phase: s.phase.as_str().into(),
+                phase: s.phase,
                 gamma: st.gamma,
                 dalpha: st.dalpha,
                 sigma_xx: st.stress[0],
@@ -133,7 +133,7 @@ impl ShearObserver for Collector {
                 energy: st.energy,
                 contacts: st.contacts as u32,
                 rattlers: st.rattlers as u32,
-                boundary: self.boundary.as_str().into(),
+                boundary: self.boundary,
             });
         }
         Ok(())
@@ -268,7 +268,7 @@ fn contact_rows(
 
 /// The creation part of the member's `packings` row, from its stored file.
 fn packing_row(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<PackingRow, StudyError> {
-    let pot = study.potential.potential();
+    let pot = study.potential;
     let p = &jp.packing;
     let file = format!("{}/{}.jamkit", crate::PACKINGS_DIR, study.member_name(m));
     let rec = jamkit_sim::create::CreationRecord::from_header(&jp.meta.extra)
@@ -313,8 +313,8 @@ fn packing_row(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Packi
         tolerance: rec.tolerance,
         floor: rec.floor,
         create_seconds: rec.seconds,
-        termination: rec.termination.as_str().into(),
-        protocol: rec.protocol.name(),
+        termination: rec.termination,
+        protocol: rec.protocol,
         g0: None,
         g2: None,
         lambda: None,
@@ -345,7 +345,7 @@ fn event_row(
         seed: key.2,
         index: key.3,
         event: e.index as u32,
-        kind: e.change.kind.as_str().into(),
+        kind: e.change.kind,
         gamma_before: e.before.gamma,
         gamma_after: e.after.gamma,
         dalpha_after: e.after.dalpha,
@@ -368,7 +368,7 @@ fn event_row(
         // the finite difference only: the event search's modulus is its linear response's
         g_fd_after: e.modulus_after.filter(|_| mode == SearchMode::Step),
         rigid: e.rigid,
-        boundary: boundary.as_str().into(),
+        boundary,
     }
 }
 
@@ -394,17 +394,17 @@ pub fn run_on(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Member
     for &b in study.boundary.iter().skip(1).filter(|_| study.changes > 0) {
         let params = ShearParams {
             changes: study.changes,
-            potential: study.potential.potential(),
+            potential: study.potential,
             search: study.search_mode(),
             boundary: b,
             ..Default::default()
         };
-        let mut obs = Collector::new("fit", key, b);
+        let mut obs = Collector::new(Series::Fit, key, b);
         let run = find_changes(p, &params, &mut obs).map_err(|e| StudyError::Sim {
             stage: "shear",
             cause: e,
         })?;
-        if matches!(run.stop, StopReason::NotConverged(_)) {
+        if matches!(run.stop, StopReason::NotConverged) {
             problems.push(format!(
                 "shear ({b}): stopped not converged after {} change(s)",
                 run.events.len()
@@ -422,12 +422,12 @@ pub fn run_on(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Member
     if study.changes > 0 {
         let params = ShearParams {
             changes: study.changes,
-            potential: study.potential.potential(),
+            potential: study.potential,
             search: study.search_mode(),
             boundary: primary,
             ..Default::default()
         };
-        let mut obs = Collector::new("fit", key, primary);
+        let mut obs = Collector::new(Series::Fit, key, primary);
         let run = find_changes(p, &params, &mut obs).map_err(|e| StudyError::Sim {
             stage: "shear",
             cause: e,
@@ -437,15 +437,15 @@ pub fn run_on(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Member
         packing.lambda = run.fit.map(|f| f.lambda);
         packing.q = run.fit.map(|f| f.q);
         packing.changes_found = run.events.len() as u32;
-        packing.shear_stop = Some(run.stop.as_str().into());
+        packing.shear_stop = Some(run.stop);
         let primary_stop = (primary, run.stop, run.robust_relaxations);
         for (b, stop, robust) in std::iter::once(primary_stop).chain(secondary_stops) {
-            packing.shear_boundaries.push(b.as_str().into());
-            packing.shear_stops.push(stop.as_str().into());
+            packing.shear_boundaries.push(b);
+            packing.shear_stops.push(stop);
             packing.shear_robust_relaxations.push(robust as u32);
         }
         packing.relaxations = run.relaxations as u64;
-        if matches!(run.stop, StopReason::NotConverged(_)) {
+        if matches!(run.stop, StopReason::NotConverged) {
             problems.push(format!(
                 "shear: stopped not converged after {} change(s)",
                 run.events.len()
@@ -461,19 +461,19 @@ pub fn run_on(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Member
     }
     if study.steps > 0 {
         let mut params = ShearParams {
-            potential: study.potential.potential(),
+            potential: study.potential,
             boundary: primary,
             ..Default::default()
         };
         params.schedule.units = StrainUnits::Gamma;
-        let mut obs = Collector::new("steps", key, primary);
+        let mut obs = Collector::new(Series::Steps, key, primary);
         let run = shear_steps(p, study.to_strain, study.steps, &params, &mut obs).map_err(|e| {
             StudyError::Sim {
                 stage: "fixed-strain steps",
                 cause: e,
             }
         })?;
-        if matches!(run.stop, StopReason::NotConverged(_)) {
+        if matches!(run.stop, StopReason::NotConverged) {
             problems.push("fixed-strain steps: stopped not converged".into());
         }
         stress.extend(obs.stress);
@@ -484,28 +484,16 @@ pub fn run_on(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<Member
     let mut response = Vec::new();
     let mut contact = Vec::new();
     if study.response {
-        let (row, r) = response_row(key, 0, 0.0, p, study.potential.potential());
+        let (row, r) = response_row(key, 0, 0.0, p, study.potential);
         if let Some(e) = &row.error {
             problems.push(format!("linear response: {e}"));
         }
         if let Some(r) = r {
-            contact = contact_rows(
-                key,
-                p,
-                &r,
-                primary_events.first(),
-                study.potential.potential(),
-            );
+            contact = contact_rows(key, p, &r, primary_events.first(), study.potential);
         }
         response.push(row);
         for (k, (ev, q)) in primary_events.iter_mut().zip(&after).enumerate() {
-            let (row, _) = response_row(
-                key,
-                k as u32 + 1,
-                ev.gamma_after,
-                q,
-                study.potential.potential(),
-            );
+            let (row, _) = response_row(key, k as u32 + 1, ev.gamma_after, q, study.potential);
             if let Some(e) = &row.error {
                 problems.push(format!("linear response after change {}: {e}", k + 1));
             }

@@ -97,7 +97,7 @@ pub fn provenance(study: &Study) -> Provenance {
         "jamkit_sim::create::member_seed(seed, N, P0, index): SplitMix64 over (seed, N, bits of P0, index), then Xoshiro256++",
     );
     p.set("jamkit.protocol", study.protocol().name());
-    p.set("jamkit.potential", study.potential.potential().name());
+    p.set("jamkit.potential", study.potential.as_str());
     p.set(
         "jamkit.schedule",
         format!("{:?}", jamkit_sim::shear::Schedule::default()),

@@ -29,6 +29,7 @@
 //! order.
 
 use crate::StudyError;
+use jamkit_core::Potential;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -54,31 +55,6 @@ pub enum ProtocolName {
     Ladder,
     /// The paper's protocol with a Newton tail on the enthalpy (the same minima).
     Newton,
-}
-
-/// The pair potential of a study (see `jamkit_core::Potential`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum PotentialName {
-    /// U = ½δ², the paper's model.
-    #[default]
-    Harmonic,
-    /// U = (2/5)δ^{5/2}.
-    Hertzian,
-}
-
-impl PotentialName {
-    /// The potential itself.
-    pub fn potential(self) -> jamkit_core::Potential {
-        match self {
-            PotentialName::Harmonic => jamkit_core::Potential::Harmonic,
-            PotentialName::Hertzian => jamkit_core::Potential::Hertzian,
-        }
-    }
-
-    fn is_harmonic(&self) -> bool {
-        *self == PotentialName::Harmonic
-    }
 }
 
 /// A study definition (see the module docs for the file format).
@@ -118,8 +94,8 @@ pub struct Study {
     pub ladder_start: f64,
     /// Pair potential of creation, shear and response (absent: harmonic, and not written, so
     /// harmonic studies' files stay as before the key).
-    #[serde(default, skip_serializing_if = "PotentialName::is_harmonic")]
-    pub potential: PotentialName,
+    #[serde(default, skip_serializing_if = "is_harmonic")]
+    pub potential: Potential,
     /// Fixed-strain stepping up to this geometric strain γ (0: none).
     #[serde(default)]
     pub to_strain: f64,
@@ -165,6 +141,10 @@ fn one_or_many<'de, D: serde::Deserializer<'de>>(
         .collect()
 }
 
+fn is_harmonic(p: &Potential) -> bool {
+    *p == Potential::Harmonic
+}
+
 fn direct() -> ProtocolName {
     ProtocolName::Direct
 }
@@ -204,7 +184,7 @@ impl Study {
             search: jamkit_sim::shear::SearchMode::Step,
             protocol: ProtocolName::Direct,
             ladder_start: ladder_start(),
-            potential: PotentialName::Harmonic,
+            potential: Potential::Harmonic,
             to_strain: 0.0,
             steps: 0,
             boundary: fixed_area(),

@@ -274,6 +274,7 @@ pub(super) fn stored_run(
         robust_relaxations: last.robust_relaxations,
         events: run_events,
         stop: StopReason::Completed,
+        failed: None,
         relaxations: step_rows,
         predictions: 0,
         event_probes: ProbeCounts::default(),

@@ -90,7 +90,7 @@ mod tests {
         let c = [[2.0, 0.3, 0.7], [0.3, 0.5, -0.2], [0.7, -0.2, 1.6]];
         let s = [-1e-3, 2e-4, -1.2e-3];
         let p0 = 1.1e-3;
-        for b in Boundary::ALL {
+        for &b in Boundary::ALL {
             let e = box_shear_strain(b, &c, s, p0);
             assert_eq!(e[1], 1.0);
             // the imposed conditions hold along e

@@ -1267,7 +1267,7 @@ impl EventSearch {
             };
             if hi.is_none() && x > sch.max_strain {
                 if lo.x >= sch.max_strain {
-                    return Ok(SearchEnd::Stop(super::StopReason::MaxStrain));
+                    return Ok(SearchEnd::Stop(super::StopReason::MaxStrain.into()));
                 }
                 x = sch.max_strain;
             }
