@@ -286,6 +286,7 @@ pub fn run_ensemble(args: &Args) -> Result<Report> {
             .lock()
             .map_err(|_| anyhow::anyhow!("summary writer poisoned"))?
             .write(&row)?;
+        jamkit_io::stop::stored("packing");
         bar.inc(1);
         Ok((k, row))
     };

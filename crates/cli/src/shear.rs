@@ -324,6 +324,7 @@ impl ShearObserver for Writer {
             return Ok(());
         };
         let (st, o) = (&s.state, &s.relaxation.outcome);
+        let appended = !t.is_stored_next();
         t.write(&StepRow {
             search: s.search,
             phase: s.phase,
@@ -349,7 +350,11 @@ impl ShearObserver for Writer {
             residual: o.residuals.force,
             tolerance: o.tolerance,
         })
-        .map_err(output)
+        .map_err(output)?;
+        if appended {
+            jamkit_io::stop::stored("step");
+        }
+        Ok(())
     }
 
     fn event(&mut self, e: &ChangeEvent, after: &jamkit_core::Packing) -> Result<(), SimError> {
@@ -414,6 +419,9 @@ impl ShearObserver for Writer {
         }
         if let Some(t) = self.events.as_mut() {
             t.write(&EventRow::from(e)).map_err(output)?;
+            if !stored {
+                jamkit_io::stop::stored("change");
+            }
         }
         Ok(())
     }

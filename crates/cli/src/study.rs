@@ -9,7 +9,9 @@
 //! computed from the tables alone. A rerun skips every stored member; `--tasks C --task I` (or
 //! `$SLURM_ARRAY_TASK_ID` with `$SLURM_ARRAY_TASK_COUNT`) runs members I, I+C, I+2C, … of the
 //! fixed member order; `jamkit report DIR` writes the report once all tasks are done, and
-//! names the members still missing otherwise.
+//! names the members still missing otherwise. One process runs a task at a time: a second
+//! `jamkit study` on a task that is running (or a task of another split) is refused at once,
+//! naming the running one's pid, host and start time; tasks of one split run side by side.
 
 use anyhow::{bail, Context, Result};
 use jamkit_io::tables::StudyTables;
@@ -137,8 +139,16 @@ pub fn run(args: Args) -> Result<()> {
     let summary = jamkit_study::run_task(&args.out, &study, opts, &progress)?;
     bar.finish_and_clear();
     if !args.quiet {
+        let remade = if summary.remade > 0 {
+            format!(
+                ", {} missing packing file(s) re-made (checked against their rows)",
+                summary.remade
+            )
+        } else {
+            String::new()
+        };
         eprintln!(
-            "task {task}/{tasks}: {} member(s) run, {} skipped, in {:.1} s; {} of {} members of the study stored in the tables",
+            "task {task}/{tasks}: {} member(s) run, {} skipped{remade}, in {:.1} s; {} of {} members of the study stored in the tables",
             summary.run,
             summary.skipped,
             summary.seconds,

@@ -1,51 +1,38 @@
-//! Kill -9 and resume: `create` and `shear --out` killed at pseudo-random points of their own
-//! progress (files and rows written, plus a random few milliseconds), then rerun
-//! to completion, end exactly as an uninterrupted run (every field except timings) and leave
-//! no temporary file behind. A stale temporary of a dead writer planted in the directory is
-//! removed on resume; one of another machine is left alone.
+//! Kill -9 and resume: `create` and `shear --out` (`study` in `study.rs`) stopped at points
+//! of their own progress, then rerun to completion, end exactly as an uninterrupted run (every field except
+//! timings) and leave no temporary file behind. A stale temporary of a dead writer planted in
+//! the directory is removed on resume; one of another machine is left alone.
+//!
+//! The stops are placed by the test-only switch `JAMKIT_TEST_ABORT_AFTER=WHAT:K`
+//! ([`jamkit_io::stop`]): the process aborts, with no cleanup as under `kill -9`, right after
+//! its K-th packing, step row or change is stored, so where a run stops does not depend on
+//! the machine's load (other worker threads are wherever they are at that moment).
 
 mod common;
 use common::*;
 
+use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::{Command, Stdio};
 
-fn spawn(args: &[&str]) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_jamkit"))
+/// Run `args` in `cwd` (where an abort's core file would go) with
+/// `JAMKIT_TEST_ABORT_AFTER=what:k`. Returns the pid and whether the process aborted there
+/// (`false`: it ended before its k-th store).
+fn abort_after(args: &[&str], cwd: &Path, what: &str, k: usize) -> (u32, bool) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_jamkit"))
         .args(args)
+        .current_dir(cwd)
         .env_remove("SLURM_ARRAY_TASK_ID")
+        .env(jamkit_io::stop::ABORT_VAR, format!("{what}:{k}"))
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
-        .expect("start jamkit")
-}
-
-/// Start `args` and SIGKILL it `extra` after `progress()` first reaches `at` (polled every
-/// millisecond). Kills are placed by the run's own progress, not by a time measured on
-/// another run, so they land before the end however fast or slow the machine is at the
-/// moment (a first run right after a rebuild, or one beside other tests, is slower).
-/// Returns the pid and whether the process was still running when it was killed.
-fn kill_at(args: &[&str], progress: impl Fn() -> usize, at: usize, extra: Duration) -> (u32, bool) {
-    let mut child = spawn(args);
+        .expect("start jamkit");
     let pid = child.id();
-    let deadline = Instant::now() + Duration::from_secs(300);
-    let running = loop {
-        if child.try_wait().expect("poll jamkit").is_some() {
-            break false;
-        }
-        if progress() >= at {
-            std::thread::sleep(extra);
-            break child.try_wait().expect("poll jamkit").is_none();
-        }
-        assert!(Instant::now() < deadline, "{args:?}: no progress to {at}");
-        std::thread::sleep(Duration::from_millis(1));
-    };
-    // kill() sends SIGKILL on Unix; the run may have finished already
-    let _ = child.kill();
-    let _ = child.wait();
-    (pid, running)
+    let status = child.wait().expect("wait for jamkit");
+    // SIGABRT
+    (pid, status.signal() == Some(6))
 }
 
 /// Lines of `path` (0 if it does not exist yet).
@@ -176,20 +163,19 @@ fn create_killed_and_resumed_equals_an_uninterrupted_run() {
     let killed_args: Vec<&str> = killed_args.iter().map(String::as_str).collect();
     std::fs::create_dir_all(&killed).unwrap();
     let mut last_pid = 0;
-    let mut interrupted = false;
     for f in fractions(7, 4) {
         let now = packings(&killed);
         if now >= 10 {
             break;
         }
-        // kill after the packing at `at` is written, a few ms into the next ones
+        // stop once the packing at `at` is written, the other thread in its next one
         let at = target(now, 10, f);
-        let extra = Duration::from_secs_f64(0.02 * f);
-        let (pid, running) = kill_at(&killed_args, || packings(&killed), at, extra);
+        let (pid, aborted) = abort_after(&killed_args, &base, "packing", at - now);
         last_pid = pid;
-        interrupted |= running && packings(&killed) < 10;
+        assert!(aborted, "stopped after packing {at}");
+        assert!(packings(&killed) >= at);
     }
-    assert!(interrupted, "no kill landed before the end of the run");
+    assert_ne!(last_pid, 0, "no run was stopped");
     // a temporary of the killed writer (as if it died between write and rename), and one of
     // another machine, which is not ours to remove
     let ours = killed.join(format!(
@@ -222,27 +208,30 @@ fn shear_killed_and_resumed_equals_an_uninterrupted_run() {
     let (whole, killed) = (base.join("whole"), base.join("killed"));
     let (w, k) = (whole.to_str().unwrap(), killed.to_str().unwrap());
     let whole_stdout = jamkit_ok(&["shear", file, "--changes", "3", "--out", w]);
-    let total = lines(&whole.join("steps.csv"));
+    // data rows, header aside
+    let rows = |p: &Path| lines(p).saturating_sub(1);
+    let total = rows(&whole.join("steps.csv"));
     let steps = killed.join("steps.csv");
     let mut last_pid = 0;
-    let mut interrupted = false;
     for f in fractions(11, 5) {
-        let now = lines(&steps);
+        let now = rows(&steps);
         if now >= total {
             break;
         }
+        // a resumed run rewrites the rows after its last stored change, so `at - now` new
+        // rows end at or before row `at`: always before the end of the run
         let at = target(now, total, f);
-        let extra = Duration::from_secs_f64(0.005 * f);
-        let (pid, running) = kill_at(
+        let (pid, aborted) = abort_after(
             &["shear", file, "--changes", "3", "--out", k],
-            || lines(&steps),
-            at,
-            extra,
+            &base,
+            "step",
+            at - now,
         );
         last_pid = pid;
-        interrupted |= running && lines(&killed.join("events.csv")) < 4;
+        assert!(aborted, "stopped before step row {at}");
+        assert!(rows(&steps) <= at, "{} rows", rows(&steps));
     }
-    assert!(interrupted, "no kill landed before the end of the run");
+    assert_ne!(last_pid, 0, "no run was stopped");
     let _ = std::fs::create_dir_all(&killed);
     let ours = killed.join(format!(
         ".change_002.jamkit.jamkit-tmp-{}-{last_pid}-0",
@@ -328,10 +317,11 @@ fn close(a: &str, b: &str, rel: f64) -> bool {
     }
 }
 
-/// The event search under a free box, killed just after one of its changes is stored and
-/// resumed (each time), continues from that change: the same changes (classes, pairs, counts
-/// exactly; strains and stresses within the bracket tolerance, as the event search's probe
-/// history starts afresh), every change file present, no temporary left.
+/// The event search under a free box, stopped just after one of its changes is stored and
+/// resumed (each time: each run stores one more change), continues from that change: the
+/// same changes (classes, pairs, counts exactly; strains and stresses within the bracket
+/// tolerance, as the event search's probe history starts afresh), every change file present,
+/// no temporary left.
 #[test]
 fn an_event_search_under_a_free_box_continues_after_its_last_stored_change() {
     let base = fresh_dir("kill-shear-event");
@@ -360,14 +350,12 @@ fn an_event_search_under_a_free_box_continues_after_its_last_stored_change() {
     let ka = args(k);
     let ka: Vec<&str> = ka.iter().map(String::as_str).collect();
     let events = killed.join("events.csv");
-    let mut interrupted = false;
-    for (stored, f) in (2..5).zip(fractions(5, 3)) {
-        // kill once change `stored - 1` is in events.csv, a few ms into the next search
-        let extra = Duration::from_secs_f64(0.004 * f);
-        let (_, running) = kill_at(&ka, || lines(&events), stored, extra);
-        interrupted |= running && lines(&events) < 5;
+    for change in 1..4 {
+        // stop right after this run's first change is stored: change `change`
+        let (_, aborted) = abort_after(&ka, &base, "change", 1);
+        assert!(aborted, "stopped after change {change}");
+        assert_eq!(lines(&events), 1 + change, "header and {change} change(s)");
     }
-    assert!(interrupted, "no kill landed before the end of the run");
     jamkit_ok(&ka);
     assert_eq!(temporaries(&killed), Vec::<PathBuf>::new());
     let (a, b) = (csv_rows(&whole.join("events.csv")), csv_rows(&events));

@@ -6,6 +6,7 @@
 mod common;
 use common::*;
 use jamkit_io::tables::{read_study_tables, StudyTables};
+use std::os::unix::process::ExitStatusExt;
 use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -151,29 +152,30 @@ fn one_process_array_tasks_and_kills_give_the_same_tables() {
         report
     );
 
-    // kill -9 at several moments, then resume
+    // stopped as by kill -9 (test-only switch, `jamkit_io::stop`): after the first member
+    // is stored, after the next two, and after the set is written but before its parts are
+    // removed; then resumed
     let killed = dir.join("killed");
     let o = killed.to_str().unwrap();
     let mut last_pid = 0;
-    for wait_ms in [150, 400, 900] {
+    for stop in ["member:1", "member:2", "set:1"] {
         let mut child = Command::new(env!("CARGO_BIN_EXE_jamkit"))
             .args(["study", s, "--out", o, "--threads", "2", "--quiet"])
+            .current_dir(&dir)
             .env_remove("SLURM_ARRAY_TASK_ID")
+            .env(jamkit_io::stop::ABORT_VAR, stop)
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
             .unwrap();
-        let t0 = Instant::now();
-        while t0.elapsed() < Duration::from_millis(wait_ms) {
-            if child.try_wait().unwrap().is_some() {
-                break;
-            }
-            std::thread::sleep(Duration::from_millis(10));
-        }
         last_pid = child.id();
-        let _ = child.kill();
-        let _ = child.wait();
+        let status = child.wait().unwrap();
+        assert_eq!(status.signal(), Some(6), "{stop}: aborted there");
     }
+    assert!(
+        !killed.join("report.md").exists() && killed.join("parts").read_dir().unwrap().count() > 0,
+        "stopped before the parts were removed"
+    );
     // temporaries of the killed writer (as if it died between write and rename): removed on
     // resume, in every directory of the study
     let _ = std::fs::create_dir_all(killed.join("parts"));

@@ -7,7 +7,9 @@
 //!   that published data sets interoperate;
 //! * [`table`]: appendable CSV tables of summary rows;
 //! * [`tables`]: a study's results as tidy Parquet tables (row types, writer, reader; schema
-//!   in `crates/io/TABLES.md`).
+//!   in `crates/io/TABLES.md`);
+//! * [`stop`]: test-only stop points after a result is stored (`JAMKIT_TEST_ABORT_AFTER`,
+//!   `JAMKIT_TEST_PAUSE_AFTER`), for deterministic kill-and-resume tests.
 //!
 //! Units follow jamkit-core: lengths in small radii R_s, pressures and stresses in k.
 //! Every parse error names the file, the line and what is wrong ([`IoError`]); no input
@@ -26,6 +28,7 @@
 pub mod error;
 pub mod native;
 pub mod reference;
+pub mod stop;
 pub mod table;
 pub mod tables;
 mod text;

@@ -8,7 +8,8 @@
 //! * [`spec`]: the study definition ([`Study`], TOML) and its fixed member order;
 //! * [`member`]: one member: packing, shear run, linear responses, table rows;
 //! * [`runner`]: a task of a study in a directory: resume, parts, table sets
-//!   ([`run_task`]), and what a directory holds ([`status`], [`load`]);
+//!   ([`run_task`]), and what a directory holds ([`status`], [`load`], [`read_tables`]);
+//! * [`lock`]: one process per task of a directory (OS advisory locks, released on death);
 //! * [`mod@estimate`]: the projected cost of a study from short measured runs.
 //!
 //! **Study directory.** `study.toml` (the resolved study; a rerun must match it),
@@ -16,16 +17,23 @@
 //! resume), `parts/{member}.{table}.parquet` (a finished member's rows, written atomically,
 //! `packings` last, until its task's tables are assembled) and `tables/{table}.{tag}.parquet`
 //! (one file per table per task, written atomically when every member of the task is done;
-//! the parts are then removed). A kill loses at most the members in flight; resumed or split,
-//! the tables hold the same rows as an uninterrupted run, apart from the wall-time columns.
+//! the parts are then removed), and `locks/` (one lock file per task: a second process for a
+//! running task, or a task of another split, is refused at once, naming the holder; see
+//! [`lock`]). A kill loses at most the members in flight; resumed or split, the tables hold the
+//! same rows as an uninterrupted run, apart from the wall-time columns. Every table file and
+//! part records the study it was written for (`jamkit.study` in its metadata): a file of
+//! another study in `tables/` or `parts/` is refused by name, by `run_task` and [`load`]
+//! alike. A stored member's missing packing file is re-made from its seed on resume and
+//! checked against the stored row.
 
 pub mod estimate;
+pub mod lock;
 pub mod member;
 pub mod runner;
 pub mod spec;
 
 pub use estimate::{estimate, CostEstimate, EnsembleCost};
-pub use runner::{load, run_task, status, RunOptions, RunSummary, Status};
+pub use runner::{load, read_tables, run_task, status, RunOptions, RunSummary, Status};
 pub use spec::{MemberKey, PotentialName, ProtocolName, Study};
 
 use thiserror::Error;

@@ -267,7 +267,11 @@ fn contact_rows(
 }
 
 /// The creation part of the member's `packings` row, from its stored file.
-fn packing_row(study: &Study, m: &MemberKey, jp: &JamkitPacking) -> Result<PackingRow, StudyError> {
+pub(crate) fn packing_row(
+    study: &Study,
+    m: &MemberKey,
+    jp: &JamkitPacking,
+) -> Result<PackingRow, StudyError> {
     let pot = study.potential.potential();
     let p = &jp.packing;
     let file = format!("{}/{}.jamkit", crate::PACKINGS_DIR, study.member_name(m));
