@@ -130,7 +130,7 @@ pub fn lock_task(dir: &Path, tasks: usize, task: usize) -> Result<TaskLock, Stud
     let mut file = open(&path)?;
     if !try_take(&file, &path)? {
         return Err(StudyError::Conflict(format!(
-            "{} is in use: task {task} of {tasks} is being run by {} (lock {}); wait for it to end, or run another task",
+            "{} is in use by {} (lock {}); wait for it to end, or run another task",
             dir.display(),
             holder(&mut file),
             path.display()

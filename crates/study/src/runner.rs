@@ -166,6 +166,9 @@ pub fn prepare(dir: &Path, study: &Study) -> Result<(), StudyError> {
     Ok(())
 }
 
+/// How each job of a task ended: `Err((member, reason))` for a failure.
+type Outcomes = Vec<Result<(), (String, String)>>;
+
 /// A member's study keys with P0 as bits.
 type KeyBits = (u32, u64, u64, u64);
 
@@ -579,10 +582,7 @@ pub fn run_task(
         let k = finished.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
         progress(k, jobs);
     };
-    let (results, remade): (
-        Vec<Result<(), (String, String)>>,
-        Vec<Result<(), (String, String)>>,
-    ) = pool.install(|| {
+    let (results, remade): (Outcomes, Outcomes) = pool.install(|| {
         let remade = remake
             .par_iter()
             .map(|(m, row)| {
