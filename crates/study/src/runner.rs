@@ -7,6 +7,14 @@
 //! stored, writes its table set `tables/{table}.t{I}of{C}.parquet` from the parts of the members
 //! not yet in a set, then removes those parts. Sets of different tasks (or of different splits
 //! of one study) hold disjoint members, so reading every set gives each member once.
+//!
+//! A task runs under its [`crate::lock`]: one process per task, tasks of one split side by
+//! side, never two splits at once. Every table file and part it reads must record this study
+//! (`jamkit.study` in its metadata, parsed and compared with the directory's `study.toml`)
+//! and hold rows of its own set or member only; anything else is refused by name. A stored
+//! member whose packing file is missing has it re-made from its seed (creation is
+//! deterministic) and refused, unwritten, unless it reproduces the member's stored row bit
+//! for bit (wall time aside).
 
 use crate::member::{create_packing, packing_row, run_member};
 use crate::spec::{MemberKey, Study};
