@@ -105,6 +105,13 @@ files["nat_bom_bad_version.jamkit"] = "\ufeff" + nat().replace("jamkit-packing 1
 files["nat_bom_valid.jamkit"] = "\ufeff" + nat()
 files["nat_crlf.jamkit"] = nat().replace("\n", "\r\n")
 files["nat_magic_typo.jamkit"] = nat().replace("jamkit-packing 1", "jamkit-packin 1", 1)
+files["nat_p0_zero.jamkit"] = nat(nat_head(p0v="0"))
+files["nat_bare_cr.jamkit"] = nat().replace("\n", "\r")
+# the box 3 % larger: the packing is no longer rigid (every particle a rattler)
+files["nat_not_rigid.jamkit"] = nat(nat_head(lxxv=repr(lxx * 1.03), lyxv=repr(lyx * 1.03), lyyv=repr(lyy * 1.03)))
+# particle 3 a hundred thousand box lengths away (the same periodic image)
+sx3, sy3, r3 = r[3].split()
+files["nat_far_1e5.jamkit"] = nat(rows=r[:3] + [f"{float(sx3) + 1e5!r} {float(sy3) - 1e5!r} {r3}"] + r[4:])
 # not UTF-8: written as bytes below
 # --- reference format ----------------------------------------------------------------------
 rr_ = [ref_line(*q) for q in parts]
@@ -141,6 +148,14 @@ files["ref_garbage.txt"] = "hello world\nthis is not a packing\n"
 files["ref_bom_valid.txt"] = "\ufeff" + ref_text()
 files["ref_unknown_field.txt"] = ref_text(head=header + "Q = 1 ,")
 files["ref_box_huge.txt"] = ref_text(head=header.replace("L1= { 9.5393607291793076335", "L1= { 9539360.7291793076335").replace("9.5693366275464142399 }", "9569336.6275464142399 }").replace("L = 9.5543369225244207275", "L = 9554336.9225244207275"))
+files["ref_bare_cr.txt"] = ref_text().replace("\n", "\r")
+x3, y3, rad3 = parts[3]
+files["ref_far_1e5.txt"] = ref_text(rows=rr_[:3] + [ref_line(x3 + 1e5 * lxx, y3, rad3)] + rr_[4:])
+f = 1.03
+files["ref_not_rigid.txt"] = ref_text(
+    head=f"N = 16 ,L = {(lxx * f * lyy * f) ** 0.5!r} ,L1= {{ {lxx * f!r} , 0.0 }}  ,L2= {{ {lyx * f!r} , {lyy * f!r} }}  ,P = {p!r} ,P0= {p0!r} ,",
+    rows=[ref_line(x * f, y * f, q) for x, y, q in parts],
+)
 # --- study files ---------------------------------------------------------------------------
 ok = 'name = "bad"\nseed = 1\nn = [16]\npressure = [1e-2]\ncount = 1\n'
 files["study_empty.toml"] = ""
@@ -171,6 +186,12 @@ files["study_changes_negative.toml"] = ok + "changes = -1\n"
 files["study_response_string.toml"] = ok + 'response = "yes"\n'
 files["study_duplicate_key.toml"] = ok + "n = [32]\n"
 files["study_potential.toml"] = ok + 'potential = "lennard-jones"\n'
+files["study_ok.toml"] = ok
+files["study_ensemble_three.toml"] = 'name = "bad"\nseed = 1\nensembles = [[16, 1e-2, 5]]\ncount = 1\n'
+files["study_ensemble_one.toml"] = 'name = "bad"\nseed = 1\nensembles = [[16]]\ncount = 1\n'
+files["study_boundary_int.toml"] = ok + "boundary = 5\n"
+files["study_boundary_int_list.toml"] = ok + "boundary = [5]\n"
+files["study_ladder_high.toml"] = ok + 'protocol = "ladder"\nladder_start = 10.0\n'
 files["nat_potential_unknown.jamkit"] = nat(nat_head(extra="potential = lj\n"))
 
 os.makedirs(OUT, exist_ok=True)

@@ -254,9 +254,7 @@ fn same_minimum(a: &Packing, b: &Packing) -> Result<Real> {
 /// memory. By default N = 1024 at P0 = 1e-7 (the first contact change near jamming); with
 /// `--full` also N = 16384 at P0 = 1e-5 and 1e-6 and N = 65536 at 1e-5.
 fn bench_large(args: &Args) -> Result<()> {
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.threads)
-        .build()?;
+    let pool = crate::thread_pool(Some(args.threads))?;
     println!(
         "{:<8} {:>6} {:>8} {:>8} {:>16} {:>12} {:>8} {:>16} {:>12} {:>16} {:>10}",
         "case",

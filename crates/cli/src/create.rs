@@ -61,9 +61,10 @@ pub struct Args {
     /// at low pressure, but a different protocol that gives denser packings).
     #[arg(long, default_value = "direct", value_parser = ["direct", "newton", "ladder"])]
     pub protocol: String,
-    /// First pressure of the ladder protocol (k; positive).
-    #[arg(long, default_value_t = 1e-4, allow_hyphen_values = true, value_parser = crate::values::positive)]
-    pub ladder_start: f64,
+    /// First pressure of the ladder protocol (k; with --protocol ladder only; at least
+    /// --pressure and at most 0.1, the model's range) [default: 1e-4].
+    #[arg(long, allow_hyphen_values = true, value_parser = crate::values::ladder_start)]
+    pub ladder_start: Option<f64>,
     /// Pair potential: `harmonic` (U = ½δ², the paper's model) or `hertzian` (U = (2/5)δ^{5/2});
     /// recorded in each packing's header.
     #[arg(long, default_value = "harmonic", value_parser = crate::values::potential)]
@@ -71,18 +72,37 @@ pub struct Args {
 }
 
 impl Args {
-    /// The creation protocol the arguments ask for.
+    /// The creation protocol the arguments ask for. `--ladder-start` is refused without
+    /// `--protocol ladder` (no other protocol reads it) and below `--pressure` (the ladder
+    /// runs from its start down to P0; below P0 it would silently be the direct protocol).
     pub fn protocol(&self) -> Result<Protocol> {
+        if let Some(start) = self.ladder_start {
+            if self.protocol != "ladder" {
+                bail!(
+                    "--ladder-start is the first pressure of the ladder protocol and needs --protocol ladder (got --protocol {})",
+                    self.protocol
+                );
+            }
+            if start < self.pressure {
+                bail!(
+                    "--ladder-start {start:e} is below --pressure {:e}: the ladder steps down from its start to P0; give a start of at least P0, or --protocol direct",
+                    self.pressure
+                );
+            }
+        }
         match self.protocol.as_str() {
             "direct" => Ok(Protocol::Direct),
             "newton" => Ok(Protocol::Newton),
             "ladder" => Ok(Protocol::Ladder {
-                start: self.ladder_start,
+                start: self.ladder_start.unwrap_or(LADDER_START),
             }),
             other => bail!("--protocol must be `direct`, `newton` or `ladder` (got {other:?})"),
         }
     }
 }
+
+/// The ladder protocol's first pressure when `--ladder-start` is not given (k).
+const LADDER_START: Real = 1e-4;
 
 /// One row of `summary.csv`.
 #[derive(Serialize, Clone, Debug)]
@@ -289,9 +309,7 @@ pub fn run_ensemble(args: &Args) -> Result<Report> {
         bar.inc(1);
         Ok((k, row))
     };
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.threads.unwrap_or(0))
-        .build()?;
+    let pool = crate::thread_pool(args.threads)?;
     let results: Vec<Result<(u64, SummaryRow)>> =
         pool.install(|| todo.par_iter().map(|&k| work(k)).collect());
     bar.finish_and_clear();

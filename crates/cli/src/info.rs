@@ -11,7 +11,6 @@ use anyhow::{bail, Context};
 use jamkit_core::{contacts, evaluate, rattler_analysis, NeighborList, Observables, Packing};
 use jamkit_io::{read_packing_file, Format, Metadata, PackingFile};
 use serde::Serialize;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// Arguments of `jamkit info`.
@@ -315,9 +314,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else {
         table(&s)
     };
-    // a closed pipe (`jamkit info f | head`) is not an error
-    match std::io::stdout().lock().write_all(text.as_bytes()) {
-        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
-        _ => Ok(()),
-    }
+    // a closed pipe (`jamkit info f | head`) is not an error; a full one is (`main`)
+    print!("{text}");
+    Ok(())
 }

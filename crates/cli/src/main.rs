@@ -5,7 +5,89 @@
 //! and wrote its results but some member did not converge (the message says which).
 
 use clap::{Parser, Subcommand};
+use std::io::Write;
 use std::process::ExitCode;
+use std::sync::OnceLock;
+
+/// The first error writing to standard output (a full disk behind `> file`, a closed pipe):
+/// from then on output is dropped, and the run ends by saying that standard output failed
+/// (exit code 2; a closed pipe, `jamkit … | head`, ends quietly with the command's own code).
+static STDOUT_ERROR: OnceLock<std::io::Error> = OnceLock::new();
+
+/// Write to standard output, recording the first failure in [`STDOUT_ERROR`] instead of
+/// panicking as `std::println!` does.
+pub(crate) fn write_stdout(args: std::fmt::Arguments<'_>) {
+    if STDOUT_ERROR.get().is_some() {
+        return;
+    }
+    let mut out = std::io::stdout().lock();
+    if let Err(e) = out.write_fmt(args).and_then(|()| out.flush()) {
+        let _ = STDOUT_ERROR.set(e);
+    }
+}
+
+/// Standard output as an [`std::io::Write`] that never fails: errors go to
+/// [`STDOUT_ERROR`] (see [`write_stdout`]).
+pub(crate) struct Stdout;
+
+impl Write for Stdout {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        if STDOUT_ERROR.get().is_none() {
+            if let Err(e) = std::io::stdout().lock().write_all(buf) {
+                let _ = STDOUT_ERROR.set(e);
+            }
+        }
+        Ok(buf.len())
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        if STDOUT_ERROR.get().is_none() {
+            if let Err(e) = std::io::stdout().lock().flush() {
+                let _ = STDOUT_ERROR.set(e);
+            }
+        }
+        Ok(())
+    }
+}
+
+/// `println!` of this crate (it shadows the standard one in every module below): through
+/// [`write_stdout`], so that a full or closed standard output is reported, not a panic.
+macro_rules! println {
+    () => {
+        $crate::write_stdout(format_args!("\n"))
+    };
+    ($($arg:tt)*) => {
+        $crate::write_stdout(format_args!("{}\n", format_args!($($arg)*)))
+    };
+}
+
+/// `print!` of this crate, as [`println!`].
+#[allow(unused_macros)]
+macro_rules! print {
+    ($($arg:tt)*) => {
+        $crate::write_stdout(format_args!($($arg)*))
+    };
+}
+
+/// A rayon pool of `threads` workers (`None`: one per core); a pool the system refuses (a
+/// limit on threads, processes or memory: "Resource temporarily unavailable") is an error
+/// saying so and suggesting fewer threads.
+pub(crate) fn thread_pool(threads: Option<usize>) -> anyhow::Result<rayon::ThreadPool> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.unwrap_or(0))
+        .build()
+        .map_err(|e| pool_error(threads, e))
+}
+
+/// The error of a thread pool of `threads` workers that could not be built.
+fn pool_error(threads: Option<usize>, e: rayon::ThreadPoolBuildError) -> anyhow::Error {
+    let how_many = threads.map_or("one worker thread per core".into(), |t| {
+        format!("{t} worker threads")
+    });
+    anyhow::anyhow!(
+        "cannot create the thread pool of {how_many}: {e}; the system refused them (a limit on threads, processes or memory): use fewer --threads"
+    )
+}
 
 mod bench;
 mod convert;
@@ -85,7 +167,7 @@ fn main() -> ExitCode {
         Command::Response(a) => response::run(a),
         Command::Shear(a) => shear::run(a),
     };
-    match result {
+    let code = match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) if e.downcast_ref::<NotConverged>().is_some() => {
             eprintln!("error: {e:#}");
@@ -95,6 +177,13 @@ fn main() -> ExitCode {
             eprintln!("error: {e:#}");
             ExitCode::from(2)
         }
+    };
+    match STDOUT_ERROR.get() {
+        Some(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+            eprintln!("error: cannot write to standard output: {e}; its output is lost (results written to files are kept)");
+            ExitCode::from(2)
+        }
+        _ => code,
     }
 }
 
@@ -109,6 +198,71 @@ mod tests {
             assert!(cli.is_ok(), "--only {g} refused");
         }
         assert!(Cli::try_parse_from(["jamkit", "bench", "--only", "lammps"]).is_err());
+    }
+
+    #[test]
+    fn a_pool_the_system_refuses_says_so_and_suggests_fewer_threads() {
+        // the threads a memory or process limit refuses ("os error 11")
+        let refused = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .spawn_handler(|_| Err(std::io::Error::from(std::io::ErrorKind::WouldBlock)))
+            .build()
+            .err()
+            .unwrap();
+        let e = pool_error(Some(4096), refused).to_string();
+        assert!(
+            e.contains("cannot create the thread pool of 4096 worker threads")
+                && e.contains("use fewer --threads"),
+            "{e}"
+        );
+        assert!(thread_pool(Some(1)).is_ok());
+    }
+
+    #[test]
+    fn search_options_are_refused_with_fixed_steps() {
+        let base = [
+            "jamkit",
+            "shear",
+            "f",
+            "--to-strain",
+            "0.01",
+            "--steps",
+            "2",
+        ];
+        for extra in [
+            &["--changes", "3"][..],
+            &["--search", "event"],
+            &["--predict"],
+            &["--max-strain", "0.5"],
+            &["--first-strain", "1e-7"],
+            &["--first-factor", "2"],
+            &["--later-factor", "2"],
+            &["--bracket-tol", "1e-3"],
+        ] {
+            let args: Vec<&str> = base.iter().chain(extra).copied().collect();
+            match Cli::try_parse_from(&args) {
+                Ok(_) => panic!("{args:?} accepted"),
+                Err(e) => assert!(e.to_string().contains("cannot be used with"), "{e}"),
+            }
+        }
+        // the defaults of those options are no conflict, and the search takes them
+        assert!(Cli::try_parse_from(base).is_ok());
+        assert!(
+            Cli::try_parse_from(["jamkit", "shear", "f", "--changes", "2", "--predict"]).is_ok()
+        );
+    }
+
+    #[test]
+    fn a_second_study_file_is_not_a_subcommand() {
+        let cli = Cli::try_parse_from(["jamkit", "study", "a.toml", "b.toml"]).unwrap();
+        let Command::Study(a) = cli.command else {
+            panic!("not study")
+        };
+        let e = study::run(a).unwrap_err().to_string();
+        assert!(
+            e.contains("one study file per run, got 2: a.toml, b.toml"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -245,8 +245,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         None => None,
     };
-    let stdout = std::io::stdout();
-    let mut out = stdout.lock();
+    let mut out = crate::Stdout;
     if args.csv {
         writeln!(out, "{CSV_HEADER}")?;
     } else if !args.json {

@@ -25,7 +25,10 @@
 //! checked. Hidden temporary files of the killed run are removed; a different input or
 //! parameter (the manifest) or a damaged stored file is refused, naming the file.
 //! A run that stops because a relaxation did not converge prints its results, then exits with
-//! code 3. `--json` prints one JSON object
+//! code 3. A search of a packing that is not rigid to begin with (no modulus, nothing to
+//! search) prints its start, then exits with code 2 saying so, as `jamkit response` does; a
+//! free box (`--boundary` other than fixed-area) of a packing whose header says p0 = 0 is
+//! refused up front, and so are search options given with `--to-strain`. `--json` prints one JSON object
 //! at the end (keys `events`, `g0`, …). Strains: γ (geometric) and Δα = (1 + δ)·γ (the
 //! reference code's); stresses and moduli in units k, energies k·R_s².
 
@@ -51,8 +54,8 @@ pub struct Args {
     /// Block of a multi-block reference file (0-based).
     #[arg(long, allow_hyphen_values = true, value_parser = crate::values::block)]
     pub block: Option<usize>,
-    /// Number of successive contact changes to find (0 to 100000).
-    #[arg(long, default_value_t = 3, allow_hyphen_values = true, value_parser = crate::values::changes)]
+    /// Number of successive contact changes to find (0 to 100000; not with --to-strain).
+    #[arg(long, default_value_t = 3, conflicts_with = "to_strain", allow_hyphen_values = true, value_parser = crate::values::changes)]
     pub changes: usize,
     /// Fixed-strain stepping up to this strain (in --units; positive, at most 10) instead of
     /// the search.
@@ -68,22 +71,22 @@ pub struct Args {
     /// bisection: the reference code's search) or `event` (jump to the linear-response
     /// prediction of the next change, bisection as fallback; the same changes with far fewer
     /// relaxations).
-    #[arg(long, value_enum, default_value_t = SearchMode::Step)]
+    #[arg(long, value_enum, default_value_t = SearchMode::Step, conflicts_with = "to_strain")]
     pub search: SearchMode,
     /// First strain of the first search (positive, at most 10).
-    #[arg(long, default_value = "1e-8", allow_hyphen_values = true, value_parser = crate::values::strain)]
+    #[arg(long, default_value = "1e-8", conflicts_with = "to_strain", allow_hyphen_values = true, value_parser = crate::values::strain)]
     pub first_strain: f64,
     /// Step factor of the first search (above 1, at most 1000).
-    #[arg(long, default_value_t = 10.0, allow_hyphen_values = true, value_parser = crate::values::factor)]
+    #[arg(long, default_value_t = 10.0, conflicts_with = "to_strain", allow_hyphen_values = true, value_parser = crate::values::factor)]
     pub first_factor: f64,
     /// Step factor of later searches (above 1, at most 1000) [default: 10^(1/16)].
-    #[arg(long, allow_hyphen_values = true, value_parser = crate::values::factor)]
+    #[arg(long, conflicts_with = "to_strain", allow_hyphen_values = true, value_parser = crate::values::factor)]
     pub later_factor: Option<f64>,
     /// Bisection stops when x_hi/x_lo ≤ 1 + this (in (0, 1]).
-    #[arg(long, default_value = "1e-6", allow_hyphen_values = true, value_parser = crate::values::tolerance)]
+    #[arg(long, default_value = "1e-6", conflicts_with = "to_strain", allow_hyphen_values = true, value_parser = crate::values::tolerance)]
     pub bracket_tol: f64,
-    /// Largest strain tried (positive, at most 10).
-    #[arg(long, default_value_t = 1.0, allow_hyphen_values = true, value_parser = crate::values::strain)]
+    /// Largest strain tried (positive, at most 10; at least --first-strain).
+    #[arg(long, default_value_t = 1.0, conflicts_with = "to_strain", allow_hyphen_values = true, value_parser = crate::values::strain)]
     pub max_strain: f64,
     /// Force tolerance: largest non-rattler net force / mean contact force (in (0, 1]).
     #[arg(long, default_value = "1e-12", allow_hyphen_values = true, value_parser = crate::values::tolerance)]
@@ -105,8 +108,8 @@ pub struct Args {
     pub potential: Option<jamkit_core::Potential>,
     /// Next to each change, the linear-response prediction made at the start of its search
     /// (the unstrained packing, then the packing just after the previous change), with the
-    /// box's response under `--boundary`.
-    #[arg(long)]
+    /// box's response under `--boundary` (a search option: not with --to-strain).
+    #[arg(long, conflicts_with = "to_strain")]
     pub predict: bool,
 }
 
@@ -622,6 +625,13 @@ fn manifest(a: &Args, p: &jamkit_core::Packing, pot: jamkit_core::Potential) -> 
 }
 
 fn parse_params(a: &Args) -> anyhow::Result<ShearParams> {
+    if a.max_strain < a.first_strain {
+        bail!(
+            "--max-strain {:e} is below --first-strain {:e}: the search would stop before its first step; give a --max-strain of at least the first strain",
+            a.max_strain,
+            a.first_strain
+        );
+    }
     let defaults = Schedule::default();
     let mut params = ShearParams {
         schedule: Schedule {
@@ -804,6 +814,13 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let p = loaded.packing;
     // the neighbour list needs a box wider than twice the interaction range
     crate::info::neighbours(&a.file, &p)?;
+    if p.p0 <= 0.0 && params.boundary != jamkit_sim::Boundary::FixedArea {
+        bail!(
+            "{}: the packing's header says p0 = 0 (a packing made at fixed box), so `--boundary {}` has no target pressure: a free box is held at P0 (and the initial τ) and its stresses are measured relative to P0; shear it with `--boundary fixed-area`, or write the pressure its box should hold into the header (`p0 = …`)",
+            a.file.display(),
+            params.boundary
+        );
+    }
     let search = a.to_strain.is_none();
     let source = a.file.display().to_string();
     let one_plus_delta = 1.0 + p.cell.delta();
@@ -982,7 +999,34 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             run.relaxations
         );
     }
+    if run.events.is_empty() && run.stop == StopReason::LostRigidity {
+        return Err(not_rigid(&source, &run.start, p.n(), params.boundary));
+    }
     stop_status(&source, &run.stop, run.events.len(), "change(s)")
+}
+
+/// The error of a search whose packing is not rigid to begin with (exit code 2, as bad
+/// input: there is no modulus to measure and no contact change to search), with the counts
+/// that decide it.
+fn not_rigid(
+    source: &str,
+    start: &StateSummary,
+    n: usize,
+    boundary: jamkit_sim::Boundary,
+) -> anyhow::Error {
+    let nonrattlers = n.saturating_sub(start.rattlers);
+    let why = if nonrattlers == 0 {
+        format!("all {n} particles are rattlers (no load-bearing network)")
+    } else {
+        format!(
+            "N_c = {} contacts among N' = {nonrattlers} non-rattlers, fewer than the {} rigidity needs",
+            start.contacts,
+            boundary.min_rigid_contacts(nonrattlers)
+        )
+    };
+    anyhow::anyhow!(
+        "{source}: the packing is not rigid under {boundary} to begin with: {why}; it has no shear modulus (G0 NaN) and no contact change to search (`jamkit response` says the same); shear a jammed packing (e.g. one made by `jamkit create`)"
+    )
 }
 
 /// The run's exit: an error (exit code 3) when a relaxation did not converge.

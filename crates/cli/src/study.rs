@@ -27,19 +27,23 @@ pub struct Args {
     pub action: Option<Action>,
     /// Study file (TOML); without it the built-in default study runs.
     pub file: Option<PathBuf>,
+    /// Further study files: refused by name (one study per run and output directory), not
+    /// taken for a subcommand.
+    #[arg(hide = true)]
+    pub more_files: Vec<PathBuf>,
     /// Output directory.
     #[arg(long, default_value = "jamkit-study")]
     pub out: PathBuf,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
+    /// Worker threads (default: all cores; at most 4096).
+    #[arg(long, allow_hyphen_values = true, value_parser = crate::values::threads)]
     pub threads: Option<usize>,
     /// Number of array tasks the study is split into (default 1, or
     /// $SLURM_ARRAY_TASK_COUNT under a Slurm array job).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true, value_parser = crate::values::tasks)]
     pub tasks: Option<usize>,
     /// This task's number, 0 ≤ task < tasks (default: $SLURM_ARRAY_TASK_ID, less
     /// $SLURM_ARRAY_TASK_MIN unless --tasks is given; else 0).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true, value_parser = crate::values::task)]
     pub task: Option<usize>,
     /// No progress bar.
     #[arg(long)]
@@ -58,17 +62,17 @@ pub enum Action {
 pub struct EstimateArgs {
     /// Study file (TOML).
     pub file: PathBuf,
-    /// Cores the study would run on (for the wall-time line).
-    #[arg(long, default_value_t = 2)]
+    /// Cores the study would run on (for the wall-time line; 1 to 10^7).
+    #[arg(long, default_value_t = 2, allow_hyphen_values = true, value_parser = crate::values::cores)]
     pub cores: usize,
-    /// Members measured per grid corner.
-    #[arg(long, default_value_t = 2)]
+    /// Members measured per grid corner (1 to 10000).
+    #[arg(long, default_value_t = 2, allow_hyphen_values = true, value_parser = crate::values::samples)]
     pub samples: u64,
-    /// Largest N measured (larger N are extrapolated).
-    #[arg(long, default_value_t = 128)]
+    /// Largest N measured (larger N are extrapolated; 10 to 1000000).
+    #[arg(long, default_value_t = 128, allow_hyphen_values = true, value_parser = crate::values::max_n)]
     pub max_n: usize,
-    /// Worker threads of the measurement (default: all cores).
-    #[arg(long)]
+    /// Worker threads of the measurement (default: all cores; at most 4096).
+    #[arg(long, allow_hyphen_values = true, value_parser = crate::values::threads)]
     pub threads: Option<usize>,
     /// No progress bar.
     #[arg(long)]
@@ -118,6 +122,19 @@ fn split(args: &Args) -> Result<(usize, usize)> {
 pub fn run(args: Args) -> Result<()> {
     if let Some(Action::Estimate(e)) = args.action {
         return run_estimate(e);
+    }
+    if !args.more_files.is_empty() {
+        let names: Vec<String> = args
+            .file
+            .iter()
+            .chain(&args.more_files)
+            .map(|f| f.display().to_string())
+            .collect();
+        bail!(
+            "one study file per run, got {}: {}; run each study with its own --out directory",
+            names.len(),
+            names.join(", ")
+        );
     }
     let study = match &args.file {
         Some(f) => Study::read(f)?,
@@ -189,9 +206,6 @@ pub fn run(args: Args) -> Result<()> {
 
 fn run_estimate(a: EstimateArgs) -> Result<()> {
     let study = Study::read(&a.file)?;
-    if a.cores == 0 {
-        bail!("--cores must be at least 1");
-    }
     let bar = crate::progress_bar(0, a.quiet, "measured members");
     let progress = |done: usize, total: usize| {
         bar.set_length(total as u64);

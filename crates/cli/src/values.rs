@@ -24,6 +24,13 @@ pub const STEPS_MAX: usize = 1_000_000;
 pub const THREADS_MAX: usize = 4096;
 /// Largest FIRE iteration budget.
 pub const MAX_ITER_MAX: usize = 1_000_000_000;
+/// Most members `study estimate` measures per grid corner (each is a full member: creation,
+/// shear, response).
+pub const SAMPLES_MAX: u64 = 10_000;
+/// Most array tasks a study is split into (as many as it may have members per ensemble).
+pub const TASKS_MAX: usize = 1_000_000;
+/// Most cores a cost projection is made for.
+pub const CORES_MAX: usize = 10_000_000;
 
 /// `--potential`: the pair potential by name (`harmonic` or `hertzian`).
 pub fn potential(s: &str) -> Result<jamkit_core::Potential, String> {
@@ -99,6 +106,31 @@ pub fn threads(s: &str) -> Result<usize, String> {
     Ok(in_range(s, 1, THREADS_MAX as u128)? as usize)
 }
 
+/// Members measured per grid corner by `study estimate`, 1 to [`SAMPLES_MAX`].
+pub fn samples(s: &str) -> Result<u64, String> {
+    Ok(in_range(s, 1, SAMPLES_MAX as u128)? as u64)
+}
+
+/// The largest N `study estimate` measures, [`N_MIN`] to [`N_MAX`] (a cap: odd is fine).
+pub fn max_n(s: &str) -> Result<usize, String> {
+    Ok(in_range(s, N_MIN as u128, N_MAX as u128)? as usize)
+}
+
+/// A number of array tasks, 1 to [`TASKS_MAX`].
+pub fn tasks(s: &str) -> Result<usize, String> {
+    Ok(in_range(s, 1, TASKS_MAX as u128)? as usize)
+}
+
+/// An array task's number, 0 to [`TASKS_MAX`] − 1 (below `--tasks`, checked by the study).
+pub fn task(s: &str) -> Result<usize, String> {
+    Ok(in_range(s, 0, TASKS_MAX as u128 - 1)? as usize)
+}
+
+/// A number of cores, 1 to [`CORES_MAX`].
+pub fn cores(s: &str) -> Result<usize, String> {
+    Ok(in_range(s, 1, CORES_MAX as u128)? as usize)
+}
+
 /// An iteration budget, 1 to [`MAX_ITER_MAX`].
 pub fn max_iter(s: &str) -> Result<usize, String> {
     Ok(in_range(s, 1, MAX_ITER_MAX as u128)? as usize)
@@ -161,9 +193,13 @@ pub fn pressure(s: &str) -> Result<f64, String> {
     })
 }
 
-/// A positive finite number (no upper limit beyond finiteness).
-pub fn positive(s: &str) -> Result<f64, String> {
-    real_in(s, 0.0, f64::MAX, true)
+/// The first pressure of the ladder protocol (k): within the model's pressure range, like
+/// P0 (above it the compressed box would be smaller than the interaction range; that it
+/// must not lie below P0 is checked with `--pressure`).
+pub fn ladder_start(s: &str) -> Result<f64, String> {
+    use jamkit_sim::create::{P0_MAX, P0_MIN};
+    real_in(s, P0_MIN, P0_MAX, false)
+        .map_err(|e| format!("{e} (the model's pressure range, as for --pressure)"))
 }
 
 /// A non-negative finite number.
@@ -206,14 +242,36 @@ mod tests {
         assert!(seed("18446744073709551616").is_err());
         assert_eq!(seed("18446744073709551615"), Ok(u64::MAX));
         assert!(count("1.5").unwrap_err().contains("whole number"));
+        assert_eq!(samples("2"), Ok(2));
+        for v in ["0", "100000000000", "18446744073709551615"] {
+            assert!(samples(v).unwrap_err().contains("from 1 to 10000"), "{v}");
+        }
+        assert!(max_n("0").unwrap_err().contains("from 10"));
+        assert_eq!(max_n("127"), Ok(127));
+        assert!(threads("0").is_err() && threads("4097").is_err());
+        assert!(tasks("0").is_err());
+        assert_eq!(task("0"), Ok(0));
+        assert!(cores("0").is_err());
+    }
+
+    #[test]
+    fn the_ladder_starts_within_the_model_range() {
+        assert_eq!(ladder_start("1e-3"), Ok(1e-3));
+        for v in ["10", "0.5", "0", "-1e-4", "1e-12"] {
+            let e = ladder_start(v).unwrap_err();
+            assert!(
+                e.contains("out of range") && e.contains("pressure range"),
+                "{v}: {e}"
+            );
+        }
     }
 
     #[test]
     fn reals_name_the_range() {
-        assert_eq!(positive("1e-3"), Ok(1e-3));
-        assert!(positive("0").is_err());
-        assert!(positive("nan").unwrap_err().contains("not finite"));
-        assert!(positive("inf").is_err());
+        assert_eq!(strain("1e-3"), Ok(1e-3));
+        assert!(strain("0").is_err());
+        assert!(strain("nan").unwrap_err().contains("not finite"));
+        assert!(strain("inf").is_err());
         assert!(strain("-0.01").unwrap_err().contains("out of range"));
         assert!(factor("1").is_err());
         assert_eq!(non_negative("0"), Ok(0.0));

@@ -4,7 +4,9 @@
 //! message (see the file's header). Beyond its own expectation, every case must finish
 //! within [`TIMEOUT`], never panic (no "panicked" on stderr, no exit code 101) and never
 //! exit 0 unless the case says the input is valid. All failures are collected and reported
-//! together.
+//! together. Two argument tokens set up the case's surroundings (Unix only; see the file's
+//! header): `@FIFO` (a named pipe made in the case's directory) and a leading
+//! `@STDOUT_FULL` (standard output on `/dev/full`).
 
 mod common;
 
@@ -62,11 +64,20 @@ fn run_case(case: &Case, scratch: &Path) -> Result<(), String> {
     let _ = std::fs::remove_dir_all(&out_dir);
     std::fs::create_dir_all(&out_dir).map_err(|e| e.to_string())?;
     let out = out_dir.join("out");
-    let args: Vec<String> = case
-        .args
+    let fifo = out_dir.join("fifo");
+    let full_stdout = case.args.first().is_some_and(|a| a == "@STDOUT_FULL");
+    let tokens = &case.args[usize::from(full_stdout)..];
+    if tokens.iter().any(|a| a.contains("@FIFO")) {
+        let made = Command::new("mkfifo").arg(&fifo).status();
+        if !made.is_ok_and(|s| s.success()) {
+            return Err(format!("cannot make the named pipe {}", fifo.display()));
+        }
+    }
+    let args: Vec<String> = tokens
         .iter()
         .map(|a| {
             a.replace("@F/", &format!("{}/", files.display()))
+                .replace("@FIFO", &fifo.display().to_string())
                 .replace("@F", &files.display().to_string())
                 .replace("@R/", &format!("{}/", reference.display()))
                 .replace("@OUT", &out.display().to_string())
@@ -74,12 +85,20 @@ fn run_case(case: &Case, scratch: &Path) -> Result<(), String> {
         .collect();
     let stdout_path = out_dir.join("stdout");
     let stderr_path = out_dir.join("stderr");
+    let stdout = if full_stdout {
+        std::fs::OpenOptions::new()
+            .write(true)
+            .open("/dev/full")
+            .map_err(|e| format!("cannot open /dev/full: {e}"))?
+    } else {
+        std::fs::File::create(&stdout_path).map_err(|e| e.to_string())?
+    };
     let mut child = Command::new(env!("CARGO_BIN_EXE_jamkit"))
         .args(&args)
         .env_remove("SLURM_ARRAY_TASK_ID")
         .env_remove("SLURM_ARRAY_TASK_COUNT")
         .stdin(Stdio::null())
-        .stdout(std::fs::File::create(&stdout_path).map_err(|e| e.to_string())?)
+        .stdout(stdout)
         .stderr(std::fs::File::create(&stderr_path).map_err(|e| e.to_string())?)
         .spawn()
         .map_err(|e| format!("cannot start jamkit: {e}"))?;
@@ -110,6 +129,14 @@ fn run_case(case: &Case, scratch: &Path) -> Result<(), String> {
             case.exit,
             short(&stderr)
         ));
+    }
+    if fifo.exists()
+        && !std::fs::symlink_metadata(&fifo).is_ok_and(|m| {
+            use std::os::unix::fs::FileTypeExt;
+            m.file_type().is_fifo()
+        })
+    {
+        return Err("the named pipe was replaced".into());
     }
     let haystack = if case.exit == 0 { &stdout } else { &stderr };
     if !haystack

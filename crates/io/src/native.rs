@@ -25,13 +25,18 @@
 //!   `_`, `-`, `.`) is kept verbatim in [`Metadata::extra`], in file order, and written back.
 //! * Then exactly `n` particle lines `sx sy radius`, separated by blanks or tabs:
 //!   **fractional** coordinates (x = Lxx·sx + Lyx·sy, y = Lyy·sy; any finite value, not
-//!   necessarily in [0, 1)) and the radius (R_s, > 0).
+//!   necessarily in [0, 1): a coordinate more than one box length outside [0, 1) is brought
+//!   back into it on reading, the same periodic image, and the others are kept bit for bit)
+//!   and the radius (R_s, > 0).
+//! * Lines end in LF or CR LF; a file with bare CR line ends is refused as such.
 //!
 //! Numbers are written with Rust's shortest round-trip formatting (`{:?}`: e.g. `0.1`,
 //! `1e-7`), which any IEEE-754 reader, including Python's `float`, maps back to the same
 //! bits; a write-read cycle is bit-exact. Writing is atomic (temporary file + rename).
 
-use crate::text::{count, display_name, number, read_text, strip_bom, write_atomic};
+use crate::text::{
+    check_line_ends, count, display_name, number, read_text, strip_bom, wrap_far, write_atomic,
+};
 use crate::IoError;
 use jamkit_core::{Cell, Packing};
 use std::fmt::Write as _;
@@ -75,6 +80,7 @@ fn valid_key(k: &str) -> bool {
 /// Parse the jamkit format; `file` names the source in error messages.
 pub fn parse_jamkit(text: &str, file: &str) -> Result<JamkitPacking, IoError> {
     let text = strip_bom(text);
+    check_line_ends(text, file)?;
     let bad = |line: usize, m: String| IoError::parse(file, line, m);
     let mut lines = text
         .lines()
@@ -97,7 +103,10 @@ pub fn parse_jamkit(text: &str, file: &str) -> Result<JamkitPacking, IoError> {
     if version != VERSION.to_string() {
         return Err(bad(
             k,
-            format!("unsupported format version `{version}`; this build reads version {VERSION}"),
+            format!(
+                "unsupported format version `{}`; this build reads version {VERSION}",
+                crate::text::clip(version)
+            ),
         ));
     }
     // header
@@ -189,6 +198,7 @@ pub fn parse_jamkit(text: &str, file: &str) -> Result<JamkitPacking, IoError> {
         frac.push([sx, sy]);
         radii.push(r);
     }
+    wrap_far(&mut frac);
     if frac.len() != n {
         return Err(bad(
             text.lines().count() + 1,

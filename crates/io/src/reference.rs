@@ -21,7 +21,9 @@
 //!
 //! Numbers are written by the reference code from long double with 19 decimals; they are
 //! read as the nearest f64. Positions are converted to fractional coordinates with the
-//! block's box. The writer uses the reference code's layout: fixed notation with 19
+//! block's box; those more than a box length outside it are brought back into it (the same
+//! periodic image; the others are kept bit for bit). Lines end in LF or CR LF; a file with
+//! bare CR line ends is refused as such. The writer uses the reference code's layout: fixed notation with 19
 //! decimals, more for |x| < 1 so that at least 20 significant digits are written, which
 //! round-trips every f64 value.
 
@@ -61,6 +63,8 @@ pub struct ReferenceBlocks<'a> {
     file: String,
     last_line: usize,
     failed: bool,
+    /// An error found before the first block (bare CR line ends), yielded first.
+    early: Option<IoError>,
 }
 
 impl<'a> ReferenceBlocks<'a> {
@@ -71,6 +75,7 @@ impl<'a> ReferenceBlocks<'a> {
             file: file.to_owned(),
             last_line: 0,
             failed: false,
+            early: crate::text::check_line_ends(text, file).err(),
         }
     }
 
@@ -169,6 +174,7 @@ impl<'a> ReferenceBlocks<'a> {
             frac.push(h.cell.to_frac([x, y]));
             radii.push(r);
         }
+        crate::text::wrap_far(&mut frac);
         let packing =
             Packing::new(h.cell, frac, radii, h.p0).map_err(|cause| IoError::Invalid {
                 file: file.clone(),
@@ -188,6 +194,10 @@ impl Iterator for ReferenceBlocks<'_> {
     fn next(&mut self) -> Option<Self::Item> {
         if self.failed {
             return None;
+        }
+        if let Some(e) = self.early.take() {
+            self.failed = true;
+            return Some(Err(e));
         }
         let (line, header) = self.next_content()?;
         let result = self.block(line, header);

@@ -32,9 +32,14 @@ pub struct CsvAppender {
 }
 
 impl CsvAppender {
-    /// Open (or create) `path` for appending.
+    /// Open (or create) `path` for appending. An existing `path` that is not a regular file
+    /// (a device, a named pipe, …) is refused ([`crate::replace_target`]).
     pub fn open(path: impl AsRef<Path>) -> Result<Self, IoError> {
         let path = path.as_ref().to_owned();
+        crate::replace_target(&path).map_err(|cause| IoError::Write {
+            path: path.clone(),
+            cause,
+        })?;
         let file = OpenOptions::new()
             .create(true)
             .append(true)

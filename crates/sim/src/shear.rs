@@ -1015,7 +1015,23 @@ pub fn fit_quadratic(points: &[(Real, Real)], gamma_star: Real) -> Option<Quadra
 fn check_inputs(packing: &Packing, params: &ShearParams) -> Result<(), SimError> {
     params.schedule.validate()?;
     params.relax.validate()?;
-    Ok(packing.validate()?)
+    packing.validate()?;
+    check_boundary(packing, params.boundary)
+}
+
+/// Refuse a free box for a packing without a target pressure: the free directions are held
+/// at P0 and τ0 and their residuals are measured relative to P0, so with P0 = 0 (a packing
+/// made at fixed box) the box would never move and the fixed-area result would be reported
+/// as the free box's.
+fn check_boundary(packing: &Packing, boundary: Boundary) -> Result<(), SimError> {
+    if boundary != Boundary::FixedArea && packing.p0 <= 0.0 {
+        return Err(SimError::InvalidParameter {
+            name: "boundary",
+            value: format!("{boundary} with P0 = {}", packing.p0),
+            why: "a free box needs the packing's target pressure P0 > 0 (its stresses are held and measured relative to P0); shear a packing made at fixed box (P0 = 0) at fixed area",
+        });
+    }
+    Ok(())
 }
 
 /// Search `params.changes` successive contact changes of `packing` under simple shear (see
@@ -1254,6 +1270,7 @@ pub fn shear_steps(
 ) -> Result<StepRun, SimError> {
     params.relax.validate()?;
     packing.validate()?;
+    check_boundary(packing, params.boundary)?;
     if !to_strain.is_finite() || steps == 0 {
         return Err(SimError::InvalidParameter {
             name: "to_strain/steps",
@@ -1642,5 +1659,29 @@ mod tests {
         let mut bad = ShearParams::default();
         bad.schedule.later_factor = 1.0;
         assert!(find_changes(&p, &bad, &mut NoObserver).is_err());
+    }
+
+    #[test]
+    fn a_free_box_needs_a_target_pressure() {
+        let cell = Cell::square(20.0).unwrap();
+        let p = Packing::new(cell, vec![[0.1, 0.1], [0.5, 0.5]], vec![1.0; 2], 0.0).unwrap();
+        for boundary in [
+            Boundary::FixedPressure,
+            Boundary::FixedShearStress,
+            Boundary::FixedPressureAndShearStress,
+        ] {
+            let params = ShearParams {
+                boundary,
+                ..Default::default()
+            };
+            let e = find_changes(&p, &params, &mut NoObserver)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("P0 = 0") && e.contains("target pressure"), "{e}");
+            assert!(shear_steps(&p, 0.01, 2, &params, &mut NoObserver).is_err());
+        }
+        // at fixed area P0 = 0 is fine (the unjammed packing stops as it does)
+        let run = find_changes(&p, &ShearParams::default(), &mut NoObserver).unwrap();
+        assert_eq!(run.stop, StopReason::LostRigidity);
     }
 }

@@ -97,6 +97,6 @@ pub enum StudyError {
         cause: Box<StudyError>,
     },
     /// The thread pool could not be built.
-    #[error("thread pool: {0}")]
+    #[error("cannot create the thread pool: {0}; the system refused its threads (a limit on threads, processes or memory): use fewer --threads")]
     Threads(String),
 }

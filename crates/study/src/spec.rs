@@ -96,8 +96,13 @@ pub struct Study {
     /// Target pressures P0 of the grid (k).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub pressure: Vec<f64>,
-    /// Explicit (N, P0) ensembles instead of the grid `n` × `pressure`.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    /// Explicit (N, P0) ensembles instead of the grid `n` × `pressure` (each entry exactly
+    /// two values).
+    #[serde(
+        default,
+        deserialize_with = "ensemble_pairs",
+        skip_serializing_if = "Vec::is_empty"
+    )]
     pub ensembles: Vec<(usize, f64)>,
     /// Packings per (N, P0).
     pub count: u64,
@@ -145,24 +150,74 @@ fn is_fixed_area(b: &[jamkit_sim::Boundary]) -> bool {
     b == [jamkit_sim::Boundary::FixedArea]
 }
 
-/// `boundary = "fixed-area"` or `boundary = ["fixed-area", "fixed-pressure"]`.
+/// `boundary = "fixed-area"` or `boundary = ["fixed-area", "fixed-pressure"]`; anything else
+/// is refused saying what is expected (the valid names).
 fn one_or_many<'de, D: serde::Deserializer<'de>>(
     d: D,
 ) -> Result<Vec<jamkit_sim::Boundary>, D::Error> {
-    #[derive(Deserialize)]
-    #[serde(untagged)]
-    enum OneOrMany {
-        One(String),
-        Many(Vec<String>),
+    use serde::de::{Error, SeqAccess, Visitor};
+    struct Names;
+    impl<'de> Visitor<'de> for Names {
+        type Value = Vec<String>;
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("a boundary condition name or a list of names (\"fixed-area\", \"fixed-pressure\", \"fixed-shear-stress\", \"fixed-pressure-and-shear-stress\")")
+        }
+        fn visit_str<E: Error>(self, v: &str) -> Result<Self::Value, E> {
+            Ok(vec![v.to_owned()])
+        }
+        fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Self::Value, A::Error> {
+            let mut names = Vec::new();
+            while let Some(n) = seq.next_element::<String>()? {
+                names.push(n);
+            }
+            Ok(names)
+        }
     }
-    let names = match OneOrMany::deserialize(d)? {
-        OneOrMany::One(s) => vec![s],
-        OneOrMany::Many(v) => v,
-    };
-    names
+    d.deserialize_any(Names)?
         .iter()
-        .map(|n| n.parse().map_err(serde::de::Error::custom))
+        .map(|n| n.parse().map_err(D::Error::custom))
         .collect()
+}
+
+/// `ensembles = [[16, 1e-6], [1024, 1e-2]]`: every entry is exactly [N, P0]; a third value
+/// (say a count, which is the study's `count`) is refused, not ignored.
+fn ensemble_pairs<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<(usize, f64)>, D::Error> {
+    use serde::de::{Error, IgnoredAny, SeqAccess, Visitor};
+    struct Pair(usize, f64);
+    struct PairVisitor;
+    impl<'de> Visitor<'de> for PairVisitor {
+        type Value = Pair;
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("an ensemble [N, P0] (two values)")
+        }
+        fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Pair, A::Error> {
+            let n: usize = seq
+                .next_element()?
+                .ok_or_else(|| A::Error::invalid_length(0, &self))?;
+            let p: f64 = seq
+                .next_element()?
+                .ok_or_else(|| A::Error::invalid_length(1, &self))?;
+            let mut len = 2;
+            while seq.next_element::<IgnoredAny>()?.is_some() {
+                len += 1;
+            }
+            if len > 2 {
+                return Err(A::Error::custom(format!(
+                    "an ensemble is [N, P0], two values; [{n}, {p}, …] has {len} (the number of packings per ensemble is the study's `count`)"
+                )));
+            }
+            Ok(Pair(n, p))
+        }
+    }
+    impl<'de> Deserialize<'de> for Pair {
+        fn deserialize<D2: serde::Deserializer<'de>>(d: D2) -> Result<Self, D2::Error> {
+            d.deserialize_seq(PairVisitor)
+        }
+    }
+    Ok(Vec::<Pair>::deserialize(d)?
+        .into_iter()
+        .map(|p| (p.0, p.1))
+        .collect())
 }
 
 fn direct() -> ProtocolName {
@@ -270,11 +325,17 @@ impl Study {
                 format!("{} exceeds {MAX_CHANGES}", self.changes),
             ));
         }
-        if !(self.ladder_start.is_finite() && self.ladder_start > 0.0) {
-            return Err(bad(
-                "ladder_start",
-                format!("{} must be positive and finite", self.ladder_start),
-            ));
+        {
+            use jamkit_sim::create::{P0_MAX, P0_MIN};
+            if !(P0_MIN..=P0_MAX).contains(&self.ladder_start) {
+                return Err(bad(
+                    "ladder_start",
+                    format!(
+                        "{} must lie in the model's pressure range [{P0_MIN:e}, {P0_MAX}] k, like every P0",
+                        self.ladder_start
+                    ),
+                ));
+            }
         }
         if !(self.to_strain.is_finite() && self.to_strain >= 0.0 && self.to_strain <= 1.0) {
             return Err(bad(
@@ -505,6 +566,26 @@ mod tests {
             (
                 "name = \"x\"\nensembles = [[15, 1e-3]]\ncount = 1\n",
                 "`ensembles`: 15",
+            ),
+            (
+                "name = \"x\"\nensembles = [[16, 1e-2, 5]]\ncount = 1\n",
+                "an ensemble is [N, P0], two values; [16, 0.01, …] has 3",
+            ),
+            (
+                "name = \"x\"\nensembles = [[16]]\ncount = 1\n",
+                "invalid length 1",
+            ),
+            (
+                "name = \"x\"\nn = [16]\npressure = [1e-3]\ncount = 1\nboundary = 5\n",
+                "expected a boundary condition name or a list of names",
+            ),
+            (
+                "name = \"x\"\nn = [16]\npressure = [1e-3]\ncount = 1\nboundary = [5]\n",
+                "invalid type: integer `5`",
+            ),
+            (
+                "name = \"x\"\nn = [16]\npressure = [1e-3]\ncount = 1\nladder_start = 10.0\n",
+                "model's pressure range",
             ),
         ] {
             let e = parse(text).unwrap_err().to_string();
