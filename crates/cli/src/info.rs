@@ -59,8 +59,17 @@ impl Loaded {
     }
 }
 
-/// Read `path` and select one packing (`block` for multi-block reference files).
+/// Read `path` and select one packing (`block` for multi-block reference files); coordinates
+/// more than a box length outside the box are brought back into it
+/// ([`jamkit_io::wrap_far`]: the same periodic image, every other coordinate bit for bit).
 pub(crate) fn load(path: &Path, block: Option<usize>) -> anyhow::Result<Loaded> {
+    let mut loaded = select(path, block)?;
+    jamkit_io::wrap_far(&mut loaded.packing.frac);
+    Ok(loaded)
+}
+
+/// The packing `block` of `path`, as read.
+fn select(path: &Path, block: Option<usize>) -> anyhow::Result<Loaded> {
     match read_packing_file(path)? {
         PackingFile::Jamkit(j) => {
             if block.is_some_and(|b| b > 0) {

@@ -39,7 +39,7 @@ pub use reference::{
     read_reference_all, write_reference, write_reference_all, ReferenceBlocks, ReferencePacking,
 };
 pub use table::CsvAppender;
-pub use text::{host_tag, remove_stale_temps, replace_target, write_atomic};
+pub use text::{host_tag, remove_stale_temps, replace_target, wrap_far, write_atomic};
 
 use std::path::Path;
 

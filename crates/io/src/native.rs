@@ -25,9 +25,8 @@
 //!   `_`, `-`, `.`) is kept verbatim in [`Metadata::extra`], in file order, and written back.
 //! * Then exactly `n` particle lines `sx sy radius`, separated by blanks or tabs:
 //!   **fractional** coordinates (x = Lxx·sx + Lyx·sy, y = Lyy·sy; any finite value, not
-//!   necessarily in [0, 1): a coordinate more than one box length outside [0, 1) is brought
-//!   back into it on reading, the same periodic image, and the others are kept bit for bit)
-//!   and the radius (R_s, > 0).
+//!   necessarily in [0, 1), read bit for bit; the command-line tools bring coordinates far
+//!   outside the box back into it, [`crate::wrap_far`]) and the radius (R_s, > 0).
 //! * Lines end in LF or CR LF; a file with bare CR line ends is refused as such.
 //!
 //! Numbers are written with Rust's shortest round-trip formatting (`{:?}`: e.g. `0.1`,
@@ -35,7 +34,7 @@
 //! bits; a write-read cycle is bit-exact. Writing is atomic (temporary file + rename).
 
 use crate::text::{
-    check_line_ends, count, display_name, number, read_text, strip_bom, wrap_far, write_atomic,
+    check_line_ends, count, display_name, number, read_text, strip_bom, write_atomic,
 };
 use crate::IoError;
 use jamkit_core::{Cell, Packing};
@@ -198,7 +197,6 @@ pub fn parse_jamkit(text: &str, file: &str) -> Result<JamkitPacking, IoError> {
         frac.push([sx, sy]);
         radii.push(r);
     }
-    wrap_far(&mut frac);
     if frac.len() != n {
         return Err(bad(
             text.lines().count() + 1,

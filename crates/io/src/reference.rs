@@ -21,9 +21,9 @@
 //!
 //! Numbers are written by the reference code from long double with 19 decimals; they are
 //! read as the nearest f64. Positions are converted to fractional coordinates with the
-//! block's box; those more than a box length outside it are brought back into it (the same
-//! periodic image; the others are kept bit for bit). Lines end in LF or CR LF; a file with
-//! bare CR line ends is refused as such. The writer uses the reference code's layout: fixed notation with 19
+//! block's box (the command-line tools bring those far outside the box back into it,
+//! [`crate::wrap_far`]). Lines end in LF or CR LF; a file with bare CR line ends is refused
+//! as such. The writer uses the reference code's layout: fixed notation with 19
 //! decimals, more for |x| < 1 so that at least 20 significant digits are written, which
 //! round-trips every f64 value.
 
@@ -174,7 +174,6 @@ impl<'a> ReferenceBlocks<'a> {
             frac.push(h.cell.to_frac([x, y]));
             radii.push(r);
         }
-        crate::text::wrap_far(&mut frac);
         let packing =
             Packing::new(h.cell, frac, radii, h.p0).map_err(|cause| IoError::Invalid {
                 file: file.clone(),

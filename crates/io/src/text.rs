@@ -1,6 +1,6 @@
 //! Small helpers shared by the text formats: number parsing with located errors, line-end
-//! checks, far coordinates brought back into the box, and atomic file replacement (which
-//! never replaces anything but a regular file).
+//! checks, far coordinates brought back into the box (for the tools), and atomic file
+//! replacement (which never replaces anything but a regular file).
 
 use crate::IoError;
 use std::io::Write;
@@ -169,23 +169,25 @@ pub(crate) fn check_line_ends(text: &str, file: &str) -> Result<(), IoError> {
 }
 
 /// Coordinates (fractional) more than this far outside [0, 1) are brought back into the box
-/// on reading ([`wrap_far`]).
+/// by [`wrap_far`].
 const WRAP_BEYOND: f64 = 1.0;
 
 /// Fractional coordinates beyond which a position carries no precision in the box: such a
-/// coordinate is left as read (the tools refuse it, naming the particle).
-pub(crate) const MAX_FRAC: f64 = 1e6;
+/// coordinate is left as it is by [`wrap_far`] (the tools refuse it, naming the particle).
+const MAX_FRAC: f64 = 1e6;
 
-/// Bring coordinates lying more than a box length outside [0, 1) back into [0, 1) (by whole
-/// box lengths: the same periodic image). A coordinate far away keeps only the precision of
-/// its magnitude (at 1e5 boxes ~1e-11 of a box), and every later step of a computation
-/// would lose as much again, so relaxations no longer converge; wrapped once on reading, the
-/// position is as precise as the file allows from then on. Coordinates within one box
-/// length of the box, which jamkit's own writers produce (relaxations move particles across
-/// the boundary without wrapping them), are kept bit for bit, so a packing written by
-/// jamkit, and every reference packing, reads back exactly; so are those beyond
-/// [`MAX_FRAC`] boxes, which have no precision left to keep.
-pub(crate) fn wrap_far(frac: &mut [[f64; 2]]) {
+/// Bring fractional coordinates lying more than a box length outside [0, 1) back into
+/// [0, 1) (by whole box lengths: the same periodic image), as the command-line tools do with
+/// every packing they read (the readers themselves are lossless). A coordinate far away
+/// keeps only the precision of its magnitude (at 1e5 boxes ~1e-11 of a box), and every
+/// later step of a computation would lose as much again, so relaxations no longer converge;
+/// wrapped once after reading, the position is as precise as the file allows from then on.
+/// Coordinates within one box length of the box, which jamkit's own writers produce
+/// (relaxations move particles across the boundary without wrapping them), are kept bit for
+/// bit, so a packing written by jamkit, and every reference packing (all in [0, 1)), is
+/// used exactly as stored; so are those beyond [`MAX_FRAC`] boxes (10^6), which have no
+/// precision left to keep (the tools refuse them).
+pub fn wrap_far(frac: &mut [[f64; 2]]) {
     for s in frac.iter_mut().flat_map(|s| s.iter_mut()) {
         if (*s < -WRAP_BEYOND || *s >= 1.0 + WRAP_BEYOND) && s.abs() <= MAX_FRAC {
             *s -= s.floor();

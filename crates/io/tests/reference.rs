@@ -305,3 +305,86 @@ fn detection_and_missing_files() {
     let block = ReferencePacking::new(read_reference(&f).unwrap().packing, 1e-3);
     assert_eq!(block.line, 0);
 }
+
+/// [`jamkit_io::wrap_far`] (what the tools apply to every packing they read) brings only
+/// coordinates more than a box length outside the box back into it: every reference packing
+/// and every block of the shear runs is used bit for bit as read (all their fractional
+/// coordinates lie in [0, 1)), while a particle 1e5 boxes away becomes the same periodic
+/// image inside the box, in either format.
+#[test]
+fn only_far_coordinates_are_wrapped_and_reference_packings_stay_bit_identical() {
+    let mut files: Vec<PathBuf> = ["packings", "shear"]
+        .iter()
+        .flat_map(|d| std::fs::read_dir(data_dir().join(d)).unwrap())
+        .map(|e| e.unwrap().path())
+        .filter(|p| {
+            let name = p.file_name().unwrap().to_string_lossy().into_owned();
+            name.starts_with('N') || name.starts_with("particles")
+        })
+        .collect();
+    files.sort();
+    let mut coordinates = 0;
+    for f in &files {
+        for b in read_reference_all(f).unwrap() {
+            let mut wrapped = b.packing.frac.clone();
+            jamkit_io::wrap_far(&mut wrapped);
+            assert_eq!(wrapped, b.packing.frac, "{}", f.display());
+            for s in b.packing.frac.iter().flatten() {
+                assert!((0.0..1.0).contains(s), "{}: {s}", f.display());
+                coordinates += 1;
+            }
+        }
+    }
+    assert!(
+        files.len() == 42 && coordinates > 10_000,
+        "{} files, {coordinates}",
+        files.len()
+    );
+
+    let original = read_reference(data_dir().join("packings/N16~P1e-3~0001.txt")).unwrap();
+    let mut far = original.packing.clone();
+    far.frac[3][0] += 1e5;
+    far.frac[3][1] -= 1e5;
+    far.frac[5][0] -= 3.0;
+    far.frac[7][1] += 1.0; // within a box length of the box: kept
+    let j = JamkitPacking {
+        packing: far.clone(),
+        meta: Metadata::default(),
+    };
+    let mut back = parse_jamkit(&format_jamkit(&j).unwrap(), "far")
+        .unwrap()
+        .packing;
+    // the reader itself is lossless
+    assert_eq!(back, far);
+    let out = scratch("far.txt");
+    write_reference(&out, &ReferencePacking::new(far.clone(), original.pressure)).unwrap();
+    let mut back_ref = read_reference(&out).unwrap().packing;
+    std::fs::remove_file(&out).unwrap();
+    jamkit_io::wrap_far(&mut back.frac);
+    jamkit_io::wrap_far(&mut back_ref.frac);
+    let (o, _) = measure(&original.packing);
+    for (what, p) in [("jamkit", &back), ("reference", &back_ref)] {
+        for i in [3, 5] {
+            assert!(
+                p.frac[i].iter().all(|s| (0.0..1.0).contains(s)),
+                "{what}: particle {i} not wrapped: {:?}",
+                p.frac[i]
+            );
+            let a = &original.packing.frac[i];
+            let d = p.cell.min_image([p.frac[i][0] - a[0], p.frac[i][1] - a[1]]);
+            assert!(d[0].hypot(d[1]) < 1e-9, "{what}: particle {i} moved {d:?}");
+        }
+        let (m, _) = measure(p);
+        assert!(
+            rel(m.energy, o.energy) < 1e-8 && rel(m.pressure, o.pressure) < 1e-8,
+            "{what}: U {} vs {}, P {} vs {}",
+            m.energy,
+            o.energy,
+            m.pressure,
+            o.pressure
+        );
+    }
+    // the near coordinate is kept bit for bit (the reference writer wraps every position)
+    assert!(back.frac[7][1] >= 1.0);
+    assert_eq!(back.frac[7][1].to_bits(), far.frac[7][1].to_bits());
+}
