@@ -62,7 +62,6 @@ macro_rules! println {
 }
 
 /// `print!` of this crate, as [`println!`].
-#[allow(unused_macros)]
 macro_rules! print {
     ($($arg:tt)*) => {
         $crate::write_stdout(format_args!($($arg)*))

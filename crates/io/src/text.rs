@@ -185,7 +185,7 @@ const MAX_FRAC: f64 = 1e6;
 /// Coordinates within one box length of the box, which jamkit's own writers produce
 /// (relaxations move particles across the boundary without wrapping them), are kept bit for
 /// bit, so a packing written by jamkit, and every reference packing (all in [0, 1)), is
-/// used exactly as stored; so are those beyond [`MAX_FRAC`] boxes (10^6), which have no
+/// used exactly as stored; so are those beyond 10^6 boxes (`MAX_FRAC`), which have no
 /// precision left to keep (the tools refuse them).
 pub fn wrap_far(frac: &mut [[f64; 2]]) {
     for s in frac.iter_mut().flat_map(|s| s.iter_mut()) {
