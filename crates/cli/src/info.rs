@@ -11,7 +11,6 @@ use anyhow::{bail, Context};
 use jamkit_core::{contacts, evaluate, rattler_analysis, NeighborList, Observables, Packing};
 use jamkit_io::{read_packing_file, Format, Metadata, PackingFile};
 use serde::Serialize;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// Arguments of `jamkit info`.
@@ -60,8 +59,17 @@ impl Loaded {
     }
 }
 
-/// Read `path` and select one packing (`block` for multi-block reference files).
+/// Read `path` and select one packing (`block` for multi-block reference files); coordinates
+/// more than a box length outside the box are brought back into it
+/// ([`jamkit_io::wrap_far`]: the same periodic image, every other coordinate bit for bit).
 pub(crate) fn load(path: &Path, block: Option<usize>) -> anyhow::Result<Loaded> {
+    let mut loaded = select(path, block)?;
+    jamkit_io::wrap_far(&mut loaded.packing.frac);
+    Ok(loaded)
+}
+
+/// The packing `block` of `path`, as read.
+fn select(path: &Path, block: Option<usize>) -> anyhow::Result<Loaded> {
     match read_packing_file(path)? {
         PackingFile::Jamkit(j) => {
             if block.is_some_and(|b| b > 0) {
@@ -315,9 +323,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else {
         table(&s)
     };
-    // a closed pipe (`jamkit info f | head`) is not an error
-    match std::io::stdout().lock().write_all(text.as_bytes()) {
-        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
-        _ => Ok(()),
-    }
+    // a closed pipe (`jamkit info f | head`) is not an error; a full one is (`main`)
+    print!("{text}");
+    Ok(())
 }
