@@ -38,7 +38,7 @@ pub fn from_tables(title: &str, t: &StudyTables) -> Result<StudyData, ConvertErr
             Some(k) => k,
             None => {
                 boundaries.push(BoundaryPaths {
-                    boundary: e.boundary.clone(),
+                    boundary: e.boundary,
                     events: Vec::new(),
                 });
                 boundaries.len() - 1
@@ -52,7 +52,7 @@ pub fn from_tables(title: &str, t: &StudyTables) -> Result<StudyData, ConvertErr
             rigid: e.rigid,
         });
     }
-    let primary = boundaries.first().map(|b| b.boundary.clone());
+    let primary = boundaries.first().map(|b| b.boundary);
     if boundaries.len() < 2 {
         boundaries.clear();
     }

@@ -419,7 +419,7 @@ fn remake_packing(
     remade.lambda = stored.lambda;
     remade.q = stored.q;
     remade.changes_found = stored.changes_found;
-    remade.shear_stop = stored.shear_stop.clone();
+    remade.shear_stop = stored.shear_stop;
     remade.relaxations = stored.relaxations;
     remade.shear_seconds = stored.shear_seconds;
     remade.problems = stored.problems.clone();
