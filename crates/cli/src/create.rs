@@ -14,8 +14,8 @@
 
 use anyhow::{bail, Context, Result};
 use jamkit_core::Real;
-use jamkit_io::{read_jamkit, write_atomic, write_jamkit, CsvAppender, JamkitPacking, Metadata};
-use jamkit_sim::create::{create, CreateParams, Protocol};
+use jamkit_io::{read_jamkit, write_atomic, write_jamkit, CsvAppender, JamkitPacking};
+use jamkit_sim::create::{CreateParams, Protocol};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -262,19 +262,8 @@ pub fn make_one(args: &Args, k: u64) -> Result<SummaryRow> {
     params.fire.max_iter = args.max_iter;
     params.protocol = args.protocol()?;
     params.potential = args.potential;
-    let t = Instant::now();
-    let c = create(&params)?;
-    let secs = t.elapsed().as_secs_f64();
     let path = args.out.join(file_name(args, k));
-    let jp = JamkitPacking {
-        packing: c.packing.clone(),
-        meta: Metadata {
-            seed: Some(args.seed),
-            index: Some(k),
-            created_by: Some(jamkit_study::created_by("create")),
-            extra: c.header_record(&params.protocol, secs),
-        },
-    };
+    let jp = jamkit_study::member::make_packing(&params, "create")?;
     write_jamkit(&path, &jp)?;
     summary_row(&path, &jp)
 }

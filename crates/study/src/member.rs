@@ -32,19 +32,27 @@ pub fn create_packing(study: &Study, m: &MemberKey) -> Result<JamkitPacking, Stu
     params.fire.max_iter = CREATE_MAX_ITER;
     params.protocol = study.protocol();
     params.potential = study.potential;
-    let t = Instant::now();
-    let c = create(&params).map_err(|e| StudyError::Sim {
+    make_packing(&params, "study").map_err(|e| StudyError::Sim {
         stage: "creation",
         cause: e,
-    })?;
-    let secs = t.elapsed().as_secs_f64();
+    })
+}
+
+/// Create one packing with `params` and its file record: the master seed and index, the
+/// `created_by` line of `command` ([`crate::created_by`]) and the creation record
+/// (iterations, termination, residuals, tolerance, floor, protocol, potential, wall time) in
+/// the header. The one creation path of `jamkit create`, of studies and of the library.
+pub fn make_packing(params: &CreateParams, command: &str) -> Result<JamkitPacking, SimError> {
+    let t = Instant::now();
+    let c = create(params)?;
+    let extra = c.header_record(&params.protocol, t.elapsed().as_secs_f64());
     Ok(JamkitPacking {
-        packing: c.packing.clone(),
+        packing: c.packing,
         meta: Metadata {
-            seed: Some(study.seed),
-            index: Some(m.index),
-            created_by: Some(crate::created_by("study")),
-            extra: c.header_record(&params.protocol, secs),
+            seed: Some(params.seed),
+            index: Some(params.index),
+            created_by: Some(crate::created_by(command)),
+            extra,
         },
     })
 }
