@@ -5,9 +5,8 @@
 
 mod common;
 use common::*;
-use jamkit_io::tables::{read_study_tables, StudyTables};
+use jamkit_io::tables::read_study_tables;
 use std::os::unix::process::ExitStatusExt;
-use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
@@ -34,23 +33,6 @@ fn ok(o: &Output) -> String {
     let err = String::from_utf8_lossy(&o.stderr).into_owned();
     assert!(o.status.success(), "{err}");
     err
-}
-
-/// The tables with every wall-time column zeroed, as text (NaN compares equal as text).
-fn normalised(dir: &Path) -> String {
-    let mut t: StudyTables = read_study_tables(dir).unwrap();
-    for r in &mut t.packings {
-        r.create_seconds = 0.0;
-        r.shear_seconds = r.shear_seconds.map(|_| 0.0);
-    }
-    for r in &mut t.response {
-        r.seconds = 0.0;
-    }
-    t.sets.clear();
-    format!(
-        "{:?}\n{:?}\n{:?}\n{:?}\n{:?}",
-        t.packings, t.events, t.response, t.contacts, t.stress
-    )
 }
 
 #[test]

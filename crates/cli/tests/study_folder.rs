@@ -10,7 +10,7 @@
 
 mod common;
 use common::*;
-use jamkit_io::tables::{read_study_tables, read_table, write_table, PackingRow, StudyTables};
+use jamkit_io::tables::{read_study_tables, read_table, write_table, PackingRow};
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -71,23 +71,6 @@ fn start_paused(cwd: &Path, args: &[&str], stop: &str) -> Child {
         }
     }
     child
-}
-
-/// The tables with every wall-time column zeroed, as text.
-fn normalised(dir: &Path) -> String {
-    let mut t: StudyTables = read_study_tables(dir).unwrap();
-    for r in &mut t.packings {
-        r.create_seconds = 0.0;
-        r.shear_seconds = r.shear_seconds.map(|_| 0.0);
-    }
-    for r in &mut t.response {
-        r.seconds = 0.0;
-    }
-    t.sets.clear();
-    format!(
-        "{:?}\n{:?}\n{:?}\n{:?}\n{:?}",
-        t.packings, t.events, t.response, t.contacts, t.stress
-    )
 }
 
 /// A scratch directory with the study file `STUDY` (edited by `edit`) as `s.toml`.

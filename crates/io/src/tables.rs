@@ -935,7 +935,9 @@ pub fn table_tags(dir: &Path) -> Result<Vec<String>, IoError> {
     Ok(tags)
 }
 
-fn sort_rows<R: TableRow>(rows: &mut [R]) {
+/// Sort rows by their study keys (N, P0, seed, index), stably: a member's rows keep their
+/// stored order.
+pub fn sort_rows<R: TableRow>(rows: &mut [R]) {
     rows.sort_by(|a, b| {
         let (x, y) = (a.key(), b.key());
         x.0.cmp(&y.0)

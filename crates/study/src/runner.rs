@@ -780,21 +780,11 @@ pub fn read_tables(dir: &Path, study: &Study) -> Result<StudyTables, StudyError>
         out.packings.extend(packings);
         out.sets.push((tag, meta));
     }
-    fn sort<R: TableRow>(rows: &mut [R]) {
-        // stable: a member's rows keep their stored order
-        rows.sort_by(|a, b| {
-            let (x, y) = (a.key(), b.key());
-            x.0.cmp(&y.0)
-                .then(x.1.total_cmp(&y.1))
-                .then(x.2.cmp(&y.2))
-                .then(x.3.cmp(&y.3))
-        });
-    }
-    sort(&mut out.packings);
-    sort(&mut out.events);
-    sort(&mut out.response);
-    sort(&mut out.contacts);
-    sort(&mut out.stress);
+    jamkit_io::tables::sort_rows(&mut out.packings);
+    jamkit_io::tables::sort_rows(&mut out.events);
+    jamkit_io::tables::sort_rows(&mut out.response);
+    jamkit_io::tables::sort_rows(&mut out.contacts);
+    jamkit_io::tables::sort_rows(&mut out.stress);
     Ok(out)
 }
 

@@ -4,6 +4,7 @@
 // each test crate uses a different subset
 #![allow(dead_code)]
 
+use jamkit_io::tables::{read_study_tables, StudyTables};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -43,4 +44,21 @@ pub fn fresh_dir(name: &str) -> PathBuf {
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).expect("create scratch directory");
     d
+}
+
+/// The tables with every wall-time column zeroed, as text (NaN compares equal as text).
+pub fn normalised(dir: &Path) -> String {
+    let mut t: StudyTables = read_study_tables(dir).unwrap();
+    for r in &mut t.packings {
+        r.create_seconds = 0.0;
+        r.shear_seconds = r.shear_seconds.map(|_| 0.0);
+    }
+    for r in &mut t.response {
+        r.seconds = 0.0;
+    }
+    t.sets.clear();
+    format!(
+        "{:?}\n{:?}\n{:?}\n{:?}\n{:?}",
+        t.packings, t.events, t.response, t.contacts, t.stress
+    )
 }
