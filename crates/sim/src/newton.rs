@@ -37,7 +37,12 @@
 //! collinear pairs loses one pair's load), the nudge stops just inside contact with it: the
 //! tipped minimum is that contact, within the gap of the saddle, and a full nudge would drive
 //! the particle into the neighbour, from where Newton climbs back to the saddle (the last
-//! `not_converged` cause of issue 9). [`Relaxation::nudges`] counts the nudges.
+//! `not_converged` cause of issue 9). Only a network particle blocks: a rattler neighbour
+//! carries no load and is pushed aside by the tipping particle, so a nudge stopped at it
+//! (by ~1e-11 R_s, where the tipping force 2f·t/r is far below the tolerance) left the
+//! particle at its saddle in every round — the `not_converged` of the reference packing
+//! N256~P1e-4~0001 (issue 20), where particle 7 balances on two collinear contacts next to a
+//! free rattler. [`Relaxation::nudges`] counts the nudges.
 //!
 //! **Convergence** uses the same criterion as [`crate::fire`]: the largest net force on a
 //! non-rattler divided by the mean contact force must fall below max(force_tol, c·ε·L/f̄),
@@ -535,7 +540,7 @@ pub(crate) fn rattler_load<P: PairPotential>(
 /// Σ u''·n̂n̂ᵀ + (u'/r)·(I − n̂n̂ᵀ), has a negative eigenvalue — two (nearly) collinear loaded
 /// contacts, whose tangential terms u'/r < 0 make it tip sideways. It moves along the
 /// eigenvector, towards its net force, or else away from its unloaded contacts, by [`NUDGE`]
-/// — or, if a neighbour it does not touch blocks that way sooner, just into contact with it
+/// — or, if a network particle it does not touch blocks that way sooner, just into contact with it
 /// ([`blocked_at`]): the tipped minimum is then that contact, and a longer nudge would only
 /// drive the particle into the neighbour, from where Newton climbs back to the saddle.
 /// Returns whether any rattler moved.
@@ -614,7 +619,7 @@ fn nudge_unstable_rattler<P: PairPotential>(
             1.0
         };
         let u = [s * v[0], s * v[1]];
-        let step = match blocked_at(p, nl, m, u) {
+        let step = match blocked_at(p, nl, ra, m, u) {
             Some(t) if t < NUDGE => (t * (1.0 + NUDGE_OVERSHOOT) + 1e3 * round_off).min(NUDGE),
             _ => NUDGE,
         };
@@ -634,7 +639,15 @@ const NUDGE_OVERSHOOT: Real = 1e-2;
 /// How far particle `m` can move along the unit vector `u` (R_s) before it touches a listed
 /// neighbour it does not touch now: the smallest positive root t of |r + t·w| = d over its
 /// pairs with a gap (w = ±u by the pair's orientation), or `None` if no neighbour lies ahead.
-fn blocked_at(p: &Packing, nl: &NeighborList, m: usize, u: [Real; 2]) -> Option<Real> {
+/// Neighbours that are rattlers of `ra` do not count (they give way), unless `ra` has no
+/// network at all (then the count rule says nothing about who is held).
+fn blocked_at(
+    p: &Packing,
+    nl: &NeighborList,
+    ra: &RattlerAnalysis,
+    m: usize,
+    u: [Real; 2],
+) -> Option<Real> {
     let c = p.cell;
     let mut first: Option<Real> = None;
     for q in nl.pairs() {
@@ -646,6 +659,10 @@ fn blocked_at(p: &Packing, nl: &NeighborList, m: usize, u: [Real; 2]) -> Option<
         } else {
             continue;
         };
+        let other = if i == m { j } else { i };
+        if ra.rattler[other] && ra.contacts > 0 {
+            continue; // a rattler gives way
+        }
         let (si, sj) = (p.frac[i], p.frac[j]);
         let r = c.to_cart([si[0] - sj[0] + q.shift()[0], si[1] - sj[1] + q.shift()[1]]);
         let gap2 = r[0] * r[0] + r[1] * r[1] - q.d * q.d;

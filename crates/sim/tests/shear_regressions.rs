@@ -3,9 +3,10 @@
 
 use jamkit_core::Packing;
 use jamkit_sim::shear::{
-    find_changes, ChangeEvent, ChangeKind, ShearObserver, ShearParams, StepRecord, StopReason,
+    find_changes, ChangeEvent, ChangeKind, ChangeRun, SearchMode, ShearObserver, ShearParams,
+    StepRecord, StopReason,
 };
-use jamkit_sim::SimError;
+use jamkit_sim::{Boundary, SimError};
 use std::path::Path;
 
 fn data(name: &str) -> Packing {
@@ -13,6 +14,27 @@ fn data(name: &str) -> Packing {
         .join("../../tests/data")
         .join(name);
     jamkit_io::read_jamkit(&path).unwrap().packing
+}
+
+/// A reference-code packing (tests/data/regressions, see its README).
+fn reference(name: &str) -> Packing {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../tests/data/regressions")
+        .join(name);
+    jamkit_io::read_reference(&path).unwrap().packing
+}
+
+/// Three changes of `p` under `search` and `boundary`; the run and what the observer saw.
+fn three_changes(p: &Packing, search: SearchMode, boundary: Boundary) -> (ChangeRun, Watch) {
+    let params = ShearParams {
+        changes: 3,
+        search,
+        boundary,
+        ..Default::default()
+    };
+    let mut watch = Watch::default();
+    let run = find_changes(p, &params, &mut watch).unwrap();
+    (run, watch)
 }
 
 /// Counts relaxations that did not converge and nudges of loaded rattlers.
@@ -94,4 +116,51 @@ fn a_loaded_rattler_after_a_six_contact_break_does_not_stop_the_search() {
         (gamma / 1.028829387285e-5 - 1.0).abs() < 1e-6,
         "second change at γ = {gamma:e}"
     );
+}
+
+/// Issue 20: on the reference packing N256~P1e-4~0001 the stepping search (fixed area) found
+/// change 1 and stopped `not_converged` in the bisection of change 2, the break of 7–160
+/// that leaves particle 7 on two collinear loaded contacts (53, 95). Its tipping direction
+/// is touched on one side by a network particle (160) and on the other by a free rattler
+/// (51); the nudge stopped just into contact with whichever it met first (~1e-11 R_s, where
+/// the tipping force is far below the tolerance), and Newton put 7 back on its saddle in all
+/// four rounds. A rattler no longer blocks a nudge: 7 tips onto 51, and change 2 is the
+/// mixed change the event search finds. Both searches under all four boundaries now end
+/// without a relaxation that failed.
+#[test]
+fn a_loaded_rattler_next_to_a_free_rattler_tips_under_every_search_and_boundary() {
+    let p = reference("N256~P1e-4~0001.txt");
+    let mut fixed_area = Vec::new();
+    for search in [SearchMode::Step, SearchMode::Event] {
+        for boundary in Boundary::ALL {
+            let (run, watch) = three_changes(&p, search, boundary);
+            let what = format!("{search:?} {boundary:?}: {:?}", run.stop);
+            assert!(!matches!(run.stop, StopReason::NotConverged(_)), "{what}");
+            assert_eq!(run.stop, StopReason::Completed, "{what}");
+            assert_eq!(run.events.len(), 3, "{what}");
+            if search == SearchMode::Step {
+                assert_eq!(watch.unconverged, 0, "{what}");
+            }
+            if boundary == Boundary::FixedArea {
+                fixed_area.push(run);
+            }
+        }
+    }
+    // at fixed area the two searches find the same changes, in brackets that overlap
+    let (step, event) = (&fixed_area[0], &fixed_area[1]);
+    for (a, b) in step.events.iter().zip(&event.events) {
+        assert_eq!(a.change, b.change);
+        assert!(
+            a.before.gamma <= b.after.gamma && b.before.gamma <= a.after.gamma,
+            "{:e}..{:e} vs {:e}..{:e}",
+            a.before.gamma,
+            a.after.gamma,
+            b.before.gamma,
+            b.after.gamma
+        );
+    }
+    let second = &step.events[1].change;
+    assert_eq!(second.kind, ChangeKind::Mixed, "{second:?}");
+    assert_eq!(second.broken, vec![(7, 160)]);
+    assert_eq!(second.made, vec![(7, 51), (51, 115), (51, 248), (57, 135)]);
 }
