@@ -108,6 +108,14 @@ fn origin_strictly_inside(a: [Real; 2], b: [Real; 2], c: [Real; 2]) -> bool {
 
 /// Identify rattlers from a contact list of `n` particles (see the module docs).
 pub fn rattler_analysis(n: usize, contacts: &[Contact]) -> RattlerAnalysis {
+    rattler_analysis_holding(n, contacts, &[])
+}
+
+/// [`rattler_analysis`] with the particles flagged in `held` (indexed like the particles; an
+/// empty slice holds none) never counted as rattlers: a particle known to carry load (a
+/// relaxed state's loaded rattler at a tipping point, see `jamkit_sim::newton`) stays in the
+/// network with its contacts, and the count rule decides the rest.
+pub fn rattler_analysis_holding(n: usize, contacts: &[Contact], held: &[bool]) -> RattlerAnalysis {
     // adjacency: for each particle, (contact index) list
     let mut deg = vec![0usize; n];
     for c in contacts {
@@ -131,7 +139,7 @@ pub fn rattler_analysis(n: usize, contacts: &[Contact]) -> RattlerAnalysis {
     let mut queue: Vec<usize> = (0..n).collect();
     while let Some(i) = queue.pop() {
         queued[i] = false;
-        if rattler[i] {
+        if rattler[i] || held.get(i).copied().unwrap_or(false) {
             continue;
         }
         // live contacts of i: vectors from i to each non-rattler neighbour

@@ -34,7 +34,9 @@ pub mod packing;
 pub mod potential;
 
 pub use cell::{Cell, CellInverse};
-pub use contacts::{contacts, rattler_analysis, Contact, RattlerAnalysis};
+pub use contacts::{
+    contacts, rattler_analysis, rattler_analysis_holding, Contact, RattlerAnalysis,
+};
 pub use error::CoreError;
 pub use hessian::{dof_map, hessian_entries, ContactBlock, HessianEntries, N_STRAIN};
 pub use neighbor::{NeighborList, Pair};

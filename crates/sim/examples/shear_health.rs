@@ -140,8 +140,9 @@ fn main() {
             })
             .collect(),
     };
-    // the expensive members first, so that the parallel tail is short
-    jobs.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2)));
+    // the cheap members first (small N, high P0), so that an interrupted scan has counted
+    // as many searches as it could
+    jobs.sort_by(|a, b| a.0.cmp(&b.0).then(b.1.total_cmp(&a.1)).then(a.2.cmp(&b.2)));
     let t0 = Instant::now();
     let runs: Vec<Run> = jobs
         .par_iter()

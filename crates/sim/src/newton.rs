@@ -44,6 +44,20 @@
 //! N256~P1e-4~0001 (issue 20), where particle 7 balances on two collinear contacts next to a
 //! free rattler. [`Relaxation::nudges`] counts the nudges.
 //!
+//! **Unresolved tipping.** The tilt t of a particle off its two collinear contacts (force f,
+//! length r each) is pushed on by 2f·t/r ≈ |λ|·t, λ the negative eigenvalue above: tilts
+//! below tol·f̄/|λ| leave forces the criterion does not see. When every way the particle can
+//! tip is stopped within that distance — by a neighbour, or by a rattler neighbour that
+//! touches one of its own within it (as between two near images of each other under a
+//! symmetry of the packing, 5e-9 R_s away, the tipped minimum within 1e-8 R_s of the saddle)
+//! — no relaxation at this precision can tell the tipped minimum from the saddle, nudges
+//! come back to it, and the count rule's cascade from the particle can take every particle
+//! (all contacts then count as loaded rattler contacts). Such a state, reached again after
+//! the last round, is accepted as converged ([`Relaxation::tipping`]) if, with every loaded
+//! particle held in the network (never a rattler), no net force exceeds the tolerance; its
+//! network is [`network`]'s, the count rule with those particles held. Every state that the
+//! rounds resolve is judged as before.
+//!
 //! **Convergence** uses the same criterion as [`crate::fire`]: the largest net force on a
 //! non-rattler divided by the mean contact force must fall below max(force_tol, c·ε·L/f̄),
 //! the round-off floor (f̄ the mean contact force, L the larger box edge, ε the machine
@@ -58,8 +72,8 @@
 
 use crate::{fire, BoxMode, FireParams, Outcome, Residuals, SimError, Termination};
 use jamkit_core::{
-    contacts, evaluate_into, rattler_analysis, Contact, Evaluation, NeighborList, Packing,
-    PairPotential, RattlerAnalysis, Real,
+    contacts, evaluate_into, rattler_analysis, rattler_analysis_holding, Contact, Evaluation,
+    NeighborList, Packing, PairPotential, RattlerAnalysis, Real,
 };
 
 /// Parameters of the Newton relaxation.
@@ -125,6 +139,10 @@ pub struct Relaxation {
     /// How many times a loaded rattler at an unstable point was nudged along its unstable
     /// direction (module docs).
     pub nudges: usize,
+    /// Whether the state was accepted as an unresolved tipping point (module docs): a loaded
+    /// rattler whose tipping the force criterion cannot resolve, held in the network with
+    /// the other loaded particles ([`network`]).
+    pub tipping: bool,
 }
 
 /// One contact's Hessian block [Kxx, Kxy, Kyy] between particles i and j.
@@ -194,6 +212,7 @@ impl Newton {
         let mut iter = 0usize;
         let mut nudges = 0usize;
         let mut fire_fallback = false;
+        let mut tipping = false;
         let outcome =
             |reason, iterations, evaluations, res: Real, tol: Real, floor, nl: &NeighborList| {
                 Outcome {
@@ -311,16 +330,28 @@ impl Newton {
                     let ra = rattler_analysis(n, &cs);
                     let fmean = self.eval.force_sum / self.eval.contacts.max(1) as Real;
                     let load = rattler_load(pot, &cs, &ra) / fmean;
-                    if !(load < out.tolerance.max(LOAD_FLOOR_FACTOR * out.floor)) {
-                        out.reason = Termination::MaxIterations;
-                        out.residuals.force = out.residuals.force.max(load);
+                    let load_tol = out.tolerance.max(LOAD_FLOOR_FACTOR * out.floor);
+                    let held = || {
+                        let e = &self.eval;
+                        unresolved_tipping(p, nl, pot, &cs, &ra, e, out.tolerance, load_tol)
+                            .is_some()
+                    };
+                    if !(load < load_tol) {
+                        if held() {
+                            tipping = true;
+                        } else {
+                            out.reason = Termination::MaxIterations;
+                            out.residuals.force = out.residuals.force.max(load);
+                        }
                     }
                 }
                 pin_centroid(p, &self.initial, &rattler_analysis(n, &contacts(p, nl)));
                 out.iterations = iter + fire_iterations;
                 out.evaluations = evaluations;
                 out.neighbor_builds = nl.builds() - builds0;
-                return Ok(relaxation(out, cg_total, fire_fallback, nudges));
+                let mut r = relaxation(out, cg_total, fire_fallback, nudges);
+                r.tipping = tipping;
+                return Ok(r);
             }
             // FIRE converged: the next round checks the rattlers' load (and polishes)
         }
@@ -489,7 +520,8 @@ impl Newton {
 }
 
 /// Rounds of Newton (and FIRE) a relaxation may take; a new round starts after a FIRE
-/// fallback whose result still has a loaded rattler.
+/// fallback whose result still has a loaded rattler (each round may nudge it once). After
+/// the last, a loaded rattler is accepted only at an unresolved tipping point.
 const MAX_ROUNDS: usize = 4;
 
 /// The load of a rattler is one contact's force, not a mean: near unjamming, when the mean
@@ -513,7 +545,181 @@ fn relaxation(
         cg_iterations,
         fire_fallback,
         nudges,
+        tipping: false,
     }
+}
+
+/// The contact network of a relaxed state `p` (`nl` valid for it, `e` its evaluation): the
+/// count rule's ([`rattler_analysis`]); for a state accepted as an unresolved tipping point
+/// (`tipping`, [`Relaxation::tipping`]), the count rule with every loaded particle held in
+/// the network ([`rattler_analysis_holding`]; loads judged as the relaxation judges them,
+/// with the tolerance and floor of `params`).
+pub fn network<P: PairPotential>(
+    p: &Packing,
+    nl: &NeighborList,
+    pot: &P,
+    e: &Evaluation,
+    params: &NewtonParams,
+    tipping: bool,
+) -> RattlerAnalysis {
+    let cs = contacts(p, nl);
+    let ra = rattler_analysis(p.n(), &cs);
+    if !tipping || e.contacts == 0 || !(e.force_sum > 0.0) {
+        return ra;
+    }
+    let fmean = e.force_sum / e.contacts as Real;
+    let (_, floor) = fire::force_residual(p, &ra, e, params.floor_factor);
+    let load_tol = params.force_tol.max(floor).max(LOAD_FLOOR_FACTOR * floor);
+    let held = loaded_particles(p.n(), pot, &cs, load_tol * fmean);
+    rattler_analysis_holding(p.n(), &cs, &held)
+}
+
+/// Particles with a contact force |u'| of at least `load` (k·R_s).
+fn loaded_particles<P: PairPotential>(n: usize, pot: &P, cs: &[Contact], load: Real) -> Vec<bool> {
+    let mut held = vec![false; n];
+    for c in cs {
+        let r = c.r[0].hypot(c.r[1]);
+        if pot.eval(r, r + c.overlap).1.abs() >= load {
+            held[c.i as usize] = true;
+            held[c.j as usize] = true;
+        }
+    }
+    held
+}
+
+/// A force-balanced state (`cs`, `ra` its contacts and count-rule analysis, `e` its
+/// evaluation; `tol`, `load_tol` relative to f̄) whose count-rule rattlers carry load, tested
+/// for an unresolved tipping point (module docs): with every loaded particle held, the
+/// network has contacts and no net force above `tol`, and every loaded rattler at an unstable
+/// balance (a negative eigenvalue λ of the Hessian of its loaded contacts, neighbours held)
+/// is stopped both ways along its eigenvector within tol·f̄/|λ| — the tilt whose restoring
+/// force the criterion cannot see — by a neighbour, or by a rattler neighbour that touches
+/// one of its own within that distance ([`reach`]). Returns the held analysis, or `None`.
+#[allow(clippy::too_many_arguments)]
+fn unresolved_tipping<P: PairPotential>(
+    p: &Packing,
+    nl: &NeighborList,
+    pot: &P,
+    cs: &[Contact],
+    ra: &RattlerAnalysis,
+    e: &Evaluation,
+    tol: Real,
+    load_tol: Real,
+) -> Option<RattlerAnalysis> {
+    let n = p.n();
+    let fmean = e.force_sum / e.contacts.max(1) as Real;
+    let load = load_tol * fmean;
+    let held = loaded_particles(n, pot, cs, load);
+    let ra_held = rattler_analysis_holding(n, cs, &held);
+    let (res, _) = fire::force_residual(p, &ra_held, e, 1.0);
+    if ra_held.contacts == 0 || !(res < tol) {
+        return None;
+    }
+    // the Hessians of the loaded rattlers' loaded contacts
+    let mut h = vec![[0.0 as Real; 3]; n];
+    for c in cs {
+        let r = c.r[0].hypot(c.r[1]);
+        let (_, du, ddu) = pot.eval(r, r + c.overlap);
+        if du.abs() < load {
+            continue;
+        }
+        let nh = [c.r[0] / r, c.r[1] / r];
+        let kt = du / r;
+        for m in [c.i as usize, c.j as usize] {
+            h[m][0] += ddu * nh[0] * nh[0] + kt * (1.0 - nh[0] * nh[0]);
+            h[m][1] += (ddu - kt) * nh[0] * nh[1];
+            h[m][2] += ddu * nh[1] * nh[1] + kt * (1.0 - nh[1] * nh[1]);
+        }
+    }
+    for m in (0..n).filter(|&m| ra.rattler[m] && held[m]) {
+        let [a, b, d] = h[m];
+        let lambda = 0.5 * (a + d) - (0.25 * (a - d) * (a - d) + b * b).sqrt();
+        if !(lambda < 0.0) {
+            continue; // a rattler only by the cascade: held, and stable on its own
+        }
+        let v = if b.abs() > 0.0 {
+            [lambda - d, b]
+        } else if a <= d {
+            [1.0, 0.0]
+        } else {
+            [0.0, 1.0]
+        };
+        let len = v[0].hypot(v[1]);
+        let v = [v[0] / len, v[1] / len];
+        let resolved = tol * fmean / -lambda;
+        for u in [v, [-v[0], -v[1]]] {
+            if !(reach(p, nl, pot, &ra_held, m, u, load) <= resolved) {
+                return None;
+            }
+        }
+    }
+    Some(ra_held)
+}
+
+/// How far particle `m` can move along the unit vector `u` (R_s) before it is stopped: the
+/// first neighbour ahead it touches (at once if it touches one already through a contact
+/// that carries less than `load`, k·R_s), plus, if that neighbour is a rattler of `ra`, how
+/// far the neighbour itself can move along `u` before it touches one of its own. Infinite if
+/// nothing lies ahead.
+fn reach<P: PairPotential>(
+    p: &Packing,
+    nl: &NeighborList,
+    pot: &P,
+    ra: &RattlerAnalysis,
+    m: usize,
+    u: [Real; 2],
+    load: Real,
+) -> Real {
+    let ahead = |k: usize, skip: usize| -> Vec<(usize, Real)> {
+        let c = p.cell;
+        let mut out = Vec::new();
+        for q in nl.pairs() {
+            let (i, j) = (q.i as usize, q.j as usize);
+            let (sign, other) = if i == k {
+                (1.0, j)
+            } else if j == k {
+                (-1.0, i)
+            } else {
+                continue;
+            };
+            if other == skip {
+                continue;
+            }
+            let (si, sj) = (p.frac[i], p.frac[j]);
+            let r = c.to_cart([si[0] - sj[0] + q.shift()[0], si[1] - sj[1] + q.shift()[1]]);
+            let r2 = r[0] * r[0] + r[1] * r[1];
+            let gap2 = r2 - q.d * q.d;
+            let b = sign * (r[0] * u[0] + r[1] * u[1]);
+            if !(b < 0.0) {
+                continue; // moving apart or sideways
+            }
+            if gap2 <= 0.0 {
+                let rr = r2.sqrt();
+                if pot.eval(rr, q.d).1.abs() < load {
+                    out.push((other, 0.0)); // touching already
+                }
+                continue;
+            }
+            if b * b < gap2 {
+                continue; // passing by
+            }
+            out.push((other, gap2 / (-b + (b * b - gap2).sqrt())));
+        }
+        out
+    };
+    let mut best = Real::INFINITY;
+    for (o, t) in ahead(m, usize::MAX) {
+        let t = if ra.rattler[o] {
+            t + ahead(o, m)
+                .into_iter()
+                .map(|(_, s)| s)
+                .fold(Real::INFINITY, Real::min)
+        } else {
+            t
+        };
+        best = best.min(t);
+    }
+    best
 }
 
 /// The largest contact force |u'| on a rattler (k·R_s; 0 if no rattler touches anything).

@@ -86,8 +86,7 @@ use crate::fire::Outcome;
 use crate::newton::{Newton, NewtonParams, Relaxation};
 use crate::{SimError, Termination};
 use jamkit_core::{
-    contacts, evaluate, rattler_analysis, Cell, NeighborList, Observables, Packing, Potential,
-    RattlerAnalysis, Real,
+    evaluate, Cell, NeighborList, Observables, Packing, Potential, RattlerAnalysis, Real,
 };
 
 /// The strain variable of a schedule (`--units`; serialised as "dalpha" / "gamma").
@@ -702,8 +701,16 @@ impl<'a> ShearPath<'a> {
     fn state(&self, p: Packing, x: Real, relaxation: Relaxation) -> RelaxedState {
         let gamma = x / self.scale;
         let pot = self.params.potential;
-        let analysis = rattler_analysis(p.n(), &contacts(&p, &self.nl));
-        let obs = Observables::from_evaluation(&p, &evaluate(&p, &self.nl, &pot));
+        let e = evaluate(&p, &self.nl, &pot);
+        let analysis = crate::newton::network(
+            &p,
+            &self.nl,
+            &pot,
+            &e,
+            &self.params.relax,
+            relaxation.tipping,
+        );
+        let obs = Observables::from_evaluation(&p, &e);
         let summary = StateSummary {
             gamma,
             dalpha: gamma * self.one_plus_delta,
@@ -744,6 +751,7 @@ impl<'a> ShearPath<'a> {
             cg_iterations: 0,
             fire_fallback: false,
             nudges: 0,
+            tipping: false,
         };
         Ok(self.state(p, x, relaxation))
     }
@@ -1288,6 +1296,7 @@ pub fn shear_steps(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use jamkit_core::rattler_analysis;
 
     #[test]
     fn serialised_names_are_the_table_names() {

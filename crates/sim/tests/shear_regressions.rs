@@ -6,7 +6,7 @@ use jamkit_sim::shear::{
     find_changes, ChangeEvent, ChangeKind, ChangeRun, SearchMode, ShearObserver, ShearParams,
     StepRecord, StopReason,
 };
-use jamkit_sim::{Boundary, SimError};
+use jamkit_sim::{Boundary, SimError, Termination};
 use std::path::Path;
 
 fn data(name: &str) -> Packing {
@@ -37,16 +37,20 @@ fn three_changes(p: &Packing, search: SearchMode, boundary: Boundary) -> (Change
     (run, watch)
 }
 
-/// Counts relaxations that did not converge and nudges of loaded rattlers.
+/// Counts relaxations that did not converge, those that failed (not converged, and not a
+/// state without contacts: the packing unjammed) and nudges of loaded rattlers.
 #[derive(Default)]
 struct Watch {
     unconverged: usize,
+    failed: usize,
     nudges: usize,
 }
 
 impl ShearObserver for Watch {
     fn step(&mut self, s: &StepRecord) -> Result<(), SimError> {
-        self.unconverged += !s.relaxation.outcome.converged() as usize;
+        let o = &s.relaxation.outcome;
+        self.unconverged += !o.converged() as usize;
+        self.failed += !(o.converged() || o.reason == Termination::NoContacts) as usize;
         self.nudges += s.relaxation.nudges;
         Ok(())
     }
@@ -125,31 +129,91 @@ fn a_loaded_rattler_after_a_six_contact_break_does_not_stop_the_search() {
 /// (51); the nudge stopped just into contact with whichever it met first (~1e-11 R_s, where
 /// the tipping force is far below the tolerance), and Newton put 7 back on its saddle in all
 /// four rounds. A rattler no longer blocks a nudge: 7 tips onto 51, and change 2 is the
-/// mixed change the event search finds. Both searches under all four boundaries now end
-/// without a relaxation that failed.
+/// mixed change the event search finds. The stepping search under all four boundaries ends
+/// without a relaxation that failed (the event search: the next test).
 #[test]
-fn a_loaded_rattler_next_to_a_free_rattler_tips_under_every_search_and_boundary() {
+fn a_loaded_rattler_next_to_a_free_rattler_tips_under_every_boundary() {
     let p = reference("N256~P1e-4~0001.txt");
+    for boundary in Boundary::ALL {
+        let (run, watch) = three_changes(&p, SearchMode::Step, boundary);
+        let what = format!("{boundary:?}: {:?}", run.stop);
+        assert_eq!(run.stop, StopReason::Completed, "{what}");
+        assert_eq!(run.events.len(), 3, "{what}");
+        assert_eq!(watch.failed, 0, "{what}");
+        if boundary != Boundary::FixedArea {
+            continue;
+        }
+        // at fixed area the event search finds the same changes, in brackets that overlap
+        let (event, _) = three_changes(&p, SearchMode::Event, boundary);
+        for (a, b) in run.events.iter().zip(&event.events) {
+            assert_eq!(a.change, b.change);
+            assert!(
+                a.before.gamma <= b.after.gamma && b.before.gamma <= a.after.gamma,
+                "{:e}..{:e} vs {:e}..{:e}",
+                a.before.gamma,
+                a.after.gamma,
+                b.before.gamma,
+                b.after.gamma
+            );
+        }
+        let second = &run.events[1].change;
+        assert_eq!(second.kind, ChangeKind::Mixed, "{second:?}");
+        assert_eq!(second.broken, vec![(7, 160)]);
+        assert_eq!(second.made, vec![(7, 51), (51, 115), (51, 248), (57, 135)]);
+    }
+}
+
+/// The event search on the same packing under all four boundaries (see the test above).
+#[test]
+fn the_event_search_on_the_loaded_rattler_packing_completes_under_every_boundary() {
+    let p = reference("N256~P1e-4~0001.txt");
+    for boundary in Boundary::ALL {
+        let (run, _) = three_changes(&p, SearchMode::Event, boundary);
+        let what = format!("{boundary:?}: {:?}", run.stop);
+        assert_eq!(run.stop, StopReason::Completed, "{what}");
+        assert_eq!(run.events.len(), 3, "{what}");
+    }
+}
+
+/// Issue 20's created case (1 of 1000 members of N = 16, P0 = 1e-6, seed 5): the stepping
+/// search stopped `not_converged` after 14 relaxations, before its first change. The change
+/// is the break of particle 0's three contacts, after which particle 7 balances on two
+/// collinear loaded contacts (3, 4) between 0 and 1 — images of each other under the
+/// packing's inversion symmetry, each 5e-9 R_s away and itself 4e-9 from a neighbour. The
+/// tipped minimum lies within the distance whose restoring force the criterion resolves
+/// (tol·f̄/|λ| ≈ 6e-9 R_s): the nudges come back to the saddle in all four rounds, and the
+/// count rule's cascade, started by 7, takes all 16 particles. Such an unresolved tipping
+/// point is now converged, with its loaded particles held in the network; the stepping
+/// search finds the event search's three changes.
+#[test]
+fn an_unresolved_tipping_point_whose_cascade_takes_every_particle_converges() {
+    let p = data("N16-P1e-6-s5-00029.jamkit");
     let mut fixed_area = Vec::new();
     for search in [SearchMode::Step, SearchMode::Event] {
         for boundary in Boundary::ALL {
             let (run, watch) = three_changes(&p, search, boundary);
             let what = format!("{search:?} {boundary:?}: {:?}", run.stop);
             assert!(!matches!(run.stop, StopReason::NotConverged(_)), "{what}");
-            assert_eq!(run.stop, StopReason::Completed, "{what}");
-            assert_eq!(run.events.len(), 3, "{what}");
             if search == SearchMode::Step {
-                assert_eq!(watch.unconverged, 0, "{what}");
+                assert_eq!(watch.failed, 0, "{what}");
             }
             if boundary == Boundary::FixedArea {
                 fixed_area.push(run);
             }
         }
     }
-    // at fixed area the two searches find the same changes, in brackets that overlap
     let (step, event) = (&fixed_area[0], &fixed_area[1]);
+    assert_eq!(step.stop, StopReason::Completed);
+    assert_eq!(event.stop, StopReason::Completed);
+    let changes = |r: &ChangeRun| {
+        r.events
+            .iter()
+            .map(|e| e.change.clone())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(changes(step), changes(event));
+    assert_eq!(step.events[0].change.broken, vec![(0, 5), (0, 7), (0, 14)]);
     for (a, b) in step.events.iter().zip(&event.events) {
-        assert_eq!(a.change, b.change);
         assert!(
             a.before.gamma <= b.after.gamma && b.before.gamma <= a.after.gamma,
             "{:e}..{:e} vs {:e}..{:e}",
@@ -159,8 +223,4 @@ fn a_loaded_rattler_next_to_a_free_rattler_tips_under_every_search_and_boundary(
             b.after.gamma
         );
     }
-    let second = &step.events[1].change;
-    assert_eq!(second.kind, ChangeKind::Mixed, "{second:?}");
-    assert_eq!(second.broken, vec![(7, 160)]);
-    assert_eq!(second.made, vec![(7, 51), (51, 115), (51, 248), (57, 135)]);
 }
