@@ -205,6 +205,31 @@ mod tests {
         }
     }
 
+    /// A chain (0–1–2, collinear) held at its ends by single contacts is all rattlers by the
+    /// count rule; its particles held, they stay in the network and the rest rattle.
+    #[test]
+    fn a_held_particle_is_never_a_rattler() {
+        // 1 between 0 and 2 on a line; 0 and 2 each held by two more (3, 4 and 5, 6)
+        let cs = vec![
+            c(0, 1, [-1.0, 0.0]),
+            c(1, 2, [-1.0, 0.0]),
+            c(0, 3, [-1.0, 1.0]),
+            c(0, 4, [-1.0, -1.0]),
+            c(2, 5, [1.0, 1.0]),
+            c(2, 6, [1.0, -1.0]),
+        ];
+        let free = rattler_analysis(7, &cs);
+        assert_eq!(free.n_rattlers, 7);
+        let held = [true, true, true, false, false, false, false];
+        let a = rattler_analysis_holding(7, &cs, &held);
+        assert!(!a.rattler[1] && !a.rattler[0] && !a.rattler[2], "{a:?}");
+        // 3, 4, 5, 6 have one contact each and are not held
+        assert_eq!(a.n_rattlers, 4);
+        assert!(a.rattler[3..].iter().all(|&r| r));
+        assert_eq!(a.network, vec![(0, 1), (1, 2)]);
+        assert_eq!(rattler_analysis_holding(7, &cs, &[]), free);
+    }
+
     #[test]
     fn three_contacts_inside_and_outside_triangle() {
         // particle 0 at origin, neighbours at angles 90, 210, 330 degrees: inside

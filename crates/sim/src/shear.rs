@@ -27,8 +27,10 @@
 //! The starting packing itself is first relaxed at γ = 0 with the same criterion.
 //!
 //! **Contact changes.** The network is the set of contacts between non-rattlers
-//! ([`jamkit_core::rattler_analysis`]). A search compares every relaxed state with the network
-//! at its start and brackets the first strain at which it differs:
+//! ([`jamkit_core::rattler_analysis`]; for a state the relaxer accepted as an unresolved
+//! tipping point, with its loaded particles held: [`crate::newton::network`]). A search
+//! compares every relaxed state with the network at its start and brackets the first strain
+//! at which it differs:
 //! 1. step x → x·f, starting at x₀ (the first search: x₀ = 1e-8, f = 10, i.e.
 //!    x = 1e-9·10^ζ, ζ = 1, 2, …; later searches: from the post-change strain x_after of
 //!    the previous change with f = 10^(1/16), x = x_after·10^(k/16), k = 1, 2, …);
