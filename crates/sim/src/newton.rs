@@ -334,7 +334,6 @@ impl Newton {
                     let held = || {
                         let e = &self.eval;
                         unresolved_tipping(p, nl, pot, &cs, &ra, e, out.tolerance, load_tol)
-                            .is_some()
                     };
                     if !(load < load_tol) {
                         if held() {
@@ -594,7 +593,7 @@ fn loaded_particles<P: PairPotential>(n: usize, pot: &P, cs: &[Contact], load: R
 /// balance (a negative eigenvalue λ of the Hessian of its loaded contacts, neighbours held)
 /// is stopped both ways along its eigenvector within tol·f̄/|λ| — the tilt whose restoring
 /// force the criterion cannot see — by a neighbour, or by a rattler neighbour that touches
-/// one of its own within that distance ([`reach`]). Returns the held analysis, or `None`.
+/// one of its own within that distance ([`reach`]).
 #[allow(clippy::too_many_arguments)]
 fn unresolved_tipping<P: PairPotential>(
     p: &Packing,
@@ -605,7 +604,7 @@ fn unresolved_tipping<P: PairPotential>(
     e: &Evaluation,
     tol: Real,
     load_tol: Real,
-) -> Option<RattlerAnalysis> {
+) -> bool {
     let n = p.n();
     let fmean = e.force_sum / e.contacts.max(1) as Real;
     let load = load_tol * fmean;
@@ -613,7 +612,7 @@ fn unresolved_tipping<P: PairPotential>(
     let ra_held = rattler_analysis_holding(n, cs, &held);
     let (res, _) = fire::force_residual(p, &ra_held, e, 1.0);
     if ra_held.contacts == 0 || !(res < tol) {
-        return None;
+        return false;
     }
     // the Hessians of the loaded rattlers' loaded contacts
     let mut h = vec![[0.0 as Real; 3]; n];
@@ -649,11 +648,11 @@ fn unresolved_tipping<P: PairPotential>(
         let resolved = tol * fmean / -lambda;
         for u in [v, [-v[0], -v[1]]] {
             if !(reach(p, nl, pot, &ra_held, m, u, load) <= resolved) {
-                return None;
+                return false;
             }
         }
     }
-    Some(ra_held)
+    true
 }
 
 /// How far particle `m` can move along the unit vector `u` (R_s) before it is stopped: the

@@ -129,49 +129,69 @@ fn a_loaded_rattler_after_a_six_contact_break_does_not_stop_the_search() {
 /// (51); the nudge stopped just into contact with whichever it met first (~1e-11 R_s, where
 /// the tipping force is far below the tolerance), and Newton put 7 back on its saddle in all
 /// four rounds. A rattler no longer blocks a nudge: 7 tips onto 51, and change 2 is the
-/// mixed change the event search finds. The stepping search under all four boundaries ends
-/// without a relaxation that failed (the event search: the next test).
+/// mixed change the event search finds, in an overlapping bracket.
 #[test]
-fn a_loaded_rattler_next_to_a_free_rattler_tips_under_every_boundary() {
+fn a_loaded_rattler_next_to_a_free_rattler_tips() {
     let p = reference("N256~P1e-4~0001.txt");
-    for boundary in Boundary::ALL {
-        let (run, watch) = three_changes(&p, SearchMode::Step, boundary);
-        let what = format!("{boundary:?}: {:?}", run.stop);
-        assert_eq!(run.stop, StopReason::Completed, "{what}");
-        assert_eq!(run.events.len(), 3, "{what}");
+    let (step, watch) = three_changes(&p, SearchMode::Step, Boundary::FixedArea);
+    assert_eq!(step.stop, StopReason::Completed, "{:?}", step.stop);
+    assert_eq!(watch.failed, 0);
+    let (event, _) = three_changes(&p, SearchMode::Event, Boundary::FixedArea);
+    assert_eq!(event.stop, StopReason::Completed, "{:?}", event.stop);
+    assert_eq!((step.events.len(), event.events.len()), (3, 3));
+    for (a, b) in step.events.iter().zip(&event.events) {
+        assert_eq!(a.change, b.change);
+        assert!(
+            a.before.gamma <= b.after.gamma && b.before.gamma <= a.after.gamma,
+            "{:e}..{:e} vs {:e}..{:e}",
+            a.before.gamma,
+            a.after.gamma,
+            b.before.gamma,
+            b.after.gamma
+        );
+    }
+    let second = &step.events[1].change;
+    assert_eq!(second.kind, ChangeKind::Mixed, "{second:?}");
+    assert_eq!(second.broken, vec![(7, 160)]);
+    assert_eq!(second.made, vec![(7, 51), (51, 115), (51, 248), (57, 135)]);
+}
+
+/// The same packing under a free box: three changes under `search` and `boundary`, no
+/// relaxation of the stepping search failed.
+fn loaded_rattler_packing_completes(search: SearchMode, boundary: Boundary) {
+    let p = reference("N256~P1e-4~0001.txt");
+    let (run, watch) = three_changes(&p, search, boundary);
+    let what = format!("{search:?} {boundary:?}: {:?}", run.stop);
+    assert_eq!(run.stop, StopReason::Completed, "{what}");
+    assert_eq!(run.events.len(), 3, "{what}");
+    if search == SearchMode::Step {
         assert_eq!(watch.failed, 0, "{what}");
-        if boundary != Boundary::FixedArea {
-            continue;
-        }
-        // at fixed area the event search finds the same changes, in brackets that overlap
-        let (event, _) = three_changes(&p, SearchMode::Event, boundary);
-        for (a, b) in run.events.iter().zip(&event.events) {
-            assert_eq!(a.change, b.change);
-            assert!(
-                a.before.gamma <= b.after.gamma && b.before.gamma <= a.after.gamma,
-                "{:e}..{:e} vs {:e}..{:e}",
-                a.before.gamma,
-                a.after.gamma,
-                b.before.gamma,
-                b.after.gamma
-            );
-        }
-        let second = &run.events[1].change;
-        assert_eq!(second.kind, ChangeKind::Mixed, "{second:?}");
-        assert_eq!(second.broken, vec![(7, 160)]);
-        assert_eq!(second.made, vec![(7, 51), (51, 115), (51, 248), (57, 135)]);
     }
 }
 
-/// The event search on the same packing under all four boundaries (see the test above).
 #[test]
-fn the_event_search_on_the_loaded_rattler_packing_completes_under_every_boundary() {
-    let p = reference("N256~P1e-4~0001.txt");
-    for boundary in Boundary::ALL {
-        let (run, _) = three_changes(&p, SearchMode::Event, boundary);
-        let what = format!("{boundary:?}: {:?}", run.stop);
-        assert_eq!(run.stop, StopReason::Completed, "{what}");
-        assert_eq!(run.events.len(), 3, "{what}");
+fn the_loaded_rattler_packing_completes_stepping_at_fixed_pressure() {
+    loaded_rattler_packing_completes(SearchMode::Step, Boundary::FixedPressure);
+}
+
+#[test]
+fn the_loaded_rattler_packing_completes_stepping_at_fixed_shear_stress() {
+    loaded_rattler_packing_completes(SearchMode::Step, Boundary::FixedShearStress);
+}
+
+#[test]
+fn the_loaded_rattler_packing_completes_stepping_with_both_free() {
+    loaded_rattler_packing_completes(SearchMode::Step, Boundary::FixedPressureAndShearStress);
+}
+
+#[test]
+fn the_loaded_rattler_packing_completes_event_driven_under_free_boxes() {
+    for boundary in [
+        Boundary::FixedPressure,
+        Boundary::FixedShearStress,
+        Boundary::FixedPressureAndShearStress,
+    ] {
+        loaded_rattler_packing_completes(SearchMode::Event, boundary);
     }
 }
 
