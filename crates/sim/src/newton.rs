@@ -56,7 +56,8 @@
 //! the last round, is accepted as converged ([`Relaxation::tipping`]) if, with every loaded
 //! particle held in the network (never a rattler), no net force exceeds the tolerance; its
 //! network is [`network`]'s, the count rule with those particles held. Every state that the
-//! rounds resolve is judged as before.
+//! rounds resolve is judged as before. (Under a free box the shear path turns this off,
+//! [`NewtonParams::accept_tipping`]: the free-box relaxer's robust path resolves the state.)
 //!
 //! **Convergence** uses the same criterion as [`crate::fire`]: the largest net force on a
 //! non-rattler divided by the mean contact force must fall below max(force_tol, c·ε·L/f̄),
@@ -91,6 +92,11 @@ pub struct NewtonParams {
     pub max_step: Real,
     /// The fallback minimiser's settings.
     pub fire: FireParams,
+    /// Whether an unresolved tipping point is accepted after the last round (module docs;
+    /// true). The free-box relaxer of [`crate::boundary`] turns it off: there a failed
+    /// fixed-box trial hands over to its robust path, which relaxes box and particles
+    /// together and resolves such a state.
+    pub accept_tipping: bool,
 }
 
 impl Default for NewtonParams {
@@ -102,6 +108,7 @@ impl Default for NewtonParams {
             floor_factor: fire.floor_factor,
             max_step: 0.1,
             fire,
+            accept_tipping: true,
         }
     }
 }
@@ -336,7 +343,7 @@ impl Newton {
                         unresolved_tipping(p, nl, pot, &cs, &ra, e, out.tolerance, load_tol)
                     };
                     if !(load < load_tol) {
-                        if held() {
+                        if params.accept_tipping && held() {
                             tipping = true;
                         } else {
                             out.reason = Termination::MaxIterations;

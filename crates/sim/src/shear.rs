@@ -591,6 +591,10 @@ pub struct ShearPath<'a> {
     nl: NeighborList,
     newton: Newton,
     params: &'a ShearParams,
+    /// The fixed-box relaxer's settings: `params.relax`, without accepting an unresolved
+    /// tipping point under a free box (whose robust path resolves it, see
+    /// [`NewtonParams::accept_tipping`]).
+    relax: NewtonParams,
     relaxations: usize,
     /// The free-box relaxer (`None` at fixed area); its τ₀ is set by the first relaxation.
     free_box: Option<BoxRelaxer>,
@@ -611,6 +615,11 @@ impl<'a> ShearPath<'a> {
             nl: NeighborList::new(params.skin),
             newton: Newton::new(),
             params,
+            relax: NewtonParams {
+                accept_tipping: params.relax.accept_tipping
+                    && params.boundary == Boundary::FixedArea,
+                ..params.relax.clone()
+            },
             relaxations: 0,
             free_box: (params.boundary != Boundary::FixedArea)
                 .then(|| BoxRelaxer::new(params.boundary, p.p0, 0.0)),
@@ -663,7 +672,7 @@ impl<'a> ShearPath<'a> {
                 &mut self.newton,
                 &mut self.nl,
                 &pot,
-                &self.params.relax,
+                &self.relax,
             )?;
             relaxation.outcome.iterations += first.outcome.iterations;
             relaxation.outcome.evaluations += first.outcome.evaluations;
@@ -686,9 +695,7 @@ impl<'a> ShearPath<'a> {
         let q = crate::boundary::box_coords(&self.cell0, &base.cell);
         p.set_cell_affine(crate::boundary::boundary_cell(&self.cell0, gamma, q)?);
         let pot = self.params.potential;
-        let relaxation = self
-            .newton
-            .relax(&mut p, &mut self.nl, &pot, &self.params.relax)?;
+        let relaxation = self.newton.relax(&mut p, &mut self.nl, &pot, &self.relax)?;
         Ok((p, relaxation))
     }
 
