@@ -108,6 +108,14 @@ fn origin_strictly_inside(a: [Real; 2], b: [Real; 2], c: [Real; 2]) -> bool {
 
 /// Identify rattlers from a contact list of `n` particles (see the module docs).
 pub fn rattler_analysis(n: usize, contacts: &[Contact]) -> RattlerAnalysis {
+    rattler_analysis_holding(n, contacts, &[])
+}
+
+/// [`rattler_analysis`] with the particles flagged in `held` (indexed like the particles; an
+/// empty slice holds none) never counted as rattlers: a particle known to carry load (a
+/// relaxed state's loaded rattler at a tipping point, see `jamkit_sim::newton`) stays in the
+/// network with its contacts, and the count rule decides the rest.
+pub fn rattler_analysis_holding(n: usize, contacts: &[Contact], held: &[bool]) -> RattlerAnalysis {
     // adjacency: for each particle, (contact index) list
     let mut deg = vec![0usize; n];
     for c in contacts {
@@ -131,7 +139,7 @@ pub fn rattler_analysis(n: usize, contacts: &[Contact]) -> RattlerAnalysis {
     let mut queue: Vec<usize> = (0..n).collect();
     while let Some(i) = queue.pop() {
         queued[i] = false;
-        if rattler[i] {
+        if rattler[i] || held.get(i).copied().unwrap_or(false) {
             continue;
         }
         // live contacts of i: vectors from i to each non-rattler neighbour
@@ -195,6 +203,31 @@ mod tests {
             overlap: 0.01,
             shift: [0.0; 2],
         }
+    }
+
+    /// A chain (0–1–2, collinear) held at its ends by single contacts is all rattlers by the
+    /// count rule; its particles held, they stay in the network and the rest rattle.
+    #[test]
+    fn a_held_particle_is_never_a_rattler() {
+        // 1 between 0 and 2 on a line; 0 and 2 each held by two more (3, 4 and 5, 6)
+        let cs = vec![
+            c(0, 1, [-1.0, 0.0]),
+            c(1, 2, [-1.0, 0.0]),
+            c(0, 3, [-1.0, 1.0]),
+            c(0, 4, [-1.0, -1.0]),
+            c(2, 5, [1.0, 1.0]),
+            c(2, 6, [1.0, -1.0]),
+        ];
+        let free = rattler_analysis(7, &cs);
+        assert_eq!(free.n_rattlers, 7);
+        let held = [true, true, true, false, false, false, false];
+        let a = rattler_analysis_holding(7, &cs, &held);
+        assert!(!a.rattler[1] && !a.rattler[0] && !a.rattler[2], "{a:?}");
+        // 3, 4, 5, 6 have one contact each and are not held
+        assert_eq!(a.n_rattlers, 4);
+        assert!(a.rattler[3..].iter().all(|&r| r));
+        assert_eq!(a.network, vec![(0, 1), (1, 2)]);
+        assert_eq!(rattler_analysis_holding(7, &cs, &[]), free);
     }
 
     #[test]

@@ -36,7 +36,9 @@ pub mod potential;
 pub mod vocab;
 
 pub use cell::{Cell, CellInverse};
-pub use contacts::{contacts, rattler_analysis, Contact, RattlerAnalysis};
+pub use contacts::{
+    contacts, rattler_analysis, rattler_analysis_holding, Contact, RattlerAnalysis,
+};
 pub use error::CoreError;
 pub use hessian::{dof_map, hessian_entries, ContactBlock, HessianEntries, N_STRAIN};
 pub use neighbor::{NeighborList, Pair};

@@ -27,8 +27,10 @@
 //! The starting packing itself is first relaxed at γ = 0 with the same criterion.
 //!
 //! **Contact changes.** The network is the set of contacts between non-rattlers
-//! ([`jamkit_core::rattler_analysis`]). A search compares every relaxed state with the network
-//! at its start and brackets the first strain at which it differs:
+//! ([`jamkit_core::rattler_analysis`]; for a state the relaxer accepted as an unresolved
+//! tipping point, with its loaded particles held: [`crate::newton::network`]). A search
+//! compares every relaxed state with the network at its start and brackets the first strain
+//! at which it differs:
 //! 1. step x → x·f, starting at x₀ (the first search: x₀ = 1e-8, f = 10, i.e.
 //!    x = 1e-9·10^ζ, ζ = 1, 2, …; later searches: from the post-change strain x_after of
 //!    the previous change with f = 10^(1/16), x = x_after·10^(k/16), k = 1, 2, …);
@@ -86,8 +88,8 @@ use crate::fire::Outcome;
 use crate::newton::{Newton, NewtonParams, Relaxation};
 use crate::SimError;
 use jamkit_core::{
-    contacts, evaluate, rattler_analysis, Cell, NeighborList, Observables, Packing, Potential,
-    RattlerAnalysis, Real, Termination,
+    evaluate, Cell, NeighborList, Observables, Packing, Potential, RattlerAnalysis, Real,
+    Termination,
 };
 pub use jamkit_core::{ChangeKind, Phase, SearchMode, StopReason, StrainUnits};
 
@@ -457,6 +459,10 @@ pub struct ShearPath<'a> {
     nl: NeighborList,
     newton: Newton,
     params: &'a ShearParams,
+    /// The fixed-box relaxer's settings: `params.relax`, without accepting an unresolved
+    /// tipping point under a free box (whose robust path resolves it, see
+    /// [`NewtonParams::accept_tipping`]).
+    relax: NewtonParams,
     relaxations: usize,
     /// The free-box relaxer (`None` at fixed area); its τ₀ is set by the first relaxation.
     free_box: Option<BoxRelaxer>,
@@ -477,6 +483,11 @@ impl<'a> ShearPath<'a> {
             nl: NeighborList::new(params.skin),
             newton: Newton::new(),
             params,
+            relax: NewtonParams {
+                accept_tipping: params.relax.accept_tipping
+                    && params.boundary == Boundary::FixedArea,
+                ..params.relax.clone()
+            },
             relaxations: 0,
             free_box: (params.boundary != Boundary::FixedArea)
                 .then(|| BoxRelaxer::new(params.boundary, p.p0, 0.0)),
@@ -529,7 +540,7 @@ impl<'a> ShearPath<'a> {
                 &mut self.newton,
                 &mut self.nl,
                 &pot,
-                &self.params.relax,
+                &self.relax,
             )?;
             relaxation.outcome.iterations += first.outcome.iterations;
             relaxation.outcome.evaluations += first.outcome.evaluations;
@@ -552,9 +563,7 @@ impl<'a> ShearPath<'a> {
         let q = crate::boundary::box_coords(&self.cell0, &base.cell);
         p.set_cell_affine(crate::boundary::boundary_cell(&self.cell0, gamma, q)?);
         let pot = self.params.potential;
-        let relaxation = self
-            .newton
-            .relax(&mut p, &mut self.nl, &pot, &self.params.relax)?;
+        let relaxation = self.newton.relax(&mut p, &mut self.nl, &pot, &self.relax)?;
         Ok((p, relaxation))
     }
 
@@ -569,8 +578,16 @@ impl<'a> ShearPath<'a> {
     fn state(&self, p: Packing, x: Real, relaxation: Relaxation) -> RelaxedState {
         let gamma = x / self.scale;
         let pot = self.params.potential;
-        let analysis = rattler_analysis(p.n(), &contacts(&p, &self.nl));
-        let obs = Observables::from_evaluation(&p, &evaluate(&p, &self.nl, &pot));
+        let e = evaluate(&p, &self.nl, &pot);
+        let analysis = crate::newton::network(
+            &p,
+            &self.nl,
+            &pot,
+            &e,
+            &self.params.relax,
+            relaxation.tipping,
+        );
+        let obs = Observables::from_evaluation(&p, &e);
         let summary = StateSummary {
             gamma,
             dalpha: gamma * self.one_plus_delta,
@@ -611,6 +628,7 @@ impl<'a> ShearPath<'a> {
             cg_iterations: 0,
             fire_fallback: false,
             nudges: 0,
+            tipping: false,
         };
         Ok(self.state(p, x, relaxation))
     }
@@ -1202,6 +1220,7 @@ pub fn shear_steps(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use jamkit_core::rattler_analysis;
 
     #[test]
     fn serialised_names_are_the_table_names() {
