@@ -304,6 +304,178 @@ impl AndersonDarling {
     }
 }
 
+/// Significance levels of the k-sample Anderson–Darling table ([`ad_k_sample`]).
+pub const AD_K_LEVELS: [f64; 7] = [0.25, 0.10, 0.05, 0.025, 0.01, 0.005, 0.001];
+
+/// Result of the k-sample Anderson–Darling test (Scholz & Stephens, JASA 82, 918 (1987)).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AndersonDarlingKSample {
+    /// Number of samples k.
+    pub k: usize,
+    /// Total number of finite values N.
+    pub n: usize,
+    /// The statistic A²_akN of Scholz & Stephens' eq. (7): midranks, so ties are allowed.
+    pub a2: f64,
+    /// The standardised statistic T = (A²_akN − (k − 1))/σ_N, σ_N² its exact variance under
+    /// the null hypothesis (their eq. (4)).
+    pub t: f64,
+    /// The critical value of T at the 1 % level for m = k − 1, from Scholz & Stephens'
+    /// interpolation t_m(α) = b0 + b1/√m + b2/m.
+    pub critical_1pct: f64,
+    /// Approximate p-value: ln α fitted quadratic in the critical values t_m(α) of
+    /// [`AD_K_LEVELS`] (as SciPy's `anderson_ksamp` does), clamped to [0.001, 0.25], the
+    /// table's range.
+    pub p_value: f64,
+}
+
+impl AndersonDarlingKSample {
+    /// Whether the test rejects "same distribution" at the 1 % level (T above t_m(0.01)).
+    pub fn rejects_1pct(&self) -> bool {
+        self.t > self.critical_1pct
+    }
+}
+
+/// The critical values t_m(α) at [`AD_K_LEVELS`] for m = k − 1 (Scholz & Stephens' table 2
+/// interpolation, extended to 0.005 and 0.001 as in SciPy).
+pub fn ad_k_critical(m: usize) -> [f64; 7] {
+    const B0: [f64; 7] = [0.675, 1.281, 1.645, 1.96, 2.326, 2.573, 3.085];
+    const B1: [f64; 7] = [-0.245, 0.25, 0.678, 1.149, 1.822, 2.364, 3.615];
+    const B2: [f64; 7] = [-0.105, -0.305, -0.362, -0.391, -0.396, -0.345, -0.154];
+    let m = m.max(1) as f64;
+    std::array::from_fn(|i| B0[i] + B1[i] / m.sqrt() + B2[i] / m)
+}
+
+/// k-sample Anderson–Darling test of "all samples are drawn from one distribution"
+/// (non-finite values left out): Scholz & Stephens' A²_akN over the pooled distinct values
+/// z_1 < … < z_L with multiplicities l_j,
+/// A²_akN = (N−1)/N² Σ_i 1/n_i Σ_j l_j (N·M_aij − n_i·B_aj)² / (B_aj(N − B_aj) − N·l_j/4),
+/// B_aj = B_j − l_j/2 (B_j values ≤ z_j in the pool), M_aij = M_ij − f_ij/2 (M_ij values ≤ z_j
+/// in sample i, f_ij equal to it); standardised by its exact null mean k − 1 and variance.
+/// Needs k ≥ 2 samples, each with a finite value, and N ≥ 4.
+pub fn ad_k_sample(samples: &[&[f64]]) -> Result<AndersonDarlingKSample, StatError> {
+    const WHAT: &str = "k-sample Anderson–Darling test";
+    if samples.len() < 2 {
+        return Err(StatError::TooFew {
+            what: WHAT,
+            need: 2,
+            got: samples.len(),
+        });
+    }
+    let clean: Vec<Vec<f64>> = samples
+        .iter()
+        .map(|v| {
+            let mut v: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+            v.sort_by(f64::total_cmp);
+            v
+        })
+        .collect();
+    let smallest = clean.iter().map(Vec::len).min().unwrap_or(0);
+    let total: usize = clean.iter().map(Vec::len).sum();
+    if smallest == 0 || total < 4 {
+        return Err(StatError::TooFew {
+            what: WHAT,
+            need: if smallest == 0 { 1 } else { 4 },
+            got: if smallest == 0 { 0 } else { total },
+        });
+    }
+    let mut pool: Vec<f64> = clean.iter().flatten().copied().collect();
+    pool.sort_by(f64::total_cmp);
+    let nn = total as f64;
+    let k = clean.len();
+    let mut a2 = 0.0;
+    for v in &clean {
+        let ni = v.len() as f64;
+        let (mut j, mut below, mut mi) = (0usize, 0usize, 0usize);
+        let mut sum = 0.0;
+        while j < pool.len() {
+            let z = pool[j];
+            let mut l = 0usize;
+            while j < pool.len() && pool[j] == z {
+                l += 1;
+                j += 1;
+            }
+            let mut f = 0usize;
+            while mi < v.len() && v[mi] == z {
+                f += 1;
+                mi += 1;
+            }
+            below += l;
+            let (l, f) = (l as f64, f as f64);
+            let ba = below as f64 - l / 2.0;
+            let ma = mi as f64 - f / 2.0;
+            let denom = ba * (nn - ba) - nn * l / 4.0;
+            if denom > 0.0 {
+                sum += l * (nn * ma - ni * ba).powi(2) / denom;
+            }
+        }
+        a2 += sum / ni;
+    }
+    a2 *= (nn - 1.0) / (nn * nn);
+    // exact variance under the null hypothesis (Scholz & Stephens eq. (4))
+    let h_big: f64 = clean.iter().map(|v| 1.0 / v.len() as f64).sum();
+    let h: f64 = (1..total).map(|i| 1.0 / i as f64).sum();
+    let mut g = 0.0;
+    for i in 1..total.saturating_sub(1) {
+        let inner: f64 = (i + 1..total).map(|j| 1.0 / j as f64).sum();
+        g += inner / (nn - i as f64);
+    }
+    let kf = k as f64;
+    let a = (4.0 * g - 6.0) * (kf - 1.0) + (10.0 - 6.0 * g) * h_big;
+    let b = (2.0 * g - 4.0) * kf * kf + 8.0 * h * kf + (2.0 * g - 14.0 * h - 4.0) * h_big - 8.0 * h
+        + 4.0 * g
+        - 6.0;
+    let c = (6.0 * h + 2.0 * g - 2.0) * kf * kf
+        + (4.0 * h - 4.0 * g + 6.0) * kf
+        + (2.0 * h - 6.0) * h_big
+        + 4.0 * h;
+    let d = (2.0 * h + 6.0) * kf * kf - 4.0 * h * kf;
+    let var = ((a * nn + b) * nn + c) * nn + d;
+    let var = var / ((nn - 1.0) * (nn - 2.0) * (nn - 3.0));
+    let t = (a2 - (kf - 1.0)) / var.sqrt();
+    let crit = ad_k_critical(k - 1);
+    // least-squares quadratic ln α = p0 + p1·t + p2·t² through the table
+    let mut ata = [[0.0f64; 3]; 3];
+    let mut aty = [0.0f64; 3];
+    for (x, alpha) in crit.iter().zip(AD_K_LEVELS) {
+        let row = [1.0, *x, x * x];
+        for r in 0..3 {
+            aty[r] += row[r] * alpha.ln();
+            for c in 0..3 {
+                ata[r][c] += row[r] * row[c];
+            }
+        }
+    }
+    let coef = solve3(ata, aty);
+    let p_value = (coef[0] + coef[1] * t + coef[2] * t * t)
+        .exp()
+        .clamp(AD_K_LEVELS[6], AD_K_LEVELS[0]);
+    Ok(AndersonDarlingKSample {
+        k,
+        n: total,
+        a2,
+        t,
+        critical_1pct: crit[4],
+        p_value,
+    })
+}
+
+/// Solve a 3×3 linear system by Cramer's rule (well conditioned here: a 7-point fit).
+fn solve3(m: [[f64; 3]; 3], y: [f64; 3]) -> [f64; 3] {
+    let det = |m: &[[f64; 3]; 3]| {
+        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+    };
+    let d = det(&m);
+    std::array::from_fn(|c| {
+        let mut mc = m;
+        for r in 0..3 {
+            mc[r][c] = y[r];
+        }
+        det(&mc) / d
+    })
+}
+
 /// Error of a statistic that cannot be computed from its input.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum StatError {
@@ -741,6 +913,51 @@ pub fn exponential(r: &mut impl Rng, mean: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Scholz & Stephens' smoothness data (their section 5), and two-sample subsets, against
+    /// SciPy 1.17's `anderson_ksamp` (midrank form, the default).
+    #[test]
+    fn ad_k_sample_matches_scipy() {
+        let u1 = [38.7, 41.5, 43.8, 44.5, 45.5, 46.0, 47.7, 58.0];
+        let u2 = [39.2, 39.3, 39.7, 41.4, 41.8, 42.9, 43.3, 45.8];
+        let u3 = [34.0, 35.0, 39.0, 40.0, 43.0, 43.0, 44.0, 45.0];
+        let u4 = [34.0, 34.8, 34.8, 35.4, 37.2, 37.8, 41.2, 42.8];
+        let r = ad_k_sample(&[&u1, &u2, &u3, &u4]).unwrap();
+        assert!((r.t - 4.479780627135335).abs() < 1e-9, "{r:?}");
+        assert!((r.p_value - 0.0022254423109335886).abs() < 1e-9, "{r:?}");
+        assert!(r.rejects_1pct());
+        let r = ad_k_sample(&[&u1, &u2]).unwrap();
+        assert!((r.t - 1.7183096744360893).abs() < 1e-9, "{r:?}");
+        assert!((r.p_value - 0.0635146772876083).abs() < 1e-9, "{r:?}");
+        assert!((r.critical_1pct - 3.752).abs() < 1e-12);
+        assert!(!r.rejects_1pct());
+        // ties within and across samples
+        let r = ad_k_sample(&[&u3, &u4]).unwrap();
+        assert!((r.t - 1.1838143230001998).abs() < 1e-9, "{r:?}");
+        assert!((r.p_value - 0.10584069207002958).abs() < 1e-9, "{r:?}");
+    }
+
+    #[test]
+    fn ad_k_sample_sees_a_shift_and_not_a_relabelling() {
+        let mut r = rng(7);
+        let a: Vec<f64> = (0..300).map(|_| normal(&mut r)).collect();
+        let b: Vec<f64> = (0..300).map(|_| normal(&mut r)).collect();
+        let shifted: Vec<f64> = b.iter().map(|x| x + 0.4).collect();
+        assert!(!ad_k_sample(&[&a, &b]).unwrap().rejects_1pct());
+        let t = ad_k_sample(&[&a, &shifted]).unwrap();
+        assert!(t.rejects_1pct() && t.p_value == 0.001, "{t:?}");
+        // symmetric in the samples; non-finite values left out
+        let t2 = ad_k_sample(&[&shifted, &a]).unwrap();
+        assert!((t.t - t2.t).abs() < 1e-9);
+        let mut with_nan = a.clone();
+        with_nan.push(f64::NAN);
+        assert_eq!(
+            ad_k_sample(&[&with_nan, &b]).unwrap(),
+            ad_k_sample(&[&a, &b]).unwrap()
+        );
+        assert!(ad_k_sample(&[&a]).is_err());
+        assert!(ad_k_sample(&[&a, &[f64::NAN]]).is_err());
+    }
 
     #[test]
     fn kolmogorov_smirnov() {

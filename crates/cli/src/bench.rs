@@ -30,6 +30,10 @@ pub enum Group {
     Response,
     /// The HTML report of a synthetic 20,000-member study (target: under a minute).
     Report,
+    /// Creation by the fast path (`--protocol fast`) against FIRE alone (`direct`), side by
+    /// side on the same members, at the issue-18 targets (N = 256, P0 = 1e-3 and 1e-7;
+    /// N = 1024, P0 = 1e-6), with the cost ratio of P0 = 1e-7 over 1e-3 at N = 256.
+    Fast,
     /// Creation, first contact change and response at N = 16384 (and 65536 with `--full`),
     /// with within-packing parallelism on `--threads` threads and peak memory.
     Large,
@@ -83,6 +87,9 @@ pub fn run(args: Args) -> Result<()> {
     println!("jamkit bench (release build, single thread per case; the large group on --threads)");
     if wants(Group::Create) {
         bench_create(&args)?;
+    }
+    if wants(Group::Fast) {
+        bench_fast(&args)?;
     }
     if wants(Group::Fire) {
         bench_fire()?;
@@ -193,6 +200,72 @@ fn bench_create(args: &Args) -> Result<()> {
             ok,
             args.repeat,
             phases as f64 / r
+        );
+    }
+    Ok(())
+}
+
+/// The fast path ([`Protocol::Fast`]) against FIRE alone ([`Protocol::Direct`]) on the same
+/// members (mean CPU time of the thread per member, FIRE iterations + Newton steps, how
+/// many members' creep phase converged, convergence), and the cost of P0 = 1e-7 over
+/// P0 = 1e-3 at N = 256 for each path (issue 18's target: at most 5).
+fn bench_fast(args: &Args) -> Result<()> {
+    let cases: [(usize, Real); 3] = [(256, 1e-3), (256, 1e-7), (1024, 1e-6)];
+    println!(
+        "{:<8} {:>6} {:>8} {:>10} {:>12} {:>10} {:>14} {:>8} {:>7} {:>9}",
+        "case",
+        "N",
+        "P0",
+        "direct s",
+        "direct it",
+        "fast s",
+        "fast it+nwt",
+        "ratio",
+        "creep",
+        "converged"
+    );
+    let r = args.repeat as f64;
+    let mut at_256 = Vec::new();
+    for (n, p0) in cases {
+        let (mut t_direct, mut it_direct, mut t_fast, mut it_fast) = (0.0, 0usize, 0.0, 0usize);
+        let (mut steps, mut creep, mut ok) = (0usize, 0u64, 0u64);
+        for k in 0..args.repeat {
+            let mut params = CreateParams::new(n, p0, 1, k);
+            let (a, secs) = timed_create(&params)?;
+            t_direct += secs;
+            it_direct += a.iterations();
+            params.protocol = Protocol::Fast;
+            let (b, secs) = timed_create(&params)?;
+            t_fast += secs;
+            it_fast += b.iterations();
+            steps += b.newton_steps();
+            creep += b.hybrid.is_some_and(|h| h.creep_converged) as u64;
+            ok += (a.relax.converged() && b.relax.converged()) as u64;
+        }
+        if n == 256 {
+            at_256.push((t_direct / r, t_fast / r));
+        }
+        println!(
+            "{:<8} {:>6} {:>8.0e} {:>10.3} {:>12.0} {:>10.3} {:>14} {:>8.2} {:>5}/{} {:>7}/{}",
+            "fast",
+            n,
+            p0,
+            t_direct / r,
+            it_direct as f64 / r,
+            t_fast / r,
+            format!("{:.0}+{:.0}", it_fast as f64 / r, steps as f64 / r),
+            t_direct / t_fast,
+            creep,
+            args.repeat,
+            ok,
+            args.repeat
+        );
+    }
+    if let [(d3, f3), (d7, f7)] = at_256[..] {
+        println!(
+            "fast     cost at N = 256, P0 = 1e-7 over P0 = 1e-3: direct {:.0}, fast {:.0} (target <= 5)",
+            d7 / d3,
+            f7 / f3
         );
     }
     Ok(())

@@ -56,10 +56,11 @@ pub struct Args {
     pub quiet: bool,
     /// How the free-box stage reaches P0: `direct` (the paper's protocol, FIRE only),
     /// `newton` (the paper's protocol with a Newton tail on the enthalpy over particles and
-    /// box: the same minima, but not faster yet — the cost is FIRE's creep before the tail)
-    /// or `ladder` (first at --ladder-start, then a decade at a time down to P0: much faster
+    /// box: the same minima, but not faster yet — the cost is FIRE's creep before the tail),
+    /// `fast` (experimental: Newton through contact changes from within FIRE's creep, see
+    /// `jamkit bench --only fast`; not yet shown to be the same ensemble) or `ladder` (first at --ladder-start, then a decade at a time down to P0: much faster
     /// at low pressure, but a different protocol that gives denser packings).
-    #[arg(long, default_value = "direct", value_parser = ["direct", "newton", "ladder"])]
+    #[arg(long, default_value = "direct", value_parser = ["direct", "newton", "fast", "ladder"])]
     pub protocol: String,
     /// First pressure of the ladder protocol (k; positive).
     #[arg(long, default_value_t = 1e-4, allow_hyphen_values = true, value_parser = crate::values::positive)]
@@ -76,10 +77,13 @@ impl Args {
         match self.protocol.as_str() {
             "direct" => Ok(Protocol::Direct),
             "newton" => Ok(Protocol::Newton),
+            "fast" => Ok(Protocol::Fast),
             "ladder" => Ok(Protocol::Ladder {
                 start: self.ladder_start,
             }),
-            other => bail!("--protocol must be `direct`, `newton` or `ladder` (got {other:?})"),
+            other => {
+                bail!("--protocol must be `direct`, `newton`, `fast` or `ladder` (got {other:?})")
+            }
         }
     }
 }

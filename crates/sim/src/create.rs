@@ -10,7 +10,9 @@
 //!    ([`Protocol::Newton`]) FIRE until the residuals are small and then Newton steps on the
 //!    same enthalpy over particles and box, back to FIRE whenever the contact network
 //!    changes ([`crate::enthalpy_newton`]): the same minimum and criteria; it saves the final
-//!    digits, not FIRE's densification creep, in which the contact network still changes.
+//!    digits, not FIRE's densification creep, in which the contact network still changes;
+//!    or ([`Protocol::Fast`], experimental) the second-order method started inside the creep
+//!    and going on through contact changes, with FIRE and the Newton tail as fallback.
 //!
 //! Every member of an ensemble draws from its own random stream seeded by
 //! [`member_seed`]`(seed, N, P0, index)`, so a packing is reproducible bit for bit whatever the
@@ -80,14 +82,28 @@ pub enum Protocol {
     /// changes. Ends in the same minimum as [`Protocol::Direct`] for almost every member (see
     /// the ignored test `hybrid_same_minimum` in `crates/sim/tests/create.rs`).
     Newton,
+    /// The paper's protocol with the second-order method started where FIRE's creep starts
+    /// (experimental, issue 18): FIRE from the resolved random state until |P − P0|/P0 <
+    /// [`FAST_CREEP_START`], then Newton / trust-region steps on H over particles and box
+    /// through contact changes ([`crate::enthalpy_newton::HybridParams::creep_start`]); if
+    /// that phase fails, FIRE goes on and the rounds of [`Protocol::Newton`] follow. The same
+    /// criteria and round-off floor, checked by FIRE on the final state. Not the same minima
+    /// as [`Protocol::Direct`] (no path that changes a bit can be, near jamming); whether it
+    /// samples the same ensemble is what `examples/ensemble_compare.rs` tests.
+    Fast,
 }
 
+/// |P − P0|/P0 at which [`Protocol::Fast`] hands over to Newton: where FIRE's creep starts
+/// (93–97 % of FIRE's iterations near jamming are spent within 5 % of P0).
+pub const FAST_CREEP_START: Real = 0.05;
+
 impl Protocol {
-    /// A short name for records: `direct`, `newton` or `ladder(START)`.
+    /// A short name for records: `direct`, `newton`, `fast` or `ladder(START)`.
     pub fn name(&self) -> String {
         match self {
             Protocol::Direct => "direct".into(),
             Protocol::Newton => "newton".into(),
+            Protocol::Fast => "fast".into(),
             Protocol::Ladder { start } => format!("ladder({start:e})"),
         }
     }
@@ -98,6 +114,7 @@ impl Protocol {
         match name {
             "direct" => Some(Protocol::Direct),
             "newton" => Some(Protocol::Newton),
+            "fast" => Some(Protocol::Fast),
             _ => {
                 let start: Real = name
                     .strip_prefix("ladder(")?
@@ -421,9 +438,15 @@ pub fn create(params: &CreateParams) -> Result<Created, SimError> {
         }
         p.p0 = params.p0;
     }
-    let (relax, hybrid) = if params.protocol == Protocol::Newton {
+    let creep_start = match params.protocol {
+        Protocol::Newton => Some(None),
+        Protocol::Fast => Some(Some(FAST_CREEP_START)),
+        Protocol::Direct | Protocol::Ladder { .. } => None,
+    };
+    let (relax, hybrid) = if let Some(creep_start) = creep_start {
         let hp = HybridParams {
             fire: params.fire.clone(),
+            creep_start,
             ..HybridParams::default()
         };
         let (out, report) = relax_hybrid(&mut p, &mut nl, &pot, &hp)?;
@@ -494,6 +517,7 @@ mod creation_record_tests {
         for p in [
             Protocol::Direct,
             Protocol::Newton,
+            Protocol::Fast,
             Protocol::Ladder { start: 1e-4 },
             Protocol::Ladder { start: 3.7e-2 },
         ] {

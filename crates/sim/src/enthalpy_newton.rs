@@ -21,6 +21,12 @@
 //! changes (trust region, Levenberg–Marquardt shift), but in our trials it ended in other
 //! minima and was not faster. The default keeps the paper's minima.
 //!
+//! [`HybridParams::creep_start`] hands over inside the creep instead (|P − P0|/P0 and the
+//! cheap residual below their thresholds), with Newton going on through contact changes,
+//! and falls back to the tail hybrid's rounds if that phase fails. Where the creep starts
+//! (|P/P0 − 1| < 5 %) the packing is still unjammed — the load-bearing network forms late in
+//! the creep — so the hand-over also waits for the force residual (`creep_force`).
+//!
 //! # Coordinates and model
 //!
 //! The coordinates are those of [`jamkit_core::hessian`]: the Cartesian positions y_i in the
@@ -87,6 +93,19 @@ pub struct HybridParams {
     pub through_changes: bool,
     /// Threads of the sparse factorisation (faer's `Par`).
     pub par: Par,
+    /// If set, the first hand-over comes in FIRE's creep, once |P − P0|/P0 is below this and
+    /// the cheap residual below `creep_force` (instead of at `switch_tol`), and that first
+    /// Newton phase goes on through contact changes (as with `through_changes`) for up to
+    /// `creep_max_newton` steps. If it fails, the later rounds are those of the tail hybrid
+    /// (FIRE to `switch_tol`, then Newton).
+    pub creep_start: Option<Real>,
+    /// The cheap residual (largest force over the mean contact force, stresses) below which
+    /// the creep phase may start: where the creep starts (|P/P0 − 1| < 5 %) the network is
+    /// not yet formed (N = 64, P0 = 1e-6: 46 contacts, no non-rattler), and Newton through
+    /// contact changes from there does not converge.
+    pub creep_force: Real,
+    /// Newton steps of the creep phase (`creep_start`) before it counts as failed.
+    pub creep_max_newton: usize,
 }
 
 impl Default for HybridParams {
@@ -99,6 +118,9 @@ impl Default for HybridParams {
             max_rounds: 8,
             through_changes: false,
             par: Par::Seq,
+            creep_start: None,
+            creep_force: 1e-2,
+            creep_max_newton: 1000,
         }
     }
 }
@@ -106,7 +128,13 @@ impl Default for HybridParams {
 impl HybridParams {
     /// Check the parameters once.
     pub fn validate(&self) -> Result<(), SimError> {
-        for (name, v) in [("switch_tol", self.switch_tol), ("max_step", self.max_step)] {
+        let creep = self.creep_start.unwrap_or(1.0);
+        for (name, v) in [
+            ("switch_tol", self.switch_tol),
+            ("max_step", self.max_step),
+            ("creep_start", creep),
+            ("creep_force", self.creep_force),
+        ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(SimError::InvalidParameter {
                     name,
@@ -137,6 +165,10 @@ pub struct HybridReport {
     pub failed_phases: usize,
     /// Whether a Newton phase reached the convergence criteria.
     pub newton_converged: bool,
+    /// FIRE iterations before the creep phase ([`HybridParams::creep_start`]; 0 without one).
+    pub creep_fire_iterations: usize,
+    /// Whether the creep phase reached the convergence criteria (false without one).
+    pub creep_converged: bool,
 }
 
 /// How a Newton phase ended.
@@ -163,6 +195,7 @@ pub fn relax_hybrid<P: PairPotential>(
     let mut report = HybridReport::default();
     let mut newton = EnthalpyNewton::default();
     let mut switch = params.switch_tol;
+    let mut creep = params.creep_start;
     let mut budget = params.fire.max_iter;
     for round in 0..=params.max_rounds {
         let last = round == params.max_rounds;
@@ -173,7 +206,16 @@ pub fn relax_hybrid<P: PairPotential>(
         let mut calls = 0usize;
         let out = fire::minimize_until(p, nl, pot, BoxMode::Free, &fp, |q, e| {
             calls += 1;
-            !last && calls.is_multiple_of(16) && cheap_residual(q, e) < switch
+            !last
+                && calls.is_multiple_of(16)
+                && match creep {
+                    Some(c) => {
+                        e.contacts > 0
+                            && pressure_residual(q, e) < c
+                            && cheap_residual(q, e) < params.creep_force
+                    }
+                    None => cheap_residual(q, e) < switch,
+                }
         })?;
         report.fire_iterations += out.iterations;
         budget = budget.saturating_sub(out.iterations);
@@ -181,9 +223,17 @@ pub fn relax_hybrid<P: PairPotential>(
             return Ok((out, report));
         }
         report.newton_phases += 1;
-        match newton.phase(p, nl, pot, params, &mut report)? {
+        let (through, steps) = match creep {
+            Some(_) => {
+                report.creep_fire_iterations = report.fire_iterations;
+                (true, params.creep_max_newton)
+            }
+            None => (params.through_changes, params.max_newton),
+        };
+        match newton.phase(p, nl, pot, params, through, steps, &mut report)? {
             PhaseEnd::Converged => {
                 report.newton_converged = true;
+                report.creep_converged = creep.is_some();
                 let fp = FireParams {
                     max_iter: budget,
                     ..params.fire.clone()
@@ -195,7 +245,10 @@ pub fn relax_hybrid<P: PairPotential>(
             PhaseEnd::NetworkChanged => report.network_changes += 1,
             PhaseEnd::Failed => report.failed_phases += 1,
         }
-        switch *= 0.1;
+        // a failed creep phase leaves the tail hybrid's rounds
+        if creep.take().is_none() {
+            switch *= 0.1;
+        }
     }
     unreachable!("the last round returns from FIRE")
 }
@@ -212,6 +265,13 @@ fn cheap_residual(p: &Packing, e: &Evaluation) -> Real {
         .map(|f| f[0] * f[0] + f[1] * f[1])
         .fold(0.0, Real::max);
     (fmax2.sqrt() / fmean).max(stress_residual(p, e))
+}
+
+/// |P−P0|/P0 from an evaluation with the virial.
+fn pressure_residual(p: &Packing, e: &Evaluation) -> Real {
+    let [wxx, _, wyy] = e.virial;
+    let pressure = -0.5 * (wxx + wyy) / p.cell.area();
+    (pressure / p.p0 - 1.0).abs()
 }
 
 /// max(|P−P0|, |σxy|, |τ|)/P0 from an evaluation with energy and virial.
@@ -273,6 +333,8 @@ impl EnthalpyNewton {
         nl: &mut NeighborList,
         pot: &P,
         params: &HybridParams,
+        through_changes: bool,
+        max_newton: usize,
         report: &mut HybridReport,
     ) -> Result<PhaseEnd, SimError> {
         let fire = &params.fire;
@@ -281,7 +343,7 @@ impl EnthalpyNewton {
         let mut model = build_model(p, nl, pot);
         let mut radius = params.max_step;
         let mut flat_steps = 0usize;
-        for _ in 0..params.max_newton {
+        for _ in 0..max_newton {
             if converged(p, &model.ra, &self.eval, fire) {
                 return Ok(PhaseEnd::Converged);
             }
@@ -289,11 +351,11 @@ impl EnthalpyNewton {
                 return Ok(PhaseEnd::Failed);
             };
             let saved = (p.frac.clone(), p.cell);
-            if step.shifted && !params.through_changes {
+            if step.shifted && !through_changes {
                 // not in a convex basin: an instability that FIRE's dynamics must resolve
                 return Ok(PhaseEnd::Failed);
             }
-            if model.ra.n_nonrattlers() < p.n() / 2 {
+            if !through_changes && model.ra.n_nonrattlers() < p.n() / 2 {
                 // the network is gone: no longer near a jammed minimum
                 return Ok(PhaseEnd::Failed);
             }
@@ -315,7 +377,7 @@ impl EnthalpyNewton {
                 (2.0 * radius).min(params.max_step)
             };
             let next = build_model(p, nl, pot);
-            if next.ra.network != model.ra.network && params.through_changes {
+            if next.ra.network != model.ra.network && through_changes {
                 report.newton_steps += 1;
                 report.network_changes += 1;
                 model = next;

@@ -215,6 +215,49 @@ fn newton_protocol_meets_the_criteria() {
     }
 }
 
+#[test]
+fn fast_protocol_meets_the_criteria() {
+    use jamkit_sim::create::{CreationRecord, Protocol};
+    for (n, p0, k) in [
+        (16usize, 1e-2, 0u64),
+        (64, 1e-4, 1),
+        (64, 1e-6, 2),
+        (128, 1e-5, 3),
+    ] {
+        let mut params = CreateParams::new(n, p0, 9, k);
+        params.protocol = Protocol::Fast;
+        let c = create(&params).unwrap();
+        assert!(c.relax.converged(), "N={n} P={p0}: {:?}", c.relax);
+        let h = c.hybrid.expect("a fast run reports its Newton phases");
+        // the first phase started inside the creep, before FIRE's own convergence
+        assert!(
+            h.newton_phases >= 1 && h.creep_fire_iterations > 0,
+            "N={n} P={p0}: {h:?}"
+        );
+        assert!(h.creep_fire_iterations <= h.fire_iterations);
+        let p = &c.packing;
+        let mut nl = NeighborList::new(0.3);
+        nl.build(p).unwrap();
+        let e = evaluate(p, &nl, &Harmonic::default());
+        let obs = Observables::from_evaluation(p, &e);
+        let ra = rattler_analysis(n, &contacts(p, &nl));
+        let tol = c.relax.tolerance * 1.01;
+        let fmean = e.force_sum / e.contacts as f64;
+        assert!(ra.max_forces(&e.forces).0 / fmean < tol, "N={n} P={p0}");
+        assert!((obs.pressure - p0).abs() / p0 < tol, "N={n} P={p0}");
+        assert!(obs.stress[1].abs() / p0 < tol && obs.tau.abs() / p0 < tol);
+        assert!(ra.excess_contacts() >= 0);
+        let r = jamkit_sim::response::linear_response(p, &Harmonic::default(), &Default::default())
+            .unwrap();
+        assert!(r.stable, "N={n} P={p0}");
+        // reproducible bit for bit, and the header names the path
+        assert_eq!(create(&params).unwrap().packing, c.packing);
+        let rec = CreationRecord::from_header(&c.header_record(&params.protocol, 0.0)).unwrap();
+        assert_eq!(rec.protocol, Protocol::Fast);
+        assert!(rec.converged());
+    }
+}
+
 /// What the ensemble check reads of one packing.
 struct Member {
     packing: jamkit_core::Packing,

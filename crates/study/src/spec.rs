@@ -10,7 +10,7 @@
 //! changes = 3              # contact changes to find per packing (0: no shear search)
 //! response = true          # linear response of each packing and of each post-change state
 //! search = "step"          # shear search: "step" (the reference code's schedule) or "event" (linear-response jumps, far fewer relaxations)
-//! protocol = "direct"      # creation: "direct" (the paper's), "newton" (same minima, Newton tail) or "ladder" (faster at low P, denser)
+//! protocol = "direct"      # creation: "direct" (the paper's), "newton" (same minima, Newton tail), "fast" (experimental, issue 18) or "ladder" (faster at low P, denser)
 //! ladder_start = 1e-4      # first pressure of the ladder (k)
 //! potential = "harmonic"   # pair potential: "harmonic" (the paper's) or "hertzian"
 //! to_strain = 0.0          # fixed-strain stepping to this γ (0: none) ...
@@ -54,6 +54,8 @@ pub enum ProtocolName {
     Ladder,
     /// The paper's protocol with a Newton tail on the enthalpy (the same minima).
     Newton,
+    /// Experimental: Newton through contact changes from within FIRE's creep (issue 18).
+    Fast,
 }
 
 /// The pair potential of a study (see `jamkit_core::Potential`).
@@ -373,6 +375,7 @@ impl Study {
         match self.protocol {
             ProtocolName::Direct => jamkit_sim::create::Protocol::Direct,
             ProtocolName::Newton => jamkit_sim::create::Protocol::Newton,
+            ProtocolName::Fast => jamkit_sim::create::Protocol::Fast,
             ProtocolName::Ladder => jamkit_sim::create::Protocol::Ladder {
                 start: self.ladder_start,
             },
