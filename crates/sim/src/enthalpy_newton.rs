@@ -171,6 +171,15 @@ pub struct HybridReport {
     pub creep_converged: bool,
 }
 
+/// What one Newton phase may do.
+#[derive(Clone, Copy, Debug)]
+struct PhaseMode {
+    /// Whether steps may change the contact network.
+    through_changes: bool,
+    /// Step budget.
+    max_newton: usize,
+}
+
 /// How a Newton phase ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum PhaseEnd {
@@ -223,14 +232,20 @@ pub fn relax_hybrid<P: PairPotential>(
             return Ok((out, report));
         }
         report.newton_phases += 1;
-        let (through, steps) = match creep {
+        let mode = match creep {
             Some(_) => {
                 report.creep_fire_iterations = report.fire_iterations;
-                (true, params.creep_max_newton)
+                PhaseMode {
+                    through_changes: true,
+                    max_newton: params.creep_max_newton,
+                }
             }
-            None => (params.through_changes, params.max_newton),
+            None => PhaseMode {
+                through_changes: params.through_changes,
+                max_newton: params.max_newton,
+            },
         };
-        match newton.phase(p, nl, pot, params, through, steps, &mut report)? {
+        match newton.phase(p, nl, pot, params, mode, &mut report)? {
             PhaseEnd::Converged => {
                 report.newton_converged = true;
                 report.creep_converged = creep.is_some();
@@ -333,11 +348,14 @@ impl EnthalpyNewton {
         nl: &mut NeighborList,
         pot: &P,
         params: &HybridParams,
-        through_changes: bool,
-        max_newton: usize,
+        mode: PhaseMode,
         report: &mut HybridReport,
     ) -> Result<PhaseEnd, SimError> {
         let fire = &params.fire;
+        let PhaseMode {
+            through_changes,
+            max_newton,
+        } = mode;
         nl.update(p)?;
         evaluate_into(p, nl, pot, &mut self.eval);
         let mut model = build_model(p, nl, pot);

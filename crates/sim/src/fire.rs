@@ -90,6 +90,11 @@ pub struct FireParams {
     pub stress_tol: Real,
     /// c in the round-off floor c·ε·L/δ̄.
     pub floor_factor: Real,
+    /// Largest move of each box coordinate ξ = L·ε in one iteration (R_s; [`BoxMode::Free`]
+    /// only), or `None` for no cap. The reference code caps |Δ(Lα)|, |Δ(Lδ)|, |ΔL| at 1e-5
+    /// per iteration: a slow box, a slower quench (denser packings near jamming). Only the
+    /// step is capped, not the box velocity.
+    pub box_step_cap: Option<Real>,
 }
 
 impl Default for FireParams {
@@ -107,6 +112,7 @@ impl Default for FireParams {
             force_tol: 1e-12,
             stress_tol: 1e-12,
             floor_factor: 4.0,
+            box_step_cap: None,
         }
     }
 }
@@ -130,6 +136,9 @@ impl FireParams {
         pos("dt_min", self.dt_min)?;
         pos("force_tol", self.force_tol)?;
         pos("stress_tol", self.stress_tol)?;
+        if let Some(cap) = self.box_step_cap {
+            pos("box_step_cap", cap)?;
+        }
         if !(self.f_inc > 1.0
             && self.f_dec > 0.0
             && self.f_dec < 1.0
@@ -547,7 +556,10 @@ fn minimize_kind<
             alpha = params.alpha_start;
             // half a step back along the old velocity, then stop
             let vmax = match partial {
-                None => step_positions(p, &vel, wbox, -0.5 * dt, l),
+                None => {
+                    let back = capped(wbox, 0.5 * dt, params.box_step_cap.map(|c| 0.5 * c));
+                    step_positions(p, &vel, back, -0.5 * dt, l)
+                }
                 Some(_) => {
                     let back = [-0.5 * dt * wbox[0] / l, -0.5 * dt * wbox[1] / l];
                     let vmax = step_positions(p, &vel, [0.0; 3], -0.5 * dt, l);
@@ -638,7 +650,8 @@ fn minimize_kind<
             for k in 0..3 {
                 wbox[k] = keep * (wbox[k] + dt * fbox[k]) + scale * fbox[k];
             }
-            let deformed = c.deformed([dt * wbox[0] / l, dt * wbox[1] / l, dt * wbox[2] / l]);
+            let w = capped(wbox, dt, params.box_step_cap);
+            let deformed = c.deformed([dt * w[0] / l, dt * w[1] / l, dt * w[2] / l]);
             if let Ok(cell) = deformed {
                 p.cell = cell;
             } else {
@@ -757,6 +770,18 @@ pub(crate) fn round_off_floor(p: &Packing, fmean: Real) -> Real {
         Real::EPSILON * p.cell.lxx().max(p.cell.lyy()) / fmean
     } else {
         Real::INFINITY
+    }
+}
+
+/// The box velocity `w` with each component cut so that a step of `tau` moves it by at most
+/// `cap` (R_s); `w` itself without a cap.
+fn capped(w: [Real; 3], tau: Real, cap: Option<Real>) -> [Real; 3] {
+    match cap {
+        None => w,
+        Some(cap) => {
+            let limit = cap / tau.abs();
+            w.map(|x| x.clamp(-limit, limit))
+        }
     }
 }
 
