@@ -160,7 +160,7 @@ files["study_pressure_tiny.toml"] = ok.replace("pressure = [1e-2]", "pressure = 
 files["study_pressure_one.toml"] = ok.replace("pressure = [1e-2]", "pressure = [1.0]")
 files["study_pressure_string.toml"] = ok.replace("pressure = [1e-2]", 'pressure = ["1e-2"]')
 files["study_pressure_nan.toml"] = ok.replace("pressure = [1e-2]", "pressure = [nan]")
-files["study_protocol.toml"] = ok + 'protocol = "fast"\n'
+files["study_protocol.toml"] = ok + 'protocol = "quick"\n'
 files["study_search.toml"] = ok + 'search = "leap"\n'
 files["study_ladder_negative.toml"] = ok + "ladder_start = -1e-4\n"
 files["study_name_int.toml"] = ok.replace('name = "bad"', "name = 5")

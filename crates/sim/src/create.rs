@@ -339,10 +339,11 @@ pub struct Created {
     pub resolve: Outcome,
     /// Outcomes of the ladder's stages above P0 ([`Protocol::Ladder`]; empty otherwise).
     pub ladder: Vec<Outcome>,
-    /// Outcome of the free-box enthalpy minimisation at P0 (for [`Protocol::Newton`], FIRE's
-    /// verdict on the final state: `iterations` counts only that last FIRE call).
+    /// Outcome of the free-box enthalpy minimisation at P0 (for [`Protocol::Newton`] and
+    /// [`Protocol::Fast`], FIRE's verdict on the final state: `iterations` counts only that
+    /// last FIRE call).
     pub relax: Outcome,
-    /// What the Newton tail did ([`Protocol::Newton`] only).
+    /// What the Newton phases did ([`Protocol::Newton`] and [`Protocol::Fast`] only).
     pub hybrid: Option<HybridReport>,
     /// The pair potential the packing was made with.
     pub potential: Potential,
@@ -358,7 +359,7 @@ impl Created {
         self.resolve.iterations + self.ladder.iter().map(|o| o.iterations).sum::<usize>() + relax
     }
 
-    /// Newton steps of the tail (0 unless [`Protocol::Newton`]).
+    /// Newton steps of all phases (0 unless [`Protocol::Newton`] or [`Protocol::Fast`]).
     pub fn newton_steps(&self) -> usize {
         self.hybrid.map_or(0, |h| h.newton_steps)
     }
