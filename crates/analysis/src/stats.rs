@@ -323,8 +323,8 @@ pub struct AndersonDarlingKSample {
     /// interpolation t_m(α) = b0 + b1/√m + b2/m.
     pub critical_1pct: f64,
     /// Approximate p-value: ln α fitted quadratic in the critical values t_m(α) of
-    /// [`AD_K_LEVELS`] (as SciPy's `anderson_ksamp` does), clamped to [0.001, 0.25], the
-    /// table's range.
+    /// [`AD_K_LEVELS`] (as SciPy's `anderson_ksamp` does), and 0.001 or 0.25 for a T beyond
+    /// the table's ends.
     pub p_value: f64,
 }
 
@@ -446,9 +446,16 @@ pub fn ad_k_sample(samples: &[&[f64]]) -> Result<AndersonDarlingKSample, StatErr
         }
     }
     let coef = solve3(ata, aty);
-    let p_value = (coef[0] + coef[1] * t + coef[2] * t * t)
-        .exp()
-        .clamp(AD_K_LEVELS[6], AD_K_LEVELS[0]);
+    // outside the table the fit is not used (it turns back up): the table's end values
+    let p_value = if t >= crit[6] {
+        AD_K_LEVELS[6]
+    } else if t <= crit[0] {
+        AD_K_LEVELS[0]
+    } else {
+        (coef[0] + coef[1] * t + coef[2] * t * t)
+            .exp()
+            .clamp(AD_K_LEVELS[6], AD_K_LEVELS[0])
+    };
     Ok(AndersonDarlingKSample {
         k,
         n: total,
@@ -946,6 +953,10 @@ mod tests {
         assert!(!ad_k_sample(&[&a, &b]).unwrap().rejects_1pct());
         let t = ad_k_sample(&[&a, &shifted]).unwrap();
         assert!(t.rejects_1pct() && t.p_value == 0.001, "{t:?}");
+        // far beyond the table (T ≈ 50) the p-value stays at the table's end
+        let far: Vec<f64> = b.iter().map(|x| x + 1.5).collect();
+        let t_far = ad_k_sample(&[&a, &far]).unwrap();
+        assert!(t_far.t > 20.0 && t_far.p_value == 0.001, "{t_far:?}");
         // symmetric in the samples; non-finite values left out
         let t2 = ad_k_sample(&[&shifted, &a]).unwrap();
         assert!((t.t - t2.t).abs() < 1e-9);
