@@ -15,10 +15,14 @@ use std::time::Instant;
 /// A group of benchmark cases.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Group {
-    /// Every group below.
+    /// Every group below but `fast` and `large` (minutes each).
     All,
     /// Packing creation (both FIRE stages).
     Create,
+    /// Creation by the fast path (`--protocol fast`) against FIRE alone (`direct`), side by
+    /// side on the same members, at the issue-18 targets (N = 256, P0 = 1e-3 and 1e-7;
+    /// N = 1024, P0 = 1e-6), with the cost ratio of P0 = 1e-7 over 1e-3 at N = 256.
+    Fast,
     /// One fixed-box FIRE iteration per particle.
     Fire,
     /// The contact-change search.
@@ -30,10 +34,6 @@ pub enum Group {
     Response,
     /// The HTML report of a synthetic 20,000-member study (target: under a minute).
     Report,
-    /// Creation by the fast path (`--protocol fast`) against FIRE alone (`direct`), side by
-    /// side on the same members, at the issue-18 targets (N = 256, P0 = 1e-3 and 1e-7;
-    /// N = 1024, P0 = 1e-6), with the cost ratio of P0 = 1e-7 over 1e-3 at N = 256.
-    Fast,
     /// Creation, first contact change and response at N = 16384 (and 65536 with `--full`),
     /// with within-packing parallelism on `--threads` threads and peak memory.
     Large,
@@ -42,7 +42,7 @@ pub enum Group {
 /// Arguments of `jamkit bench`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// Which group of cases (`all` runs every group but `large`).
+    /// Which group of cases (`all` runs every group but `fast` and `large`).
     #[arg(long, value_enum, default_value_t = Group::All)]
     only: Group,
     /// Packings per creation and shear case (the figure printed is the mean; 1 to 1000).
@@ -83,7 +83,8 @@ fn process_cpu_seconds() -> Option<f64> {
 
 /// Run the benchmarks.
 pub fn run(args: Args) -> Result<()> {
-    let wants = |g: Group| (args.only == Group::All && g != Group::Large) || args.only == g;
+    let slow = |g: Group| g == Group::Large || g == Group::Fast;
+    let wants = |g: Group| (args.only == Group::All && !slow(g)) || args.only == g;
     println!("jamkit bench (release build, single thread per case; the large group on --threads)");
     if wants(Group::Create) {
         bench_create(&args)?;
