@@ -22,8 +22,10 @@
 //! ```text
 //! cargo run --profile ci -p jamkit-sim --example ensemble_compare -- \
 //!     [--n 64] [--p 1e-6] [--members 200] [--paths direct:1,fast:2,direct:3,ladder:4] \
-//!     [--out table.md]
+//!     [--out table.md] [--csv DIR]
 //! ```
+//! With `--csv DIR` each path's members are written to `DIR/{protocol}-s{seed}.csv` as soon as
+//! the path is done (φ, Z, excess, rattler fraction, G0, ln γ*, class, converged, seconds).
 //! `ladder` alone is `ladder(1e-4)`. The table of a run is in `ensemble_compare.md` beside
 //! this file.
 
@@ -382,6 +384,28 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         );
         eprint!("{line}");
         table += &line;
+        let csv = opt(&args, "--csv", "");
+        if !csv.is_empty() {
+            let mut text =
+                "phi,z,excess,rattler_fraction,g0,ln_gamma,class,converged,seconds\n".to_string();
+            for m in &ms {
+                let _ = writeln!(
+                    text,
+                    "{:?},{:?},{},{:?},{:?},{:?},{},{},{:.6}",
+                    m.phi,
+                    m.z,
+                    m.excess,
+                    m.rattlers,
+                    m.g0,
+                    m.ln_gamma,
+                    m.class,
+                    m.converged,
+                    m.seconds
+                );
+            }
+            std::fs::create_dir_all(&csv)?;
+            std::fs::write(format!("{csv}/{}-s{seed}.csv", protocol.name()), text)?;
+        }
         ensembles.push(ms);
     }
     let (p_ref, s_ref) = paths[0];

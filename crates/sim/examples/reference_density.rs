@@ -2,15 +2,15 @@
 //!
 //! The reference code's FIRE moves each box coordinate by at most 1e-5 R_s per iteration; a
 //! slower box is a slower quench, which near jamming gives denser packings. This example
-//! creates an ensemble at N = 64, P0 = 1e-2 with jamkit's direct protocol for each box-step
-//! cap asked for (`none`: today's default; a number: `FireParams::box_step_cap`, R_s per
+//! creates an ensemble at N = 64, P0 = 1e-2 (or N = 16, P0 = 1e-6: `--ensemble 16`) with
+//! jamkit's direct protocol for each box-step cap asked for (`none`: today's default; a number: `FireParams::box_step_cap`, R_s per
 //! iteration) and compares its φ and rattler fraction with the reference's 400 packings
-//! (`tests/data/reference_ensemble_N64_P1e-2.csv`): means within 3 combined standard errors,
+//! (`tests/data/reference_ensemble_N64_P1e-2.csv`; 300 in `…_N16_P1e-6.csv`): means within 3 combined standard errors,
 //! two-sample KS and k-sample Anderson–Darling at 1 %.
 //!
 //! ```text
 //! cargo run --profile ci -p jamkit-sim --example reference_density -- \
-//!     [--members 400] [--caps none,1e-5] [--seed 5]
+//!     [--members 400] [--caps none,1e-5] [--seed 5] [--ensemble 64|16]
 //! ```
 //! Members run on rayon's pool (`RAYON_NUM_THREADS`).
 
@@ -61,20 +61,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             v => v.parse().map(Some),
         })
         .collect::<Result<_, _>>()?;
-    let data = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../tests/data/reference_ensemble_N64_P1e-2.csv"
-    );
-    let text = std::fs::read_to_string(data)?;
+    let (n, p0, file) = match opt(&args, "--ensemble", "64").as_str() {
+        "64" => (64usize, 1e-2, "reference_ensemble_N64_P1e-2.csv"),
+        "16" => (16, 1e-6, "reference_ensemble_N16_P1e-6.csv"),
+        other => return Err(format!("--ensemble must be 64 or 16, not {other:?}").into()),
+    };
+    let data = format!("{}/../../tests/data/{file}", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(&data)?;
     let (mut ref_phi, mut ref_ratt) = (Vec::new(), Vec::new());
     for (k, row) in text.lines().skip(1).enumerate() {
         let c: Vec<&str> = row.split(',').collect();
         let bad = || format!("{data}:{}: malformed row", k + 2);
         ref_phi.push(c.get(1).ok_or_else(bad)?.parse::<Real>()?);
-        ref_ratt.push(c.get(3).ok_or_else(bad)?.parse::<Real>()? / 64.0);
+        ref_ratt.push(c.get(3).ok_or_else(bad)?.parse::<Real>()? / n as Real);
     }
     println!(
-        "# N = 64, P0 = 1e-2: jamkit (direct protocol, seed {seed}, {members} members) against the reference's {} packings\n",
+        "# N = {n}, P0 = {p0:e}: jamkit (direct protocol, seed {seed}, {members} members) against the reference's {} packings\n",
         ref_phi.len()
     );
     println!("| box cap (R_s/iteration) | mean FIRE iterations | wall s per member (mean) |");
@@ -84,7 +86,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let made: Vec<(Real, Real, usize, Real)> = (0..members)
             .into_par_iter()
             .map(|k| {
-                let mut cp = CreateParams::new(64, 1e-2, seed, k);
+                let mut cp = CreateParams::new(n, p0, seed, k);
                 cp.fire.box_step_cap = cap;
                 let t = std::time::Instant::now();
                 let c = create(&cp).map_err(|e| e.to_string())?;
@@ -94,10 +96,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 }
                 let mut nl = NeighborList::new(0.3);
                 nl.build(&c.packing).map_err(|e| e.to_string())?;
-                let ra = rattler_analysis(64, &contacts(&c.packing, &nl));
+                let ra = rattler_analysis(n, &contacts(&c.packing, &nl));
                 Ok((
                     c.packing.phi(),
-                    ra.n_rattlers as Real / 64.0,
+                    ra.n_rattlers as Real / n as Real,
                     c.iterations(),
                     secs,
                 ))
