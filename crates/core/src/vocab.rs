@@ -331,14 +331,22 @@ pub enum Protocol {
     /// changes. Ends in the same minimum as [`Protocol::Direct`] for almost every member (see
     /// the ignored test `hybrid_same_minimum` in `crates/sim/tests/create.rs`).
     Newton,
+    /// Experimental (issue 18), not faster yet: the paper's protocol with the second-order
+    /// method started inside FIRE's creep (`jamkit_sim::create::FAST_CREEP_START`) and going on
+    /// through contact changes; if that phase fails, FIRE goes on and the rounds of
+    /// [`Protocol::Newton`] follow. The same criteria and round-off floor, checked by FIRE on
+    /// the final state. Whether it samples the direct protocol's ensemble is what
+    /// `crates/sim/examples/ensemble_compare.rs` tests (measured in `ensemble_compare.md`).
+    Fast,
 }
 
 impl Protocol {
-    /// A short name for records: `direct`, `newton` or `ladder(START)`.
+    /// A short name for records: `direct`, `newton`, `fast` or `ladder(START)`.
     pub fn name(&self) -> String {
         match self {
             Protocol::Direct => "direct".into(),
             Protocol::Newton => "newton".into(),
+            Protocol::Fast => "fast".into(),
             Protocol::Ladder { start } => format!("ladder({start:e})"),
         }
     }
@@ -349,6 +357,7 @@ impl Protocol {
         match name {
             "direct" => Some(Protocol::Direct),
             "newton" => Some(Protocol::Newton),
+            "fast" => Some(Protocol::Fast),
             _ => {
                 let start: crate::Real = name
                     .strip_prefix("ladder(")?
@@ -380,7 +389,7 @@ impl std::str::FromStr for Protocol {
         Protocol::from_name(s).ok_or_else(|| UnknownName {
             what: "creation protocol",
             value: s.to_owned(),
-            expected: &["direct", "newton", "ladder(START)"],
+            expected: &["direct", "newton", "fast", "ladder(START)"],
         })
     }
 }
@@ -430,6 +439,7 @@ mod tests {
         round_trip(&[
             Protocol::Direct,
             Protocol::Newton,
+            Protocol::Fast,
             Protocol::Ladder { start: 1e-4 },
         ]);
     }

@@ -10,7 +10,9 @@
 //!    ([`Protocol::Newton`]) FIRE until the residuals are small and then Newton steps on the
 //!    same enthalpy over particles and box, back to FIRE whenever the contact network
 //!    changes ([`crate::enthalpy_newton`]): the same minimum and criteria; it saves the final
-//!    digits, not FIRE's densification creep, in which the contact network still changes.
+//!    digits, not FIRE's densification creep, in which the contact network still changes;
+//!    or ([`Protocol::Fast`], experimental) the second-order method started inside the creep
+//!    and going on through contact changes, with FIRE and the Newton tail as fallback.
 //!
 //! Every member of an ensemble draws from its own random stream seeded by
 //! [`member_seed`]`(seed, N, P0, index)`, so a packing is reproducible bit for bit whatever the
@@ -61,6 +63,10 @@ pub struct CreateParams {
 }
 
 pub use jamkit_core::Protocol;
+
+/// |P − P0|/P0 at which [`Protocol::Fast`] hands over to Newton: where FIRE's creep starts
+/// (93–97 % of FIRE's iterations near jamming are spent within 5 % of P0).
+pub const FAST_CREEP_START: Real = 0.05;
 
 /// The creation record of a packing file's header ([`Created::header_record`]), read back
 /// typed.
@@ -267,10 +273,11 @@ pub struct Created {
     pub resolve: Outcome,
     /// Outcomes of the ladder's stages above P0 ([`Protocol::Ladder`]; empty otherwise).
     pub ladder: Vec<Outcome>,
-    /// Outcome of the free-box enthalpy minimisation at P0 (for [`Protocol::Newton`], FIRE's
-    /// verdict on the final state: `iterations` counts only that last FIRE call).
+    /// Outcome of the free-box enthalpy minimisation at P0 (for [`Protocol::Newton`] and
+    /// [`Protocol::Fast`], FIRE's verdict on the final state: `iterations` counts only that
+    /// last FIRE call).
     pub relax: Outcome,
-    /// What the Newton tail did ([`Protocol::Newton`] only).
+    /// What the Newton phases did ([`Protocol::Newton`] and [`Protocol::Fast`] only).
     pub hybrid: Option<HybridReport>,
     /// The pair potential the packing was made with.
     pub potential: Potential,
@@ -286,7 +293,7 @@ impl Created {
         self.resolve.iterations + self.ladder.iter().map(|o| o.iterations).sum::<usize>() + relax
     }
 
-    /// Newton steps of the tail (0 unless [`Protocol::Newton`]).
+    /// Newton steps of all phases (0 unless [`Protocol::Newton`] or [`Protocol::Fast`]).
     pub fn newton_steps(&self) -> usize {
         self.hybrid.map_or(0, |h| h.newton_steps)
     }
@@ -366,9 +373,15 @@ pub fn create(params: &CreateParams) -> Result<Created, SimError> {
         }
         p.p0 = params.p0;
     }
-    let (relax, hybrid) = if params.protocol == Protocol::Newton {
+    let creep_start = match params.protocol {
+        Protocol::Newton => Some(None),
+        Protocol::Fast => Some(Some(FAST_CREEP_START)),
+        Protocol::Direct | Protocol::Ladder { .. } => None,
+    };
+    let (relax, hybrid) = if let Some(creep_start) = creep_start {
         let hp = HybridParams {
             fire: params.fire.clone(),
+            creep_start,
             ..HybridParams::default()
         };
         let (out, report) = relax_hybrid(&mut p, &mut nl, &pot, &hp)?;
@@ -439,6 +452,7 @@ mod creation_record_tests {
         for p in [
             Protocol::Direct,
             Protocol::Newton,
+            Protocol::Fast,
             Protocol::Ladder { start: 1e-4 },
             Protocol::Ladder { start: 3.7e-2 },
         ] {
