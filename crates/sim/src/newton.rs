@@ -638,20 +638,10 @@ fn unresolved_tipping<P: PairPotential>(
         }
     }
     for m in (0..n).filter(|&m| ra.rattler[m] && held[m]) {
-        let [a, b, d] = h[m];
-        let lambda = 0.5 * (a + d) - (0.25 * (a - d) * (a - d) + b * b).sqrt();
+        let (lambda, v) = softest(h[m]);
         if !(lambda < 0.0) {
             continue; // a rattler only by the cascade: held, and stable on its own
         }
-        let v = if b.abs() > 0.0 {
-            [lambda - d, b]
-        } else if a <= d {
-            [1.0, 0.0]
-        } else {
-            [0.0, 1.0]
-        };
-        let len = v[0].hypot(v[1]);
-        let v = [v[0] / len, v[1] / len];
         let resolved = tol * fmean / -lambda;
         for u in [v, [-v[0], -v[1]]] {
             if !(reach(p, nl, pot, &ra_held, m, u, load) <= resolved) {
@@ -746,6 +736,21 @@ pub(crate) fn rattler_load<P: PairPotential>(
         .fold(0.0, Real::max)
 }
 
+/// The lower eigenvalue of the symmetric 2×2 block [[a, b], [b, d]] (`h = [a, b, d]`, k) and
+/// its unit eigenvector: a particle's softest direction.
+fn softest([a, b, d]: [Real; 3]) -> (Real, [Real; 2]) {
+    let lambda = 0.5 * (a + d) - (0.25 * (a - d) * (a - d) + b * b).sqrt();
+    let v = if b.abs() > 0.0 {
+        [lambda - d, b]
+    } else if a <= d {
+        [1.0, 0.0]
+    } else {
+        [0.0, 1.0]
+    };
+    let len = v[0].hypot(v[1]);
+    (lambda, [v[0] / len, v[1] / len])
+}
+
 /// Nudge every rattler that sits at an unstable balance: its net force is below
 /// [`fire::RATTLER_FORCE_TOL`]·f̄, it carries load (a contact force of at least `tol`·f̄) and
 /// the exact 2×2 Hessian of its loaded contacts (neighbours held fixed),
@@ -805,23 +810,10 @@ fn nudge_unstable_rattler<P: PairPotential>(
         if !loaded[m] || f[0].hypot(f[1]) > fire::RATTLER_FORCE_TOL * fmean {
             continue;
         }
-        let [a, b, d] = h[m];
-        let mean = 0.5 * (a + d);
-        let rad = (0.25 * (a - d) * (a - d) + b * b).sqrt();
-        let lambda = mean - rad;
+        let (lambda, v) = softest(h[m]);
         if !(lambda < 0.0) {
             continue;
         }
-        // eigenvector of the lower eigenvalue
-        let v = if b.abs() > 0.0 {
-            [lambda - d, b]
-        } else if a <= d {
-            [1.0, 0.0]
-        } else {
-            [0.0, 1.0]
-        };
-        let len = v[0].hypot(v[1]);
-        let v = [v[0] / len, v[1] / len];
         let along = |w: [Real; 2]| w[0] * v[0] + w[1] * v[1];
         let s = if along(f) != 0.0 {
             along(f).signum()

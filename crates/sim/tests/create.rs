@@ -195,24 +195,31 @@ fn newton_protocol_meets_the_criteria() {
         assert!(c.relax.converged(), "N={n} P={p0}: {:?}", c.relax);
         let h = c.hybrid.expect("a Newton run reports its tail");
         assert!(h.newton_phases >= 1, "N={n} P={p0}: {h:?}");
-        let p = &c.packing;
-        let mut nl = NeighborList::new(0.3);
-        nl.build(p).unwrap();
-        let e = evaluate(p, &nl, &Harmonic::default());
-        let obs = Observables::from_evaluation(p, &e);
-        let ra = rattler_analysis(n, &contacts(p, &nl));
-        let tol = c.relax.tolerance * 1.01;
-        let fmean = e.force_sum / e.contacts as f64;
-        assert!(ra.max_forces(&e.forces).0 / fmean < tol, "N={n} P={p0}");
-        assert!((obs.pressure - p0).abs() / p0 < tol, "N={n} P={p0}");
-        assert!(obs.stress[1].abs() / p0 < tol && obs.tau.abs() / p0 < tol);
-        assert!(ra.excess_contacts() >= 0);
-        let r = jamkit_sim::response::linear_response(p, &Harmonic::default(), &Default::default())
-            .unwrap();
-        assert!(r.stable, "N={n} P={p0}");
+        meets_the_criteria(&c, n, p0);
         // reproducible bit for bit
         assert_eq!(create(&params).unwrap().packing, c.packing);
     }
+}
+
+/// The created packing meets the creation criteria at its recorded tolerance (forces,
+/// pressure, shear and deviatoric stress), has N_c ≥ 2N' + 1 and is stable to every box
+/// deformation (linear response).
+fn meets_the_criteria(c: &jamkit_sim::create::Created, n: usize, p0: f64) {
+    let p = &c.packing;
+    let mut nl = NeighborList::new(0.3);
+    nl.build(p).unwrap();
+    let e = evaluate(p, &nl, &Harmonic::default());
+    let obs = Observables::from_evaluation(p, &e);
+    let ra = rattler_analysis(n, &contacts(p, &nl));
+    let tol = c.relax.tolerance * 1.01;
+    let fmean = e.force_sum / e.contacts as f64;
+    assert!(ra.max_forces(&e.forces).0 / fmean < tol, "N={n} P={p0}");
+    assert!((obs.pressure - p0).abs() / p0 < tol, "N={n} P={p0}");
+    assert!(obs.stress[1].abs() / p0 < tol && obs.tau.abs() / p0 < tol);
+    assert!(ra.excess_contacts() >= 0);
+    let r = jamkit_sim::response::linear_response(p, &Harmonic::default(), &Default::default())
+        .unwrap();
+    assert!(r.stable, "N={n} P={p0}");
 }
 
 #[test]
@@ -235,21 +242,7 @@ fn fast_protocol_meets_the_criteria() {
             "N={n} P={p0}: {h:?}"
         );
         assert!(h.creep_fire_iterations <= h.fire_iterations);
-        let p = &c.packing;
-        let mut nl = NeighborList::new(0.3);
-        nl.build(p).unwrap();
-        let e = evaluate(p, &nl, &Harmonic::default());
-        let obs = Observables::from_evaluation(p, &e);
-        let ra = rattler_analysis(n, &contacts(p, &nl));
-        let tol = c.relax.tolerance * 1.01;
-        let fmean = e.force_sum / e.contacts as f64;
-        assert!(ra.max_forces(&e.forces).0 / fmean < tol, "N={n} P={p0}");
-        assert!((obs.pressure - p0).abs() / p0 < tol, "N={n} P={p0}");
-        assert!(obs.stress[1].abs() / p0 < tol && obs.tau.abs() / p0 < tol);
-        assert!(ra.excess_contacts() >= 0);
-        let r = jamkit_sim::response::linear_response(p, &Harmonic::default(), &Default::default())
-            .unwrap();
-        assert!(r.stable, "N={n} P={p0}");
+        meets_the_criteria(&c, n, p0);
         // reproducible bit for bit, and the header names the path
         assert_eq!(create(&params).unwrap().packing, c.packing);
         let rec = CreationRecord::from_header(&c.header_record(&params.protocol, 0.0)).unwrap();

@@ -141,15 +141,8 @@ fn a_loaded_rattler_next_to_a_free_rattler_tips() {
     assert_eq!((step.events.len(), event.events.len()), (3, 3));
     for (a, b) in step.events.iter().zip(&event.events) {
         assert_eq!(a.change, b.change);
-        assert!(
-            a.before.gamma <= b.after.gamma && b.before.gamma <= a.after.gamma,
-            "{:e}..{:e} vs {:e}..{:e}",
-            a.before.gamma,
-            a.after.gamma,
-            b.before.gamma,
-            b.after.gamma
-        );
     }
+    brackets_overlap(&step.events, &event.events);
     let second = &step.events[1].change;
     assert_eq!(second.kind, ChangeKind::Mixed, "{second:?}");
     assert_eq!(second.broken, vec![(7, 160)]);
@@ -233,7 +226,12 @@ fn an_unresolved_tipping_point_whose_cascade_takes_every_particle_converges() {
     };
     assert_eq!(changes(step), changes(event));
     assert_eq!(step.events[0].change.broken, vec![(0, 5), (0, 7), (0, 14)]);
-    for (a, b) in step.events.iter().zip(&event.events) {
+    brackets_overlap(&step.events, &event.events);
+}
+
+/// Each change's bracket [γ before, γ after] of one search overlaps the other's.
+fn brackets_overlap(a: &[jamkit_sim::shear::ChangeEvent], b: &[jamkit_sim::shear::ChangeEvent]) {
+    for (a, b) in a.iter().zip(b) {
         assert!(
             a.before.gamma <= b.after.gamma && b.before.gamma <= a.after.gamma,
             "{:e}..{:e} vs {:e}..{:e}",
