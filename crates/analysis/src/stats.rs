@@ -917,6 +917,116 @@ pub fn exponential(r: &mut impl Rng, mean: f64) -> f64 {
     -mean * (1.0 - r.random::<f64>()).ln()
 }
 
+/// Q(a, x), the regularised upper incomplete gamma function (a > 0, x ≥ 0): the χ²
+/// survival function with k degrees of freedom is Q(k/2, χ²/2) (series below a + 1, continued
+/// fraction above; Numerical Recipes §6.2).
+pub fn gamma_q(a: f64, x: f64) -> f64 {
+    if x <= 0.0 {
+        return 1.0;
+    }
+    let ln_gamma_a = ln_gamma(a);
+    if x < a + 1.0 {
+        let (mut sum, mut del, mut ap) = (1.0 / a, 1.0 / a, a);
+        for _ in 0..1000 {
+            ap += 1.0;
+            del *= x / ap;
+            sum += del;
+            if del.abs() < sum.abs() * 1e-15 {
+                break;
+            }
+        }
+        1.0 - sum * (-x + a * x.ln() - ln_gamma_a).exp()
+    } else {
+        let tiny = 1e-300;
+        let mut b = x + 1.0 - a;
+        let mut c = 1.0 / tiny;
+        let mut d = 1.0 / b;
+        let mut h = d;
+        for i in 1..1000 {
+            let an = -(i as f64) * (i as f64 - a);
+            b += 2.0;
+            d = an * d + b;
+            if d.abs() < tiny {
+                d = tiny;
+            }
+            c = b + an / c;
+            if c.abs() < tiny {
+                c = tiny;
+            }
+            d = 1.0 / d;
+            let del = d * c;
+            h *= del;
+            if (del - 1.0).abs() < 1e-15 {
+                break;
+            }
+        }
+        (-x + a * x.ln() - ln_gamma_a).exp() * h
+    }
+}
+
+/// ln Γ(x), Lanczos (g = 7, 9 terms), x > 0.
+pub fn ln_gamma(x: f64) -> f64 {
+    const C: [f64; 9] = [
+        0.999_999_999_999_809_9,
+        676.520_368_121_885_1,
+        -1_259.139_216_722_402_8,
+        771.323_428_777_653_1,
+        -176.615_029_162_140_6,
+        12.507_343_278_686_905,
+        -0.138_571_095_265_720_12,
+        9.984_369_578_019_572e-6,
+        1.505_632_735_149_311_6e-7,
+    ];
+    let x = x - 1.0;
+    let mut a = C[0];
+    let t = x + 7.5;
+    for (i, c) in C.iter().enumerate().skip(1) {
+        a += c / (x + i as f64);
+    }
+    0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + a.ln()
+}
+
+/// Pearson's two-sample χ² test of homogeneity of two count vectors over the same categories, with
+/// categories merged from the last one down until every expected count is ≥ 5. Returns
+/// (χ², degrees of freedom, p-value); p = 1 with a single category left.
+pub fn chi2_two_sample(a: &[u64], b: &[u64]) -> (f64, usize, f64) {
+    let (na, nb) = (a.iter().sum::<u64>() as f64, b.iter().sum::<u64>() as f64);
+    let mut cats: Vec<(f64, f64)> = a
+        .iter()
+        .zip(b)
+        .map(|(&x, &y)| (x as f64, y as f64))
+        .filter(|(x, y)| x + y > 0.0)
+        .collect();
+    let expected_ok = |c: &(f64, f64)| {
+        let t = c.0 + c.1;
+        t * na.min(nb) / (na + nb) >= 5.0
+    };
+    // merge the smallest-expected category into its neighbour until all are large enough
+    while cats.len() > 1 && !cats.iter().all(expected_ok) {
+        let (i, _) = cats
+            .iter()
+            .enumerate()
+            .min_by(|x, y| (x.1 .0 + x.1 .1).total_cmp(&(y.1 .0 + y.1 .1)))
+            .expect("non-empty");
+        let j = if i + 1 < cats.len() { i + 1 } else { i - 1 };
+        let c = cats.remove(i);
+        let j = if j > i { j - 1 } else { j };
+        cats[j].0 += c.0;
+        cats[j].1 += c.1;
+    }
+    if cats.len() < 2 {
+        return (0.0, 0, 1.0);
+    }
+    let mut chi2 = 0.0;
+    for (x, y) in &cats {
+        let t = x + y;
+        let (ea, eb) = (t * na / (na + nb), t * nb / (na + nb));
+        chi2 += (x - ea).powi(2) / ea + (y - eb).powi(2) / eb;
+    }
+    let df = cats.len() - 1;
+    (chi2, df, gamma_q(df as f64 / 2.0, chi2 / 2.0))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1352,5 +1462,31 @@ mod tests {
             (at(&resc, 2.0) - (-2.0f64).exp()).abs() < (at(&scaled, 2.0) - (-2.0f64).exp()).abs()
         );
         assert!(gamma_dist(&pool, 0.5).is_nan());
+    }
+
+    #[test]
+    fn chi2_survival_and_gamma_match_known_values() {
+        // χ² critical values: df 1 at 5 %, df 2 at 1 %, df 5 at 1 % (tables)
+        assert!((gamma_q(0.5, 3.841_458_820_694_124 / 2.0) - 0.05).abs() < 1e-10);
+        assert!((gamma_q(1.0, 9.210_340_371_976_182 / 2.0) - 0.01).abs() < 1e-10);
+        assert!((gamma_q(2.5, 15.086_272_469_388_99 / 2.0) - 0.01).abs() < 1e-10);
+        assert_eq!(gamma_q(3.0, 0.0), 1.0);
+        assert!((ln_gamma(0.5) - std::f64::consts::PI.sqrt().ln()).abs() < 1e-13);
+        assert!((ln_gamma(10.0) - 362_880f64.ln()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn chi2_two_sample_sees_a_difference_and_not_a_relabelling() {
+        let (c, df, p) = chi2_two_sample(&[50, 50], &[50, 50]);
+        assert_eq!((c, df, p), (0.0, 1, 1.0));
+        // 80/20 against 50/50 of 100 each: χ² = 19.78, df 1, p ≈ 8.7e-6
+        let (c, df, p) = chi2_two_sample(&[80, 20], &[50, 50]);
+        assert!(
+            (c - 19.780_219_780_219_78).abs() < 1e-9 && df == 1,
+            "{c} {df}"
+        );
+        assert!(p < 1e-4 && p > 1e-6, "{p}");
+        // a category too small to test is merged away: nothing left to compare
+        assert_eq!(chi2_two_sample(&[199, 1], &[198, 2]), (0.0, 0, 1.0));
     }
 }

@@ -56,26 +56,9 @@ fn weibull_unit_mean(r: &mut StatRng, k: f64) -> f64 {
     e.powf(1.0 / k) / gamma_1p(1.0 / k)
 }
 
-/// Γ(1 + x) for 0 ≤ x ≤ 1 (Lanczos, g = 7).
+/// Γ(1 + x) for 0 ≤ x ≤ 1.
 fn gamma_1p(x: f64) -> f64 {
-    const C: [f64; 9] = [
-        0.999_999_999_999_809_9,
-        676.520_368_121_885_1,
-        -1_259.139_216_722_402_8,
-        771.323_428_777_653_1,
-        -176.615_029_162_140_6,
-        12.507_343_278_686_905,
-        -0.138_571_095_265_720_12,
-        9.984_369_578_019_572e-6,
-        1.505_632_735_149_311_6e-7,
-    ];
-    let z = x; // Γ(z + 1)
-    let mut a = C[0];
-    let t = z + 7.5;
-    for (k, c) in C.iter().enumerate().skip(1) {
-        a += c / (z + k as f64);
-    }
-    (2.0 * std::f64::consts::PI).sqrt() * t.powf(z + 0.5) * (-t).exp() * a
+    crate::stats::ln_gamma(1.0 + x).exp()
 }
 
 /// Generate the synthetic study.

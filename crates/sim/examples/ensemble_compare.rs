@@ -88,115 +88,6 @@ fn member(n: usize, p0: Real, protocol: Protocol, seed: u64, k: u64) -> Result<M
     })
 }
 
-/// Q(a, x), the regularised upper incomplete gamma function (series below a + 1, continued
-/// fraction above; Numerical Recipes §6.2).
-fn gamma_q(a: Real, x: Real) -> Real {
-    if x <= 0.0 {
-        return 1.0;
-    }
-    let ln_gamma_a = ln_gamma(a);
-    if x < a + 1.0 {
-        let (mut sum, mut del, mut ap) = (1.0 / a, 1.0 / a, a);
-        for _ in 0..1000 {
-            ap += 1.0;
-            del *= x / ap;
-            sum += del;
-            if del.abs() < sum.abs() * 1e-15 {
-                break;
-            }
-        }
-        1.0 - sum * (-x + a * x.ln() - ln_gamma_a).exp()
-    } else {
-        let tiny = 1e-300;
-        let mut b = x + 1.0 - a;
-        let mut c = 1.0 / tiny;
-        let mut d = 1.0 / b;
-        let mut h = d;
-        for i in 1..1000 {
-            let an = -(i as Real) * (i as Real - a);
-            b += 2.0;
-            d = an * d + b;
-            if d.abs() < tiny {
-                d = tiny;
-            }
-            c = b + an / c;
-            if c.abs() < tiny {
-                c = tiny;
-            }
-            d = 1.0 / d;
-            let del = d * c;
-            h *= del;
-            if (del - 1.0).abs() < 1e-15 {
-                break;
-            }
-        }
-        (-x + a * x.ln() - ln_gamma_a).exp() * h
-    }
-}
-
-/// ln Γ(x), Lanczos (g = 7, 9 terms), x > 0.
-fn ln_gamma(x: Real) -> Real {
-    const C: [Real; 9] = [
-        0.999_999_999_999_809_9,
-        676.520_368_121_885_1,
-        -1_259.139_216_722_402_8,
-        771.323_428_777_653_1,
-        -176.615_029_162_140_6,
-        12.507_343_278_686_905,
-        -0.138_571_095_265_720_12,
-        9.984_369_578_019_572e-6,
-        1.505_632_735_149_311_6e-7,
-    ];
-    let x = x - 1.0;
-    let mut a = C[0];
-    let t = x + 7.5;
-    for (i, c) in C.iter().enumerate().skip(1) {
-        a += c / (x + i as Real);
-    }
-    0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + a.ln()
-}
-
-/// Pearson's χ² test of homogeneity of two count vectors over the same categories, with
-/// categories merged from the last one down until every expected count is ≥ 5. Returns
-/// (χ², degrees of freedom, p-value); p = 1 with a single category left.
-fn chi2_two(a: &[u64], b: &[u64]) -> (Real, usize, Real) {
-    let (na, nb) = (a.iter().sum::<u64>() as Real, b.iter().sum::<u64>() as Real);
-    let mut cats: Vec<(Real, Real)> = a
-        .iter()
-        .zip(b)
-        .map(|(&x, &y)| (x as Real, y as Real))
-        .filter(|(x, y)| x + y > 0.0)
-        .collect();
-    let expected_ok = |c: &(Real, Real)| {
-        let t = c.0 + c.1;
-        t * na.min(nb) / (na + nb) >= 5.0
-    };
-    // merge the smallest-expected category into its neighbour until all are large enough
-    while cats.len() > 1 && !cats.iter().all(expected_ok) {
-        let (i, _) = cats
-            .iter()
-            .enumerate()
-            .min_by(|x, y| (x.1 .0 + x.1 .1).total_cmp(&(y.1 .0 + y.1 .1)))
-            .expect("non-empty");
-        let j = if i + 1 < cats.len() { i + 1 } else { i - 1 };
-        let c = cats.remove(i);
-        let j = if j > i { j - 1 } else { j };
-        cats[j].0 += c.0;
-        cats[j].1 += c.1;
-    }
-    if cats.len() < 2 {
-        return (0.0, 0, 1.0);
-    }
-    let mut chi2 = 0.0;
-    for (x, y) in &cats {
-        let t = x + y;
-        let (ea, eb) = (t * na / (na + nb), t * nb / (na + nb));
-        chi2 += (x - ea).powi(2) / ea + (y - eb).powi(2) / eb;
-    }
-    let df = cats.len() - 1;
-    (chi2, df, gamma_q(df as Real / 2.0, chi2 / 2.0))
-}
-
 /// (b − a)/√(SEa² + SEb²); 0 for equal means without spread (e.g. every member isostatic).
 fn z_score(ma: Real, sa: Real, mb: Real, sb: Real) -> Real {
     let se = sa.hypot(sb);
@@ -303,7 +194,7 @@ fn compare(a: &[Member], b: &[Member], out: &mut String) -> bool {
         }
         c
     };
-    let (chi2, df, p) = chi2_two(&counts(a), &counts(b));
+    let (chi2, df, p) = jamkit_analysis::stats::chi2_two_sample(&counts(a), &counts(b));
     let ok = p >= 0.01 && z.abs() < 3.0;
     pass &= ok;
     let _ = writeln!(
@@ -318,7 +209,7 @@ fn compare(a: &[Member], b: &[Member], out: &mut String) -> bool {
             .collect::<Vec<_>>()
     };
     let (ca, cb) = (classes(a), classes(b));
-    let (chi2, df, p) = chi2_two(&ca, &cb);
+    let (chi2, df, p) = jamkit_analysis::stats::chi2_two_sample(&ca, &cb);
     let ok = p >= 0.01;
     pass &= ok;
     let fmt = |c: &[u64]| {
@@ -338,9 +229,6 @@ fn compare(a: &[Member], b: &[Member], out: &mut String) -> bool {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    // the χ² tail against tabulated 1 % points (df 1: 6.6349, df 3: 11.3449)
-    assert!((gamma_q(0.5, 6.6349 / 2.0) - 0.01).abs() < 1e-5);
-    assert!((gamma_q(1.5, 11.3449 / 2.0) - 0.01).abs() < 1e-5);
     let args: Vec<String> = std::env::args().collect();
     let n: usize = parse("--n", &opt(&args, "--n", "64"))?;
     let p0: Real = parse("--p", &opt(&args, "--p", "1e-6"))?;
